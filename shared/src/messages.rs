@@ -1,0 +1,367 @@
+//! The wire messages of the key table in `docs/protocol.md`. Each is the `body` of an
+//! [`Envelope`](crate::Envelope); units are in the field names, angles are radians, frames are
+//! the paper's: NED earth frame {n} about the vessel's datum, body frame {b} x forward, y
+//! starboard, z down.
+
+use schemars::JsonSchema;
+use serde::{Deserialize, Serialize};
+
+use crate::codec::Message;
+
+/// A geodetic position on the WGS-84 ellipsoid.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct GeodeticPosition {
+    /// Geodetic latitude, degrees north.
+    pub lat_deg: f64,
+    /// Longitude, degrees east.
+    pub lon_deg: f64,
+    /// Height above the ellipsoid, metres.
+    pub height_m: f64,
+}
+
+/// A point in a local NED frame, horizontal components only.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct NorthEast {
+    /// Metres north of the datum.
+    pub north_m: f64,
+    /// Metres east of the datum.
+    pub east_m: f64,
+}
+
+/// Where a [`VesselState`] comes from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum StateSource {
+    /// The simulator's ground truth, published while no estimator runs (never on a real boat).
+    SimulatedTruth,
+    /// The onboard state estimator's output.
+    Estimate,
+}
+
+/// `fleet/{id}/state`: the vessel's pose η and body velocity ν (paper eq. 1-2), 10 Hz.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct VesselState {
+    /// Truth or estimate.
+    pub source: StateSource,
+    /// Geodetic position of the body origin B.
+    pub position: GeodeticPosition,
+    /// North of the vessel's datum, metres.
+    pub north_m: f64,
+    /// East of the vessel's datum, metres.
+    pub east_m: f64,
+    /// Down from the datum, metres (heave).
+    pub down_m: f64,
+    /// Roll φ.
+    pub roll_rad: f64,
+    /// Pitch θ.
+    pub pitch_rad: f64,
+    /// Yaw ψ, from north towards east, in (-π, π].
+    pub yaw_rad: f64,
+    /// Surge u.
+    pub surge_mps: f64,
+    /// Sway v.
+    pub sway_mps: f64,
+    /// Heave w.
+    pub heave_mps: f64,
+    /// Roll rate p.
+    pub roll_rate_radps: f64,
+    /// Pitch rate q.
+    pub pitch_rate_radps: f64,
+    /// Yaw rate r.
+    pub yaw_rate_radps: f64,
+    /// Speed over ground.
+    pub speed_mps: f64,
+    /// Course over ground, from north towards east.
+    pub course_rad: f64,
+}
+
+impl Message for VesselState {
+    const KIND: &'static str = "state";
+}
+
+/// What a detected object is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum ObjectClass {
+    /// A spherical buoy (gate or obstacle).
+    Buoy,
+    /// A cylindrical totem or marker.
+    Totem,
+    /// A docking placard with a symbol.
+    Placard,
+    /// The light buoy of the scan-the-code task.
+    LightBuoy,
+    /// Another vessel.
+    Vessel,
+    /// Anything else the map should avoid.
+    Obstacle,
+}
+
+/// One detected object.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct Detection {
+    /// What it is.
+    pub class: ObjectClass,
+    /// Its colour name (`red`, `green`, `white`, ...), if classified.
+    pub colour: Option<String>,
+    /// Bearing in the body frame, from the bow towards starboard.
+    pub bearing_rad: f64,
+    /// Elevation above the body x-y plane.
+    pub elevation_rad: f64,
+    /// Range from the camera, if known.
+    pub range_m: Option<f64>,
+    /// Position in the vessel's NED frame, if ranged.
+    pub position: Option<NorthEast>,
+    /// Detector confidence in [0, 1].
+    pub confidence: f64,
+}
+
+/// `fleet/{id}/detections`: what the vision stage saw, 5 Hz.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct Detections {
+    /// Which camera, or `None` when fused over all cameras.
+    pub camera: Option<u8>,
+    /// The detected objects.
+    pub objects: Vec<Detection>,
+}
+
+impl Message for Detections {
+    const KIND: &'static str = "detections";
+}
+
+/// A rectangular block of occupancy-grid cells.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct MapPatch {
+    /// First row (north index) of the patch.
+    pub row: u32,
+    /// First column (east index) of the patch.
+    pub col: u32,
+    /// Rows in the patch.
+    pub rows: u32,
+    /// Columns in the patch.
+    pub cols: u32,
+    /// Log-odds per cell, quantised to i8, row-major.
+    pub log_odds: Vec<i8>,
+}
+
+/// `fleet/{id}/map`: occupancy-grid changes since the last message, 1 Hz.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct MapUpdate {
+    /// Cell edge length.
+    pub resolution_m: f64,
+    /// The NED position of cell (0, 0)'s south-west corner.
+    pub origin: NorthEast,
+    /// Grid rows (north).
+    pub rows: u32,
+    /// Grid columns (east).
+    pub cols: u32,
+    /// True when the patches cover the whole grid (a key frame), false for a delta.
+    pub full: bool,
+    /// Changed cells.
+    pub patches: Vec<MapPatch>,
+}
+
+impl Message for MapUpdate {
+    const KIND: &'static str = "map";
+}
+
+/// `fleet/{id}/path`: the planned path, published when it changes.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct PlannedPath {
+    /// Which planner made it.
+    pub planner: String,
+    /// The path, first point nearest the vessel.
+    pub waypoints: Vec<NorthEast>,
+}
+
+impl Message for PlannedPath {
+    const KIND: &'static str = "path";
+}
+
+/// How the vessel is being driven, as in the RobotX heartbeat sentence.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum DriveMode {
+    /// Thrust and steering set by an operator (RobotX mode 1).
+    Remote,
+    /// Thrust and steering set by the onboard autonomy (RobotX mode 2).
+    Autonomous,
+}
+
+/// Why the thrusters are killed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum KillReason {
+    /// An operator pressed e-stop (kill flag in the heartbeat or an e-stop command).
+    Estop,
+    /// No heartbeat arrived within the timeout.
+    HeartbeatLost,
+}
+
+/// One thruster's commanded set point and what it produces.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct ThrusterStatus {
+    /// Commanded thrust along the thruster axis (zero whenever killed or disarmed).
+    pub force_n: f64,
+    /// Commanded steering angle, positive turns the thrust towards starboard.
+    pub angle_rad: f64,
+    /// Commanded propeller speed ω from the inverse of eq. 17.
+    pub propeller_radps: f64,
+}
+
+/// `fleet/{id}/health`: safety and actuator state, 1 Hz and at once on every arm/kill change.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct Health {
+    /// Remote or autonomous.
+    pub mode: DriveMode,
+    /// Armed: thrust is allowed.
+    pub armed: bool,
+    /// Killed and latched until an operator re-arms.
+    pub killed: bool,
+    /// Why killed, when killed.
+    pub kill_reason: Option<KillReason>,
+    /// Seconds since the last heartbeat arrived, `None` before the first.
+    pub heartbeat_age_s: Option<f64>,
+    /// True while an operator's remote set point is in force (not yet timed out).
+    pub remote_active: bool,
+    /// Left and right thrusters, in that order.
+    pub thrusters: Vec<ThrusterStatus>,
+    /// The origin of the vessel's NED frame.
+    pub datum: GeodeticPosition,
+    /// True when this vessel is simulated.
+    pub simulated: bool,
+}
+
+impl Message for Health {
+    const KIND: &'static str = "health";
+}
+
+/// `fleet/{id}/camera/{n}`: a JPEG thumbnail, at most 1 Hz.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct CameraFrame {
+    /// Camera index.
+    pub camera: u8,
+    /// Image width.
+    pub width_px: u32,
+    /// Image height.
+    pub height_px: u32,
+    /// The JPEG file, base64 on the wire.
+    #[serde(with = "crate::codec::base64_bytes")]
+    #[schemars(with = "String")]
+    pub jpeg: Vec<u8>,
+}
+
+impl Message for CameraFrame {
+    const KIND: &'static str = "camera";
+}
+
+/// `fleet/{id}/acoustic`: one pinger fix, per ping.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct AcousticFix {
+    /// Bearing to the pinger in the body frame.
+    pub bearing_rad: f64,
+    /// Elevation of the pinger (negative is below the array).
+    pub elevation_rad: f64,
+    /// Range from amplitude ranging, if resolved.
+    pub range_m: Option<f64>,
+    /// The fused pinger position estimate.
+    pub pinger: Option<NorthEast>,
+    /// Covariance of the fused estimate: [nn, ne, ee], m².
+    pub covariance_m2: Option<[f64; 3]>,
+    /// Pings fused so far.
+    pub pings: u32,
+}
+
+impl Message for AcousticFix {
+    const KIND: &'static str = "acoustic";
+}
+
+/// `fleet/{id}/heartbeat`: the shore's e-stop heartbeat, 10 Hz.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct Heartbeat {
+    /// Name of the station sending it.
+    pub station: String,
+    /// True when the operator has pressed e-stop for this vessel.
+    pub kill: bool,
+}
+
+impl Message for Heartbeat {
+    const KIND: &'static str = "heartbeat";
+}
+
+/// A set point for one steerable thruster.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct ThrusterSetpoint {
+    /// Thrust along the thruster axis, negative is astern.
+    pub force_n: f64,
+    /// Steering angle, positive turns the thrust towards starboard.
+    pub angle_rad: f64,
+}
+
+/// A command to a vessel, carried as the payload of a query on `fleet/{id}/cmd/{name}`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(tag = "type", rename_all = "snake_case", deny_unknown_fields)]
+pub enum Command {
+    /// Clear the kill latch and arm; refused unless heartbeats are fresh and not killing.
+    Arm,
+    /// Kill and latch.
+    Estop,
+    /// Drive in RobotX remote mode: one set point per thruster, left then right, valid for
+    /// the vessel's remote timeout.
+    Remote {
+        /// Left and right set points.
+        thrusters: Vec<ThrusterSetpoint>,
+    },
+}
+
+impl Command {
+    /// The key chunk this command travels under.
+    pub fn name(&self) -> crate::keys::CommandName {
+        use crate::keys::CommandName;
+        match self {
+            Command::Arm => CommandName::Arm,
+            Command::Estop => CommandName::Estop,
+            Command::Remote { .. } => CommandName::Remote,
+        }
+    }
+}
+
+impl Message for Command {
+    const KIND: &'static str = "command";
+}
+
+/// The vessel's answer to a [`Command`].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(tag = "status", rename_all = "snake_case", deny_unknown_fields)]
+pub enum CommandReply {
+    /// Done.
+    Ack {
+        /// The sequence number of the command's envelope.
+        command_seq: u64,
+    },
+    /// Not done, and nothing changed.
+    Refused {
+        /// The sequence number of the command's envelope.
+        command_seq: u64,
+        /// Why, for the operator.
+        reason: String,
+    },
+}
+
+impl Message for CommandReply {
+    const KIND: &'static str = "command_reply";
+}

@@ -1,0 +1,172 @@
+//! The `vessel` command line: `vessel sim` runs a simulated fleet, `vessel bench` prints the
+//! benchmark table. `main.rs` only parses and calls [`run`].
+
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+
+use anyhow::Context;
+use clap::{Parser, Subcommand};
+use shared::bus::ZenohArgs;
+
+use crate::config::{VesselConfig, VesselSettings};
+use crate::services::{FleetOptions, Warp, run_fleet};
+use crate::sim::world::WorldSpec;
+
+/// The onboard stack of a RobotX WAM-V, and its simulator.
+#[derive(Debug, Parser)]
+#[command(name = "vessel", version)]
+pub struct Cli {
+    /// What to do.
+    #[command(subcommand)]
+    pub command: VesselCommand,
+}
+
+/// Subcommands.
+#[derive(Debug, Subcommand)]
+pub enum VesselCommand {
+    /// Run N simulated vessels in one world, each with its own Zenoh session.
+    Sim(SimArgs),
+    /// Measure the headline figures against baselines measured in the same run.
+    Bench(crate::bench::BenchArgs),
+}
+
+/// `vessel sim` flags.
+#[derive(Debug, Clone, clap::Args)]
+pub struct SimArgs {
+    /// Number of vessels (ids wamv-1, wamv-2, ...).
+    #[arg(long, default_value_t = 1)]
+    pub vessels: usize,
+    /// World file (TOML); the built-in Marina Bay world when omitted.
+    #[arg(long)]
+    pub world: Option<PathBuf>,
+    /// Seed of all randomness in the world.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Simulated seconds per wall second, or `max`.
+    #[arg(long, default_value = "1")]
+    pub warp: Warp,
+    /// Vessel configuration (TOML); the WAM-V defaults when omitted.
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Stop after this many simulated seconds.
+    #[arg(long)]
+    pub duration: Option<f64>,
+    /// Zenoh connection.
+    #[command(flatten)]
+    pub zenoh: ZenohArgs,
+}
+
+impl SimArgs {
+    /// Load and validate the world and config the flags name.
+    pub fn fleet_options(&self) -> anyhow::Result<FleetOptions> {
+        let world = match &self.world {
+            Some(p) => WorldSpec::load(p)?,
+            None => WorldSpec::default_world(),
+        };
+        let settings = match &self.config {
+            Some(p) => VesselConfig::load(p)?,
+            None => VesselSettings::default(),
+        };
+        if let Some(d) = self.duration {
+            anyhow::ensure!(
+                d.is_finite() && d > 0.0,
+                "--duration must be a positive number of seconds"
+            );
+        }
+        Ok(FleetOptions {
+            vessels: self.vessels,
+            world,
+            seed: self.seed,
+            warp: self.warp,
+            settings,
+            zenoh: self.zenoh.clone(),
+            duration_s: self.duration,
+        })
+    }
+}
+
+/// Set `stop` on Ctrl-C.
+pub fn stop_on_ctrl_c() -> Arc<AtomicBool> {
+    let stop = Arc::new(AtomicBool::new(false));
+    let flag = stop.clone();
+    tokio::spawn(async move {
+        if tokio::signal::ctrl_c().await.is_ok() {
+            flag.store(true, Ordering::Relaxed);
+        }
+    });
+    stop
+}
+
+/// Run a parsed command line.
+pub async fn run(cli: Cli) -> anyhow::Result<()> {
+    match cli.command {
+        VesselCommand::Sim(args) => {
+            let options = args.fleet_options()?;
+            tracing::info!(
+                "simulating {} vessel(s) in world {:?}, seed {}, warp {:?}",
+                options.vessels,
+                options.world.file().name,
+                options.seed,
+                options.warp
+            );
+            let report = run_fleet(options, stop_on_ctrl_c())
+                .await
+                .context("fleet simulation")?;
+            tracing::info!(
+                "simulated {:.1} s in {:.1} s wall ({:.1}x), {} messages",
+                report.sim_time_s,
+                report.wall_time_s,
+                report.sim_time_s / report.wall_time_s.max(1e-9),
+                report.messages
+            );
+            Ok(())
+        }
+        VesselCommand::Bench(args) => crate::bench::run(args).await,
+    }
+}
+
+/// Initialise logging from `RUST_LOG` (default `info`).
+pub fn init_tracing() {
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info,zenoh=warn"));
+    let _ = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_target(false)
+        .try_init();
+}
+
+/// The whole program: parse, log, run on a multi-thread runtime (Zenoh needs one).
+pub fn main_with_args<I: IntoIterator<Item = std::ffi::OsString>>(
+    args: I,
+) -> std::process::ExitCode {
+    let cli = match Cli::try_parse_from(args) {
+        Ok(c) => c,
+        Err(e) => {
+            let _ = e.print();
+            return if e.use_stderr() {
+                std::process::ExitCode::from(2)
+            } else {
+                std::process::ExitCode::SUCCESS
+            };
+        }
+    };
+    init_tracing();
+    let runtime = match tokio::runtime::Builder::new_multi_thread()
+        .enable_all()
+        .build()
+    {
+        Ok(r) => r,
+        Err(e) => {
+            eprintln!("error: starting the runtime: {e}");
+            return std::process::ExitCode::FAILURE;
+        }
+    };
+    match runtime.block_on(run(cli)) {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            std::process::ExitCode::FAILURE
+        }
+    }
+}

@@ -1,0 +1,249 @@
+//! One vessel's configuration: hull, thrusters, safety, remote operation, rates. TOML with
+//! unknown fields refused, every section defaulted to the WAM-V the simulator models; parsed
+//! with [`VesselConfig::from_toml`] and validated into [`VesselSettings`], which is all the
+//! services ever see.
+
+use std::path::Path;
+
+use serde::{Deserialize, Serialize};
+
+use crate::safety::SafetyConfig;
+use crate::sim::hull::HullConfig;
+use crate::sim::thruster::{Side, ThrusterConfig};
+
+/// RobotX remote operation.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RemoteConfig {
+    /// A remote set point lapses to zero thrust this long after it arrived (link time), s.
+    pub timeout_s: f64,
+}
+
+impl Default for RemoteConfig {
+    fn default() -> Self {
+        Self { timeout_s: 1.0 }
+    }
+}
+
+/// Loop and telemetry rates, in the vessel's (possibly simulated) time.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RatesConfig {
+    /// Control and actuator update rate, Hz.
+    pub control_hz: f64,
+    /// `state` publication rate, Hz.
+    pub state_hz: f64,
+    /// `health` publication rate, Hz (also sent at once on every arm/kill change).
+    pub health_hz: f64,
+}
+
+impl Default for RatesConfig {
+    fn default() -> Self {
+        Self {
+            control_hz: 20.0,
+            state_hz: 10.0,
+            health_hz: 1.0,
+        }
+    }
+}
+
+/// A vessel configuration file.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct VesselConfig {
+    /// Hull parameters (simulation) and dimensions.
+    pub hull: HullConfig,
+    /// Left then right thruster.
+    pub thrusters: [ThrusterConfig; 2],
+    /// E-stop heartbeat monitor.
+    pub safety: SafetyConfig,
+    /// Remote operation.
+    pub remote: RemoteConfig,
+    /// Loop rates.
+    pub rates: RatesConfig,
+}
+
+impl Default for VesselConfig {
+    fn default() -> Self {
+        Self {
+            hull: HullConfig::default(),
+            thrusters: [
+                ThrusterConfig::wamv(Side::Left),
+                ThrusterConfig::wamv(Side::Right),
+            ],
+            safety: SafetyConfig::default(),
+            remote: RemoteConfig::default(),
+            rates: RatesConfig::default(),
+        }
+    }
+}
+
+/// Why a vessel configuration is unusable.
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    /// Not readable.
+    #[error("reading {path}: {source}")]
+    Io {
+        /// The file.
+        path: String,
+        /// The failure.
+        #[source]
+        source: std::io::Error,
+    },
+    /// Not TOML of this shape.
+    #[error("parsing vessel config: {0}")]
+    Parse(#[from] toml::de::Error),
+    /// A value out of range.
+    #[error("vessel config: {field} = {value} is invalid: {why}")]
+    Invalid {
+        /// Which field.
+        field: &'static str,
+        /// Its value.
+        value: f64,
+        /// The rule it breaks.
+        why: &'static str,
+    },
+}
+
+/// A validated [`VesselConfig`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct VesselSettings(VesselConfig);
+
+impl VesselSettings {
+    /// The configuration.
+    pub fn get(&self) -> &VesselConfig {
+        &self.0
+    }
+}
+
+impl Default for VesselSettings {
+    fn default() -> Self {
+        Self(VesselConfig::default())
+    }
+}
+
+impl VesselConfig {
+    /// Parse TOML and validate.
+    pub fn from_toml(text: &str) -> Result<VesselSettings, ConfigError> {
+        let c: VesselConfig = toml::from_str(text)?;
+        c.validate()
+    }
+
+    /// Read, parse and validate a file.
+    pub fn load(path: &Path) -> Result<VesselSettings, ConfigError> {
+        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Io {
+            path: path.display().to_string(),
+            source,
+        })?;
+        Self::from_toml(&text)
+    }
+
+    /// Check every value, and return the settings the services may use.
+    pub fn validate(self) -> Result<VesselSettings, ConfigError> {
+        let positive = |field: &'static str, value: f64| {
+            if value.is_finite() && value > 0.0 {
+                Ok(())
+            } else {
+                Err(ConfigError::Invalid {
+                    field,
+                    value,
+                    why: "must be a positive number",
+                })
+            }
+        };
+        let non_negative = |field: &'static str, value: f64| {
+            if value.is_finite() && value >= 0.0 {
+                Ok(())
+            } else {
+                Err(ConfigError::Invalid {
+                    field,
+                    value,
+                    why: "must be zero or more",
+                })
+            }
+        };
+        let h = &self.hull;
+        positive("hull.mass_kg", h.mass_kg)?;
+        positive("hull.yaw_inertia_kg_m2", h.yaw_inertia_kg_m2)?;
+        non_negative("hull.added_mass_surge_kg", h.added_mass_surge_kg)?;
+        non_negative("hull.added_mass_sway_kg", h.added_mass_sway_kg)?;
+        non_negative("hull.added_inertia_yaw_kg_m2", h.added_inertia_yaw_kg_m2)?;
+        non_negative("hull.surge_damping_linear", h.surge_damping_linear)?;
+        non_negative("hull.surge_damping_quadratic", h.surge_damping_quadratic)?;
+        non_negative("hull.sway_damping_linear", h.sway_damping_linear)?;
+        non_negative("hull.sway_damping_quadratic", h.sway_damping_quadratic)?;
+        non_negative("hull.yaw_damping_linear", h.yaw_damping_linear)?;
+        non_negative("hull.yaw_damping_quadratic", h.yaw_damping_quadratic)?;
+        positive("hull.length_m", h.length_m)?;
+        positive("hull.beam_m", h.beam_m)?;
+        non_negative("hull.frontal_windage_m2", h.frontal_windage_m2)?;
+        non_negative("hull.lateral_windage_m2", h.lateral_windage_m2)?;
+        for t in &self.thrusters {
+            if !(t.position_x_m.is_finite() && t.position_y_m.is_finite()) {
+                return Err(ConfigError::Invalid {
+                    field: "thrusters.position",
+                    value: f64::NAN,
+                    why: "must be finite",
+                });
+            }
+            positive("thrusters.max_angle_rad", t.max_angle_rad)?;
+            if t.max_angle_rad > std::f64::consts::PI {
+                return Err(ConfigError::Invalid {
+                    field: "thrusters.max_angle_rad",
+                    value: t.max_angle_rad,
+                    why: "must be at most π",
+                });
+            }
+            positive("thrusters.slew_rate_radps", t.slew_rate_radps)?;
+            positive("thrusters.speed_time_constant_s", t.speed_time_constant_s)?;
+            positive(
+                "thrusters.propeller.k_ahead_kg_per_m",
+                t.propeller.k_ahead_kg_per_m,
+            )?;
+            positive(
+                "thrusters.propeller.k_astern_kg_per_m",
+                t.propeller.k_astern_kg_per_m,
+            )?;
+            positive(
+                "thrusters.propeller.lead_m_per_rev",
+                t.propeller.lead_m_per_rev,
+            )?;
+            positive(
+                "thrusters.propeller.max_speed_radps",
+                t.propeller.max_speed_radps,
+            )?;
+        }
+        positive(
+            "safety.heartbeat_timeout_s",
+            self.safety.heartbeat_timeout_s,
+        )?;
+        positive("remote.timeout_s", self.remote.timeout_s)?;
+        positive("rates.control_hz", self.rates.control_hz)?;
+        positive("rates.state_hz", self.rates.state_hz)?;
+        positive("rates.health_hz", self.rates.health_hz)?;
+        Ok(VesselSettings(self))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn defaults_are_valid() {
+        assert!(VesselConfig::default().validate().is_ok());
+    }
+
+    #[test]
+    fn bad_values_and_unknown_fields_are_refused() {
+        for text in [
+            "[safety]\nheartbeat_timeout_s = 0.0",
+            "[safety]\nheartbeat_timeout_s = nan",
+            "[remote]\ntimeout_s = -1.0",
+            "[rates]\ncontrol_hz = 20.0\nstate_hz = 10.0\nhealth_hz = 1.0\nturbo = true",
+            "warp = 2",
+        ] {
+            assert!(VesselConfig::from_toml(text).is_err(), "accepted {text:?}");
+        }
+    }
+}

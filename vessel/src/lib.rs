@@ -1,0 +1,13 @@
+//! The onboard autonomy stack of a Maritime RobotX WAM-V, after the University of Newcastle's
+//! 2014 paper, with its simulator. One module per paper section; pure cores that take time as
+//! an argument; the async shell in [`services`].
+
+pub mod autonomy;
+pub mod bench;
+pub mod cli;
+pub mod config;
+pub mod kinematics;
+pub mod safety;
+pub mod services;
+pub mod sim;
+pub mod thrust;

@@ -1,0 +1,314 @@
+//! `vessel sim`: N simulated vessels in one world, in one process, each with its own Zenoh
+//! session. One loop owns the world and every vessel's stack and steps them in simulated time;
+//! `--warp` paces simulated time against the wall clock (or not at all with `max`).
+//!
+//! Per physics step (10 ms of simulated time): drain each vessel's inbox (heartbeats are
+//! applied, commands decided and answered), tick the e-stop monitor on the link clock (so a
+//! loss of signal opens the contactor within a step), run the control step when due, step the
+//! world, and publish telemetry when due. `health` also goes out at once whenever a vessel's
+//! armed or killed state changes.
+
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, bail};
+use shared::bus::ZenohArgs;
+use shared::codec::wall_clock_ns;
+use shared::geodesy::{Geodetic, LocalNed, Ned};
+use shared::keys::VesselId;
+use shared::messages::{CommandReply, GeodeticPosition, StateSource, VesselState};
+
+use super::node::{Inbound, VesselNode, endpoint_for_vessel};
+use crate::autonomy::VesselStack;
+use crate::config::VesselSettings;
+use crate::kinematics::wrap_angle;
+use crate::sim::world::{SimVessel, World, WorldSpec};
+
+/// Simulated seconds per wall second.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Warp {
+    /// This many simulated seconds per wall second.
+    Factor(f64),
+    /// As fast as the CPU allows.
+    Max,
+}
+
+impl std::str::FromStr for Warp {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        if s == "max" {
+            return Ok(Warp::Max);
+        }
+        match s.parse::<f64>() {
+            Ok(f) if f.is_finite() && f > 0.0 => Ok(Warp::Factor(f)),
+            _ => Err(format!(
+                "warp must be a positive number or `max`, not {s:?}"
+            )),
+        }
+    }
+}
+
+/// Physics step, simulated seconds.
+pub const PHYSICS_DT_S: f64 = 0.01;
+
+/// What to run.
+#[derive(Debug, Clone)]
+pub struct FleetOptions {
+    /// How many vessels.
+    pub vessels: usize,
+    /// The world.
+    pub world: WorldSpec,
+    /// Seed of all randomness.
+    pub seed: u64,
+    /// Time warp.
+    pub warp: Warp,
+    /// Every vessel's configuration.
+    pub settings: VesselSettings,
+    /// Zenoh flags; listen ports move up by one per vessel.
+    pub zenoh: ZenohArgs,
+    /// Stop after this much simulated time.
+    pub duration_s: Option<f64>,
+}
+
+impl FleetOptions {
+    /// `vessels` vessels in the default world, on loopback, at real time.
+    pub fn new(vessels: usize) -> Self {
+        Self {
+            vessels,
+            world: WorldSpec::default_world(),
+            seed: 0,
+            warp: Warp::Factor(1.0),
+            settings: VesselSettings::default(),
+            zenoh: ZenohArgs::default(),
+            duration_s: None,
+        }
+    }
+}
+
+/// What a run did.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FleetReport {
+    /// Simulated seconds run.
+    pub sim_time_s: f64,
+    /// Wall seconds taken.
+    pub wall_time_s: f64,
+    /// Telemetry messages published.
+    pub messages: u64,
+    /// Telemetry payload bytes published.
+    pub bytes: u64,
+}
+
+/// The default endpoint vessels connect to: the ground station's default listener.
+pub const DEFAULT_CONNECT: &str = "tcp/127.0.0.1:7447";
+
+/// The Zenoh config of the `index`-th vessel.
+pub fn vessel_zenoh_config(args: &ZenohArgs, index: usize) -> anyhow::Result<zenoh::Config> {
+    let mut args = args.clone();
+    args.listen = args
+        .listen
+        .iter()
+        .map(|e| endpoint_for_vessel(e, index))
+        .collect::<anyhow::Result<_>>()?;
+    if args.connect.is_empty() && args.config_file.is_none() {
+        args.connect = vec![DEFAULT_CONNECT.into()];
+    }
+    Ok(args.config(&["tcp/127.0.0.1:0".into()])?)
+}
+
+struct Schedule {
+    control_every: u64,
+    state_every: u64,
+    health_every: u64,
+}
+
+impl Schedule {
+    fn new(settings: &VesselSettings) -> Self {
+        let every = |hz: f64| ((1.0 / (hz * PHYSICS_DT_S)).round() as u64).max(1);
+        let r = &settings.get().rates;
+        Self {
+            control_every: every(r.control_hz),
+            state_every: every(r.state_hz),
+            health_every: every(r.health_hz),
+        }
+    }
+}
+
+/// Run the fleet until `stop` is set or the duration has passed.
+pub async fn run_fleet(
+    options: FleetOptions,
+    stop: Arc<AtomicBool>,
+) -> anyhow::Result<FleetReport> {
+    if options.vessels == 0 {
+        bail!("a fleet needs at least one vessel");
+    }
+    let spec = options.world.clone();
+    let datum_msg = spec.file().datum;
+    let frame = LocalNed::new(Geodetic::from(datum_msg));
+    let config = options.settings.get().clone();
+
+    let mut sims = Vec::with_capacity(options.vessels);
+    let mut nodes = Vec::with_capacity(options.vessels);
+    for i in 0..options.vessels {
+        sims.push(SimVessel::new(config.hull, config.thrusters, spec.spawn(i)));
+        let id = VesselId::simulated(i);
+        let zc = vessel_zenoh_config(&options.zenoh, i)?;
+        let stack = VesselStack::new(id.clone(), options.settings.clone());
+        nodes.push(
+            VesselNode::open(stack, zc)
+                .await
+                .with_context(|| format!("starting {id}"))?,
+        );
+    }
+    let mut world = World::new(spec, sims, options.seed);
+    let schedule = Schedule::new(&options.settings);
+
+    let link_origin = Instant::now();
+    let link_s = |t: Instant| t.saturating_duration_since(link_origin).as_secs_f64();
+    let epoch_ns = wall_clock_ns();
+    let max_steps = options
+        .duration_s
+        .map(|d| (d / PHYSICS_DT_S).round() as u64)
+        .unwrap_or(u64::MAX);
+    let mut last_flags: Vec<(bool, bool)> = vec![(false, false); nodes.len()];
+    let mut report = FleetReport {
+        sim_time_s: 0.0,
+        wall_time_s: 0.0,
+        messages: 0,
+        bytes: 0,
+    };
+
+    let mut step: u64 = 0;
+    while step < max_steps && !stop.load(Ordering::Relaxed) {
+        match options.warp {
+            Warp::Factor(f) => {
+                let due = link_origin + Duration::from_secs_f64(world.time_s() / f);
+                if due > Instant::now() {
+                    tokio::time::sleep_until(due.into()).await;
+                }
+            }
+            Warp::Max => {
+                if step % schedule.control_every == 0 {
+                    tokio::task::yield_now().await;
+                }
+            }
+        }
+        let now_link = link_s(Instant::now());
+        let stamp_ns = epoch_ns + (world.time_s() * 1e9) as i64;
+
+        for (i, node) in nodes.iter_mut().enumerate() {
+            while let Ok(msg) = node.inbox.try_recv() {
+                match msg {
+                    Inbound::Heartbeat { at, heartbeat } => {
+                        node.stack.on_heartbeat(link_s(at), &heartbeat)
+                    }
+                    Inbound::Command {
+                        at,
+                        seq,
+                        command,
+                        reply,
+                    } => {
+                        let decision = match node.stack.on_command(link_s(at), &command) {
+                            Ok(()) => CommandReply::Ack { command_seq: seq },
+                            Err(e) => CommandReply::Refused {
+                                command_seq: seq,
+                                reason: e.to_string(),
+                            },
+                        };
+                        let _ = reply.send(decision);
+                    }
+                }
+            }
+            node.stack.tick_safety(now_link);
+            let sim = world.vessel_mut(i).context("vessel index")?;
+            if step % schedule.control_every == 0 {
+                let out = node.stack.control_step(now_link, &sim.thruster_readings());
+                sim.command(out.demands, out.powered);
+            } else if !node.stack.output().powered {
+                // Killed between control steps: the contactor opens now, not at the next step.
+                let out = node.stack.output();
+                sim.command(out.demands, false);
+            }
+
+            let health = node.stack.health(now_link, datum_msg, true);
+            let flags = (health.armed, health.killed);
+            if flags != last_flags[i] || step % schedule.health_every == 0 {
+                last_flags[i] = flags;
+                report.bytes += node.health.put(stamp_ns, health).await? as u64;
+                report.messages += 1;
+            }
+        }
+
+        world.step(PHYSICS_DT_S);
+        step += 1;
+
+        if step % schedule.state_every == 0 {
+            let stamp_ns = epoch_ns + (world.time_s() * 1e9) as i64;
+            let current = world.environment().current_ned();
+            for (node, sim) in nodes.iter_mut().zip(world.vessels()) {
+                let msg = state_message(sim, current, &frame);
+                report.bytes += node.state.put(stamp_ns, msg).await? as u64;
+                report.messages += 1;
+            }
+        }
+    }
+
+    report.sim_time_s = world.time_s();
+    report.wall_time_s = link_origin.elapsed().as_secs_f64();
+    for node in nodes {
+        node.close().await;
+    }
+    Ok(report)
+}
+
+/// The `state` message for a simulated vessel: its true pose and velocity (marked as truth).
+pub fn state_message(sim: &SimVessel, current_ned: (f64, f64), frame: &LocalNed) -> VesselState {
+    let pose = sim.pose();
+    let nu = sim.velocity(current_ned);
+    let geo = frame.ned_to_geodetic(Ned {
+        north_m: pose.north_m,
+        east_m: pose.east_m,
+        down_m: pose.down_m,
+    });
+    let (s, c) = pose.yaw_rad.sin_cos();
+    let (vn, ve) = (
+        c * nu.surge_mps - s * nu.sway_mps,
+        s * nu.surge_mps + c * nu.sway_mps,
+    );
+    VesselState {
+        source: StateSource::SimulatedTruth,
+        position: GeodeticPosition::from(geo),
+        north_m: pose.north_m,
+        east_m: pose.east_m,
+        down_m: pose.down_m,
+        roll_rad: pose.roll_rad,
+        pitch_rad: pose.pitch_rad,
+        yaw_rad: pose.yaw_rad,
+        surge_mps: nu.surge_mps,
+        sway_mps: nu.sway_mps,
+        heave_mps: nu.heave_mps,
+        roll_rate_radps: nu.roll_rate_radps,
+        pitch_rate_radps: nu.pitch_rate_radps,
+        yaw_rate_radps: nu.yaw_rate_radps,
+        speed_mps: vn.hypot(ve),
+        course_rad: if vn.hypot(ve) > 1e-6 {
+            wrap_angle(ve.atan2(vn))
+        } else {
+            pose.yaw_rad
+        },
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn warp_parses() {
+        assert_eq!("max".parse::<Warp>(), Ok(Warp::Max));
+        assert_eq!("2.5".parse::<Warp>(), Ok(Warp::Factor(2.5)));
+        for bad in ["0", "-1", "nan", "fast", "inf"] {
+            assert!(bad.parse::<Warp>().is_err(), "{bad}");
+        }
+    }
+}

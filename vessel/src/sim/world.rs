@@ -1,0 +1,623 @@
+//! A simulated world: a datum, a geofence, objects on the water, the weather, and the vessels
+//! in it. Loaded from a TOML world file (`config/worlds/`), validated before use, and stepped
+//! by time passed in; all randomness comes from one generator seeded from the run's seed.
+
+use std::path::Path;
+
+use nalgebra::Vector3;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+use shared::messages::{GeodeticPosition, NorthEast};
+
+use super::environment::{Environment, EnvironmentConfig};
+use super::hull::{HullConfig, HullModel, PlanarState};
+use super::thruster::{SimThruster, ThrusterConfig};
+use crate::kinematics::{BodyVelocity, Pose, wrap_angle};
+use crate::thrust::{ThrusterDemand, ThrusterReading};
+
+/// The default world: Marina Bay, Singapore, the 2014 Maritime RobotX Challenge venue.
+pub const DEFAULT_WORLD_TOML: &str = include_str!("../../../config/worlds/marina-bay.toml");
+
+/// Kinds of objects placed in a world.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ObjectKind {
+    /// A spherical buoy.
+    Buoy,
+    /// A cylindrical totem.
+    Totem,
+    /// A dock placard.
+    Placard,
+    /// The light buoy.
+    LightBuoy,
+}
+
+/// An object on the water.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct WorldObject {
+    /// What it is.
+    pub kind: ObjectKind,
+    /// Colour name.
+    pub colour: String,
+    /// Position, m north of the datum.
+    pub north_m: f64,
+    /// Position, m east of the datum.
+    pub east_m: f64,
+    /// Radius, m.
+    pub radius_m: f64,
+}
+
+/// Where a vessel starts.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Spawn {
+    /// m north of the datum.
+    pub north_m: f64,
+    /// m east of the datum.
+    pub east_m: f64,
+    /// Heading, degrees clockwise from north.
+    pub yaw_deg: f64,
+}
+
+/// A world file as written.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct WorldFile {
+    /// A name for people.
+    pub name: String,
+    /// Origin of the NED frame.
+    pub datum: GeodeticPosition,
+    /// Weather.
+    #[serde(default)]
+    pub environment: EnvironmentConfig,
+    /// The operating area, a simple polygon in NED (at least 3 vertices).
+    pub geofence: Vec<NorthEast>,
+    /// Objects on the water.
+    #[serde(default)]
+    pub objects: Vec<WorldObject>,
+    /// Start poses, used in order; vessels beyond the list start in a row behind the last.
+    #[serde(default)]
+    pub spawns: Vec<Spawn>,
+}
+
+/// Why a world file is unusable.
+#[derive(Debug, thiserror::Error)]
+pub enum WorldError {
+    /// Not readable.
+    #[error("reading world file {path}: {source}")]
+    Io {
+        /// The file.
+        path: String,
+        /// The failure.
+        #[source]
+        source: std::io::Error,
+    },
+    /// Not valid TOML for a world.
+    #[error("parsing world file: {0}")]
+    Parse(#[from] toml::de::Error),
+    /// Parsed but wrong.
+    #[error("invalid world {name:?}: {reason}")]
+    Invalid {
+        /// World name.
+        name: String,
+        /// What is wrong.
+        reason: String,
+    },
+}
+
+/// A validated world description.
+#[derive(Debug, Clone, PartialEq)]
+pub struct WorldSpec {
+    file: WorldFile,
+}
+
+impl WorldSpec {
+    /// Parse and validate TOML text.
+    pub fn from_toml(text: &str) -> Result<Self, WorldError> {
+        let file: WorldFile = toml::from_str(text)?;
+        Self::validate(file)
+    }
+
+    /// Read, parse and validate a file.
+    pub fn load(path: &Path) -> Result<Self, WorldError> {
+        let text = std::fs::read_to_string(path).map_err(|source| WorldError::Io {
+            path: path.display().to_string(),
+            source,
+        })?;
+        Self::from_toml(&text)
+    }
+
+    /// The built-in default world.
+    pub fn default_world() -> Self {
+        match Self::from_toml(DEFAULT_WORLD_TOML) {
+            Ok(w) => w,
+            // The file is compiled in and checked by a test; reaching this is a build defect.
+            Err(e) => panic!("the embedded default world is invalid: {e}"),
+        }
+    }
+
+    fn validate(file: WorldFile) -> Result<Self, WorldError> {
+        let bad = |reason: String| WorldError::Invalid {
+            name: file.name.clone(),
+            reason,
+        };
+        let d = &file.datum;
+        if !(d.lat_deg.is_finite()
+            && d.lat_deg.abs() <= 90.0
+            && d.lon_deg.is_finite()
+            && d.lon_deg.abs() <= 180.0)
+            || !d.height_m.is_finite()
+        {
+            return Err(bad(format!("datum {d:?} is not a position on Earth")));
+        }
+        if file.geofence.len() < 3 {
+            return Err(bad("the geofence needs at least 3 vertices".into()));
+        }
+        if file
+            .geofence
+            .iter()
+            .any(|p| !p.north_m.is_finite() || !p.east_m.is_finite())
+        {
+            return Err(bad("geofence vertex is not finite".into()));
+        }
+        let e = &file.environment;
+        let env_values = [
+            e.current_north_mps,
+            e.current_east_mps,
+            e.wind_speed_mps,
+            e.wind_from_deg,
+            e.gust_std_mps,
+            e.gust_direction_std_deg,
+            e.gust_time_constant_s,
+        ];
+        if env_values.iter().any(|v| !v.is_finite())
+            || e.wind_speed_mps < 0.0
+            || e.gust_std_mps < 0.0
+            || e.gust_direction_std_deg < 0.0
+            || e.gust_time_constant_s <= 0.0
+        {
+            return Err(bad(format!(
+                "environment {e:?} has a negative or non-finite value"
+            )));
+        }
+        for o in &file.objects {
+            if !(o.north_m.is_finite()
+                && o.east_m.is_finite()
+                && o.radius_m.is_finite()
+                && o.radius_m > 0.0)
+            {
+                return Err(bad(format!("object {o:?} has a bad position or radius")));
+            }
+        }
+        let spec = Self { file };
+        for s in &spec.file.spawns {
+            if !spec.in_geofence(s.north_m, s.east_m) {
+                return Err(WorldError::Invalid {
+                    name: spec.file.name.clone(),
+                    reason: format!("spawn {s:?} is outside the geofence"),
+                });
+            }
+        }
+        Ok(spec)
+    }
+
+    /// The description.
+    pub fn file(&self) -> &WorldFile {
+        &self.file
+    }
+
+    /// True when (north, east) is inside the geofence polygon (even-odd rule).
+    pub fn in_geofence(&self, north_m: f64, east_m: f64) -> bool {
+        point_in_polygon(&self.file.geofence, north_m, east_m)
+    }
+
+    /// The start pose of the `index`-th vessel.
+    pub fn spawn(&self, index: usize) -> Spawn {
+        let spawns = &self.file.spawns;
+        match spawns.get(index) {
+            Some(s) => *s,
+            None => {
+                let last = spawns.last().copied().unwrap_or(Spawn {
+                    north_m: 0.0,
+                    east_m: 0.0,
+                    yaw_deg: 0.0,
+                });
+                let extra = (index + 1).saturating_sub(spawns.len()) as f64;
+                Spawn {
+                    north_m: last.north_m - 8.0 * extra,
+                    ..last
+                }
+            }
+        }
+    }
+}
+
+/// Even-odd point-in-polygon test.
+pub fn point_in_polygon(polygon: &[NorthEast], north_m: f64, east_m: f64) -> bool {
+    let mut inside = false;
+    let n = polygon.len();
+    for i in 0..n {
+        let (a, b) = (polygon[i], polygon[(i + n - 1) % n]);
+        if (a.north_m > north_m) != (b.north_m > north_m) {
+            let t = (north_m - a.north_m) / (b.north_m - a.north_m);
+            if east_m < a.east_m + t * (b.east_m - a.east_m) {
+                inside = !inside;
+            }
+        }
+    }
+    inside
+}
+
+/// One simulated hull with its two thrusters.
+#[derive(Debug, Clone)]
+pub struct SimVessel {
+    hull: HullModel,
+    state: PlanarState,
+    thrusters: [SimThruster; 2],
+}
+
+impl SimVessel {
+    /// A vessel at rest at `spawn`.
+    pub fn new(hull: HullConfig, thrusters: [ThrusterConfig; 2], spawn: Spawn) -> Self {
+        Self {
+            hull: HullModel::new(hull),
+            state: PlanarState {
+                north_m: spawn.north_m,
+                east_m: spawn.east_m,
+                yaw_rad: spawn.yaw_deg.to_radians(),
+                ..PlanarState::default()
+            },
+            thrusters: thrusters.map(SimThruster::new),
+        }
+    }
+
+    /// Set both thrusters' references and the e-stop contactor.
+    pub fn command(&mut self, demands: [ThrusterDemand; 2], powered: bool) {
+        for (t, d) in self.thrusters.iter_mut().zip(demands) {
+            t.command(d, powered);
+        }
+    }
+
+    /// The thrusters' readings, left then right.
+    pub fn thruster_readings(&self) -> [ThrusterReading; 2] {
+        [self.thrusters[0].reading(), self.thrusters[1].reading()]
+    }
+
+    /// Kinetic energy relative to the water, J.
+    pub fn kinetic_energy_j(&self) -> f64 {
+        self.hull.kinetic_energy_j(&self.nu_r())
+    }
+
+    fn nu_r(&self) -> Vector3<f64> {
+        Vector3::new(
+            self.state.surge_rel_mps,
+            self.state.sway_rel_mps,
+            self.state.yaw_rate_radps,
+        )
+    }
+
+    /// True pose η (3-DOF: heave, roll and pitch are zero until waves are modelled).
+    pub fn pose(&self) -> Pose {
+        Pose {
+            north_m: self.state.north_m,
+            east_m: self.state.east_m,
+            yaw_rad: wrap_angle(self.state.yaw_rad),
+            ..Pose::default()
+        }
+    }
+
+    /// True body velocity over ground ν, given the world's current.
+    pub fn velocity(&self, current_ned: (f64, f64)) -> BodyVelocity {
+        let (s, c) = self.state.yaw_rad.sin_cos();
+        let (cu, cv) = (
+            c * current_ned.0 + s * current_ned.1,
+            -s * current_ned.0 + c * current_ned.1,
+        );
+        BodyVelocity {
+            surge_mps: self.state.surge_rel_mps + cu,
+            sway_mps: self.state.sway_rel_mps + cv,
+            yaw_rate_radps: self.state.yaw_rate_radps,
+            ..BodyVelocity::default()
+        }
+    }
+
+    fn step(&mut self, env: &Environment, dt_s: f64) {
+        let nu_r = self.nu_r();
+        let mut tau = Vector3::zeros();
+        for t in &mut self.thrusters {
+            tau += t.step(&nu_r, dt_s);
+        }
+        let v = self.velocity(env.current_ned());
+        tau += env.wind_force(
+            self.hull.config(),
+            self.state.yaw_rad,
+            v.surge_mps,
+            v.sway_mps,
+        );
+        self.state = self.hull.step(&self.state, &tau, env.current_ned(), dt_s);
+    }
+}
+
+/// Everything simulated, stepped together.
+#[derive(Debug)]
+pub struct World {
+    spec: WorldSpec,
+    environment: Environment,
+    vessels: Vec<SimVessel>,
+    rng: ChaCha8Rng,
+    time_s: f64,
+}
+
+impl World {
+    /// A world with `vessels` at their spawns, randomness from `seed`.
+    pub fn new(spec: WorldSpec, vessels: Vec<SimVessel>, seed: u64) -> Self {
+        Self {
+            environment: Environment::new(spec.file.environment),
+            spec,
+            vessels,
+            rng: ChaCha8Rng::seed_from_u64(seed),
+            time_s: 0.0,
+        }
+    }
+
+    /// The description.
+    pub fn spec(&self) -> &WorldSpec {
+        &self.spec
+    }
+
+    /// Simulated seconds since start.
+    pub fn time_s(&self) -> f64 {
+        self.time_s
+    }
+
+    /// The weather.
+    pub fn environment(&self) -> &Environment {
+        &self.environment
+    }
+
+    /// The vessels.
+    pub fn vessels(&self) -> &[SimVessel] {
+        &self.vessels
+    }
+
+    /// One vessel, mutably (to command it).
+    pub fn vessel_mut(&mut self, index: usize) -> Option<&mut SimVessel> {
+        self.vessels.get_mut(index)
+    }
+
+    /// Advance everything by `dt_s`.
+    pub fn step(&mut self, dt_s: f64) {
+        self.environment.step(dt_s, &mut self.rng);
+        for v in &mut self.vessels {
+            v.step(&self.environment, dt_s);
+        }
+        self.time_s += dt_s;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::thrust::PropellerModel;
+    use approx::assert_relative_eq;
+
+    fn calm_world(vessels: usize) -> World {
+        let mut spec = WorldSpec::default_world();
+        spec.file.environment = EnvironmentConfig::default();
+        let v = (0..vessels)
+            .map(|i| SimVessel::new(HullConfig::default(), wamv_thrusters(), spec.spawn(i)))
+            .collect();
+        World::new(spec, v, 1)
+    }
+
+    fn wamv_thrusters() -> [ThrusterConfig; 2] {
+        use super::super::thruster::Side;
+        [
+            ThrusterConfig::wamv(Side::Left),
+            ThrusterConfig::wamv(Side::Right),
+        ]
+    }
+
+    #[test]
+    fn the_default_world_is_valid_and_its_spawns_are_distinct() {
+        let spec = WorldSpec::default_world();
+        for i in 0..10 {
+            for j in 0..i {
+                let (a, b) = (spec.spawn(i), spec.spawn(j));
+                assert!((a.north_m - b.north_m).hypot(a.east_m - b.east_m) > 5.0);
+            }
+        }
+    }
+
+    #[test]
+    fn steady_speed_under_constant_propeller_speed_matches_damping_and_eq17() {
+        let mut world = calm_world(1);
+        let omega = 120.0;
+        let v = world.vessel_mut(0).expect("one vessel");
+        v.command(
+            [ThrusterDemand {
+                speed_radps: omega,
+                angle_rad: 0.0,
+            }; 2],
+            true,
+        );
+        for _ in 0..12_000 {
+            world.step(0.01);
+        }
+        let v = &world.vessels()[0];
+        let u = v.velocity((0.0, 0.0)).surge_mps;
+        let hull = HullConfig::default();
+        // Hydrodynamic damping plus the air drag of moving through still air.
+        let air_drag = -world.environment().wind_force(&hull, 0.0, u, 0.0).x;
+        assert!(air_drag > 0.0);
+        let damping =
+            hull.surge_damping_linear * u + hull.surge_damping_quadratic * u * u + air_drag;
+        let model = PropellerModel::new(wamv_thrusters()[0].propeller);
+        let thrust = 2.0 * model.thrust_n(omega, u);
+        assert!(u > 1.0 && u < 3.0, "plausible WAM-V cruise speed, got {u}");
+        assert_relative_eq!(thrust, damping, max_relative = 1e-4);
+        assert_relative_eq!(v.thruster_readings()[0].axial_inflow_mps, u, epsilon = 1e-6);
+        assert!(v.velocity((0.0, 0.0)).sway_mps.abs() < 1e-9 && v.pose().yaw_rad.abs() < 1e-9);
+    }
+
+    #[test]
+    fn steering_both_thrusters_turns_a_steady_circle_to_port() {
+        let mut world = calm_world(1);
+        let v = world.vessel_mut(0).expect("one vessel");
+        v.command(
+            [ThrusterDemand {
+                speed_radps: 120.0,
+                angle_rad: 0.3,
+            }; 2],
+            true,
+        );
+        for _ in 0..20_000 {
+            world.step(0.01);
+        }
+        let r1 = world.vessels()[0].velocity((0.0, 0.0)).yaw_rate_radps;
+        for _ in 0..1_000 {
+            world.step(0.01);
+        }
+        let v = &world.vessels()[0];
+        let r2 = v.velocity((0.0, 0.0)).yaw_rate_radps;
+        assert!(r1 < -0.05, "turns to port: r = {r1}");
+        assert_relative_eq!(r1, r2, epsilon = 1e-6);
+        let speed = v
+            .velocity((0.0, 0.0))
+            .surge_mps
+            .hypot(v.velocity((0.0, 0.0)).sway_mps);
+        let radius = speed / r2.abs();
+        assert!(radius > 2.0 && radius < 60.0, "turning radius {radius} m");
+    }
+
+    #[test]
+    fn differential_thrust_turns_towards_the_slower_side() {
+        let mut world = calm_world(1);
+        let v = world.vessel_mut(0).expect("one vessel");
+        v.command(
+            [
+                ThrusterDemand {
+                    speed_radps: 120.0,
+                    angle_rad: 0.0,
+                },
+                ThrusterDemand {
+                    speed_radps: 40.0,
+                    angle_rad: 0.0,
+                },
+            ],
+            true,
+        );
+        for _ in 0..3000 {
+            world.step(0.01);
+        }
+        assert!(
+            world.vessels()[0].velocity((0.0, 0.0)).yaw_rate_radps > 0.02,
+            "turns to starboard"
+        );
+    }
+
+    #[test]
+    fn unpowered_hulls_lose_energy_and_drift_with_wind_and_current() {
+        let mut world = calm_world(1);
+        world.vessel_mut(0).expect("one").command(
+            [ThrusterDemand {
+                speed_radps: 150.0,
+                angle_rad: 0.2,
+            }; 2],
+            true,
+        );
+        for _ in 0..1000 {
+            world.step(0.01);
+        }
+        world
+            .vessel_mut(0)
+            .expect("one")
+            .command([ThrusterDemand::default(); 2], false);
+        let mut e = world.vessels()[0].kinetic_energy_j();
+        for _ in 0..1000 {
+            world.step(0.01);
+            let e2 = world.vessels()[0].kinetic_energy_j();
+            assert!(e2 <= e + 1e-9);
+            e = e2;
+        }
+        let drift = |environment: EnvironmentConfig| {
+            let mut world = calm_world(1);
+            world.environment = Environment::new(environment);
+            let start = world.vessels()[0].pose();
+            for _ in 0..6000 {
+                world.step(0.01);
+            }
+            let end = world.vessels()[0].pose();
+            (end.north_m - start.north_m, end.east_m - start.east_m)
+        };
+        let (n, e) = drift(EnvironmentConfig {
+            current_east_mps: 0.4,
+            ..EnvironmentConfig::default()
+        });
+        // Air drag on the hull moving with the water is the only other force: 24 m east, nearly.
+        assert!(
+            (e - 24.0).abs() < 0.5 && n.abs() < 0.1,
+            "current drift ({n}, {e})"
+        );
+        let (n, e) = drift(EnvironmentConfig {
+            wind_speed_mps: 8.0,
+            wind_from_deg: 0.0,
+            ..EnvironmentConfig::default()
+        });
+        assert!(n < -10.0, "a northerly blows the hull south: ({n}, {e})");
+    }
+
+    #[test]
+    fn same_seed_same_run() {
+        let run = |seed| {
+            let spec = WorldSpec::default_world();
+            let v = vec![SimVessel::new(
+                HullConfig::default(),
+                wamv_thrusters(),
+                spec.spawn(0),
+            )];
+            let mut w = World::new(spec, v, seed);
+            w.vessel_mut(0).expect("one").command(
+                [ThrusterDemand {
+                    speed_radps: 100.0,
+                    angle_rad: 0.1,
+                }; 2],
+                true,
+            );
+            for _ in 0..3000 {
+                w.step(0.01);
+            }
+            w.vessels()[0].pose()
+        };
+        assert_eq!(run(7), run(7));
+        assert_ne!(run(7), run(8));
+    }
+
+    #[test]
+    fn world_files_with_bad_values_are_rejected() {
+        let good = DEFAULT_WORLD_TOML;
+        assert!(WorldSpec::from_toml(good).is_ok());
+        let cases = [
+            good.replacen("lat_deg = 1.2", "lat_deg = 91.2", 1),
+            good.replacen("wind_speed_mps = ", "wind_speed_mps = -", 1),
+            good.replacen("[environment]", "[environment]\nwarp = 3", 1),
+            format!("{good}\n[[spawns]]\nnorth_m = 5000.0\neast_m = 0.0\nyaw_deg = 0.0\n"),
+        ];
+        for c in cases {
+            assert!(WorldSpec::from_toml(&c).is_err(), "accepted:\n{c}");
+        }
+    }
+
+    #[test]
+    fn point_in_polygon_square() {
+        let sq = [(0.0, 0.0), (0.0, 10.0), (10.0, 10.0), (10.0, 0.0)].map(|(n, e)| NorthEast {
+            north_m: n,
+            east_m: e,
+        });
+        assert!(point_in_polygon(&sq, 5.0, 5.0));
+        assert!(!point_in_polygon(&sq, 15.0, 5.0));
+        assert!(!point_in_polygon(&sq, -0.1, 5.0));
+    }
+}
