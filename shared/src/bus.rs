@@ -13,16 +13,16 @@ use crate::codec::{Envelope, Message, Sequencer, encode, encoding_schema, wall_c
 #[derive(Debug, Clone, Default, clap::Args)]
 pub struct ZenohArgs {
     /// Zenoh mode: `peer` (default), `client` or `router`.
-    #[arg(long = "zenoh-mode", value_name = "MODE")]
+    #[arg(long = "zenoh-mode", global = true, value_name = "MODE")]
     pub mode: Option<String>,
     /// Endpoint to listen on, e.g. `tcp/127.0.0.1:7447` (repeatable).
-    #[arg(long = "listen", value_name = "ENDPOINT")]
+    #[arg(long = "listen", global = true, value_name = "ENDPOINT")]
     pub listen: Vec<String>,
     /// Endpoint to connect to, e.g. `tcp/192.168.1.10:7447` (repeatable).
-    #[arg(long = "connect", value_name = "ENDPOINT")]
+    #[arg(long = "connect", global = true, value_name = "ENDPOINT")]
     pub connect: Vec<String>,
     /// A Zenoh JSON5 config file; the flags above override it.
-    #[arg(long = "zenoh-config", value_name = "FILE")]
+    #[arg(long = "zenoh-config", global = true, value_name = "FILE")]
     pub config_file: Option<PathBuf>,
 }
 

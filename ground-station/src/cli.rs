@@ -1,0 +1,225 @@
+//! The `ground-station` command line. With no subcommand it serves the station; `demo` also
+//! runs a simulated fleet in the same process, connected to it over loopback Zenoh.
+
+use std::net::SocketAddr;
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+
+use anyhow::{Context, anyhow};
+use clap::{Parser, Subcommand};
+use shared::bus::ZenohArgs;
+use shared::geodesy::Geodetic;
+use vessel::config::{VesselConfig, VesselSettings};
+use vessel::services::{FleetOptions, Warp, run_fleet};
+use vessel::sim::world::WorldSpec;
+
+use crate::station::{Station, StationConfig};
+use crate::web::{AppState, app};
+
+/// The default Zenoh listener of the station, which vessels connect to.
+pub const DEFAULT_LISTEN: &str = "tcp/127.0.0.1:7447";
+
+/// The shore station of a RobotX fleet: Zenoh bus, e-stop heartbeats, dashboard and API.
+#[derive(Debug, Parser)]
+#[command(name = "ground-station", version)]
+pub struct Cli {
+    /// HTTP address of the dashboard and API.
+    #[arg(long, global = true, default_value = "127.0.0.1:8080")]
+    pub http: SocketAddr,
+    /// Operator token for commands; generated and printed when neither this nor
+    /// GS_OPERATOR_TOKEN is set.
+    #[arg(long, global = true, env = "GS_OPERATOR_TOKEN", hide_env_values = true)]
+    pub operator_token: Option<String>,
+    /// Map origin as LAT,LON in degrees; the first vessel's datum when omitted.
+    #[arg(long, global = true, value_parser = parse_origin)]
+    pub origin: Option<Geodetic>,
+    /// Station name written into heartbeats.
+    #[arg(long, global = true, default_value = "shore")]
+    pub name: String,
+    /// Zenoh connection (the default listens on tcp/127.0.0.1:7447).
+    #[command(flatten)]
+    pub zenoh: ZenohArgs,
+    /// What to run.
+    #[command(subcommand)]
+    pub command: Option<GsCommand>,
+}
+
+/// Subcommands.
+#[derive(Debug, Subcommand)]
+pub enum GsCommand {
+    /// Serve the station (the default).
+    Serve,
+    /// Serve the station and a simulated fleet connected to it.
+    Demo(DemoArgs),
+}
+
+/// `demo` flags.
+#[derive(Debug, Clone, clap::Args)]
+pub struct DemoArgs {
+    /// Number of simulated vessels.
+    #[arg(long, default_value_t = 3)]
+    pub vessels: usize,
+    /// World file; the built-in Marina Bay world when omitted.
+    #[arg(long)]
+    pub world: Option<PathBuf>,
+    /// Seed of the world's randomness.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Simulated seconds per wall second, or `max`.
+    #[arg(long, default_value = "1")]
+    pub warp: Warp,
+    /// Vessel configuration file.
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+}
+
+fn parse_origin(s: &str) -> Result<Geodetic, String> {
+    let (lat, lon) = s.split_once(',').ok_or("expected LAT,LON")?;
+    let lat: f64 = lat.trim().parse().map_err(|_| "latitude is not a number")?;
+    let lon: f64 = lon.trim().parse().map_err(|_| "longitude is not a number")?;
+    if !(lat.abs() <= 90.0 && lon.abs() <= 180.0) {
+        return Err("latitude must be within ±90 and longitude within ±180".into());
+    }
+    Ok(Geodetic::from_degrees(lat, lon, 0.0))
+}
+
+/// A station serving HTTP.
+#[derive(Debug)]
+pub struct RunningStation {
+    /// The station.
+    pub station: Arc<Station>,
+    /// Where HTTP is served.
+    pub http: SocketAddr,
+    /// The operator token.
+    pub operator_token: Arc<str>,
+    /// The HTTP server.
+    pub server: tokio::task::JoinHandle<()>,
+}
+
+/// A fresh random operator token.
+pub fn generate_token() -> String {
+    format!("{:032x}", rand::random::<u128>())
+}
+
+/// Open the session, start the station and serve HTTP on `http`.
+pub async fn start(
+    zenoh: &ZenohArgs,
+    http: SocketAddr,
+    operator_token: String,
+    config: StationConfig,
+) -> anyhow::Result<RunningStation> {
+    anyhow::ensure!(!operator_token.trim().is_empty(), "the operator token must not be empty");
+    let session = shared::bus::open(zenoh.config(&[DEFAULT_LISTEN.into()])?).await?;
+    let station = Station::start(session, config).await?;
+    let listener = tokio::net::TcpListener::bind(http)
+        .await
+        .with_context(|| format!("binding HTTP on {http}"))?;
+    let http = listener.local_addr()?;
+    let operator_token: Arc<str> = operator_token.into();
+    let router = app(AppState {
+        station: station.clone(),
+        operator_token: operator_token.clone(),
+    });
+    let server = tokio::spawn(async move {
+        if let Err(e) = axum::serve(listener, router).await {
+            tracing::error!("HTTP server stopped: {e}");
+        }
+    });
+    Ok(RunningStation {
+        station,
+        http,
+        operator_token,
+        server,
+    })
+}
+
+/// Run a parsed command line until Ctrl-C.
+pub async fn run(cli: Cli) -> anyhow::Result<()> {
+    let generated = cli.operator_token.is_none();
+    let token = cli.operator_token.clone().unwrap_or_else(generate_token);
+    let config = StationConfig {
+        name: cli.name.clone(),
+        origin: cli.origin,
+        ..StationConfig::default()
+    };
+    let running = start(&cli.zenoh, cli.http, token, config).await?;
+    println!("dashboard: http://{}/", running.http);
+    if generated {
+        println!("operator token: {}", running.operator_token);
+    }
+
+    let stop = Arc::new(AtomicBool::new(false));
+    let fleet = match &cli.command {
+        Some(GsCommand::Demo(demo)) => {
+            let options = demo_fleet(demo, &cli.zenoh)?;
+            let stop = stop.clone();
+            Some(tokio::spawn(async move { run_fleet(options, stop).await }))
+        }
+        _ => None,
+    };
+    tokio::signal::ctrl_c().await.context("waiting for Ctrl-C")?;
+    stop.store(true, Ordering::Relaxed);
+    if let Some(fleet) = fleet {
+        fleet.await.map_err(|e| anyhow!("fleet task: {e}"))??;
+    }
+    running.station.close().await;
+    Ok(())
+}
+
+/// The simulated fleet of `demo`: vessels listen on free loopback ports and connect to the
+/// station's listeners.
+pub fn demo_fleet(demo: &DemoArgs, station_zenoh: &ZenohArgs) -> anyhow::Result<FleetOptions> {
+    let world = match &demo.world {
+        Some(p) => WorldSpec::load(p)?,
+        None => WorldSpec::default_world(),
+    };
+    let settings = match &demo.config {
+        Some(p) => VesselConfig::load(p)?,
+        None => VesselSettings::default(),
+    };
+    let connect = if station_zenoh.listen.is_empty() {
+        vec![DEFAULT_LISTEN.to_owned()]
+    } else {
+        station_zenoh.listen.clone()
+    };
+    Ok(FleetOptions {
+        vessels: demo.vessels,
+        world,
+        seed: demo.seed,
+        warp: demo.warp,
+        settings,
+        zenoh: ZenohArgs::loopback(vec!["tcp/127.0.0.1:0".into()], connect),
+        duration_s: None,
+    })
+}
+
+/// The whole program.
+pub fn main_with_args<I: IntoIterator<Item = std::ffi::OsString>>(args: I) -> std::process::ExitCode {
+    let cli = match Cli::try_parse_from(args) {
+        Ok(c) => c,
+        Err(e) => {
+            let _ = e.print();
+            return if e.use_stderr() {
+                std::process::ExitCode::from(2)
+            } else {
+                std::process::ExitCode::SUCCESS
+            };
+        }
+    };
+    vessel::cli::init_tracing();
+    let runtime = match tokio::runtime::Builder::new_multi_thread().enable_all().build() {
+        Ok(r) => r,
+        Err(e) => {
+            eprintln!("error: starting the runtime: {e}");
+            return std::process::ExitCode::FAILURE;
+        }
+    };
+    match runtime.block_on(run(cli)) {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            std::process::ExitCode::FAILURE
+        }
+    }
+}

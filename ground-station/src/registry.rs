@@ -1,0 +1,523 @@
+//! The fleet registry: what the shore knows of each vessel. A pure core, time passed in as
+//! wall-clock nanoseconds: the last message per topic (kept as the raw JSON the vessel sent,
+//! for the dashboard), the decoded last state and health, liveness from the vessel's Zenoh
+//! liveliness token, and link statistics: message rate and bytes per second over a sliding
+//! window, latency from each message's send stamp, and loss from gaps in sequence numbers.
+
+use std::collections::{BTreeMap, VecDeque};
+use std::sync::Arc;
+
+use serde::Serialize;
+use shared::codec::{DecodeError, Envelope, decode};
+use shared::geodesy::{Geodetic, LocalNed};
+use shared::keys::{Topic, VesselId};
+use shared::messages::{Health, KillReason, ThrusterStatus, VesselState};
+
+/// Window of the rate, throughput and loss statistics.
+pub const LINK_WINDOW_NS: i64 = 5_000_000_000;
+/// Latency samples kept for the percentiles.
+const LATENCY_SAMPLES: usize = 200;
+
+/// One received message, as it arrived.
+#[derive(Debug, Clone)]
+pub struct TopicEntry {
+    /// Bumped on every arrival, across the whole registry, so a reader can tell what is new.
+    pub version: u64,
+    /// The vessel's JSON envelope.
+    pub raw: Arc<str>,
+    /// When it arrived, wall ns.
+    pub received_ns: i64,
+}
+
+#[derive(Debug, Default, Clone)]
+struct SeqTracker {
+    last: Option<u64>,
+}
+
+impl SeqTracker {
+    /// Messages missed before this one (0 for in-order; restarts and reordering count none).
+    fn gap(&mut self, seq: u64) -> u64 {
+        let missed = match self.last {
+            Some(last) if seq > last => seq - last - 1,
+            _ => 0,
+        };
+        self.last = Some(seq);
+        missed
+    }
+}
+
+/// Link statistics of one vessel.
+#[derive(Debug, Default, Clone)]
+pub struct LinkStats {
+    arrivals: VecDeque<(i64, usize, u64)>,
+    latencies_ms: VecDeque<f64>,
+    seqs: BTreeMap<String, SeqTracker>,
+    received_total: u64,
+    lost_total: u64,
+}
+
+/// A summary of [`LinkStats`] for the API.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct LinkSummary {
+    /// Messages per second over the window.
+    pub rate_hz: f64,
+    /// Payload bytes per second over the window.
+    pub bytes_per_s: f64,
+    /// Median latency from the vessel's send stamp, ms.
+    pub latency_p50_ms: Option<f64>,
+    /// 99th percentile latency, ms.
+    pub latency_p99_ms: Option<f64>,
+    /// Lost fraction over the window, from sequence gaps.
+    pub loss: f64,
+    /// Messages received since start.
+    pub received_total: u64,
+    /// Messages lost since start.
+    pub lost_total: u64,
+}
+
+impl LinkStats {
+    fn record(&mut self, now_ns: i64, key: &str, seq: u64, sent_ns: i64, bytes: usize) {
+        let lost = self.seqs.entry(key.to_owned()).or_default().gap(seq);
+        self.received_total += 1;
+        self.lost_total += lost;
+        self.arrivals.push_back((now_ns, bytes, lost));
+        self.latencies_ms.push_back((now_ns - sent_ns) as f64 / 1e6);
+        if self.latencies_ms.len() > LATENCY_SAMPLES {
+            self.latencies_ms.pop_front();
+        }
+        self.expire(now_ns);
+    }
+
+    fn expire(&mut self, now_ns: i64) {
+        while self.arrivals.front().is_some_and(|(t, _, _)| now_ns - t > LINK_WINDOW_NS) {
+            self.arrivals.pop_front();
+        }
+    }
+
+    /// The summary at `now_ns`.
+    pub fn summary(&self, now_ns: i64) -> LinkSummary {
+        let live: Vec<_> = self
+            .arrivals
+            .iter()
+            .filter(|(t, _, _)| now_ns - t <= LINK_WINDOW_NS)
+            .collect();
+        let window_s = LINK_WINDOW_NS as f64 / 1e9;
+        let received = live.len() as f64;
+        let lost: u64 = live.iter().map(|(_, _, l)| l).sum();
+        let mut lat: Vec<f64> = self.latencies_ms.iter().copied().collect();
+        lat.sort_by(f64::total_cmp);
+        let pct = |p: f64| -> Option<f64> {
+            (!lat.is_empty()).then(|| lat[((lat.len() - 1) as f64 * p).round() as usize])
+        };
+        LinkSummary {
+            rate_hz: received / window_s,
+            bytes_per_s: live.iter().map(|(_, b, _)| *b as f64).sum::<f64>() / window_s,
+            latency_p50_ms: pct(0.5),
+            latency_p99_ms: pct(0.99),
+            loss: if received + lost as f64 > 0.0 {
+                lost as f64 / (received + lost as f64)
+            } else {
+                0.0
+            },
+            received_total: self.received_total,
+            lost_total: self.lost_total,
+        }
+    }
+}
+
+/// Everything known of one vessel.
+#[derive(Debug, Clone, Default)]
+pub struct VesselRecord {
+    /// True while its liveliness token is present.
+    pub alive: bool,
+    /// Latest raw message per topic key suffix.
+    pub topics: BTreeMap<String, TopicEntry>,
+    /// The last state.
+    pub state: Option<Envelope<VesselState>>,
+    /// The last health.
+    pub health: Option<Envelope<Health>>,
+    /// When the last state arrived, wall ns.
+    pub state_received_ns: Option<i64>,
+    /// When the last health arrived, wall ns.
+    pub health_received_ns: Option<i64>,
+    /// The operator pressed e-stop: heartbeats carry the kill flag until re-armed.
+    pub estop_requested: bool,
+    /// Link statistics.
+    pub link: LinkStats,
+    /// Messages that did not decode.
+    pub decode_errors: u64,
+    /// The last decode error, for the operator.
+    pub last_decode_error: Option<String>,
+}
+
+/// One row of `GET /api/fleet`.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct VesselSummary {
+    /// The vessel.
+    pub id: VesselId,
+    /// Liveliness token present.
+    pub alive: bool,
+    /// Latitude, degrees.
+    pub lat_deg: Option<f64>,
+    /// Longitude, degrees.
+    pub lon_deg: Option<f64>,
+    /// North of the station's map origin, m.
+    pub north_m: Option<f64>,
+    /// East of the station's map origin, m.
+    pub east_m: Option<f64>,
+    /// Heading, rad.
+    pub yaw_rad: Option<f64>,
+    /// Speed over ground, m/s.
+    pub speed_mps: Option<f64>,
+    /// Course over ground, rad.
+    pub course_rad: Option<f64>,
+    /// `simulated_truth` or `estimate`.
+    pub state_source: Option<shared::messages::StateSource>,
+    /// Armed, per the vessel's last health.
+    pub armed: bool,
+    /// Killed, per the vessel's last health.
+    pub killed: bool,
+    /// Why killed.
+    pub kill_reason: Option<KillReason>,
+    /// The vessel's own heartbeat age in its last health, s.
+    pub heartbeat_age_s: Option<f64>,
+    /// Remote or autonomous.
+    pub mode: Option<shared::messages::DriveMode>,
+    /// An operator's remote set point is in force.
+    pub remote_active: bool,
+    /// Commanded thrusters, left then right.
+    pub thrusters: Vec<ThrusterStatus>,
+    /// The station is sending the kill flag to this vessel.
+    pub estop_requested: bool,
+    /// Seconds since the last state arrived.
+    pub state_age_s: Option<f64>,
+    /// Seconds since the last health arrived.
+    pub health_age_s: Option<f64>,
+    /// Link statistics.
+    pub link: LinkSummary,
+    /// Messages that failed to decode.
+    pub decode_errors: u64,
+}
+
+/// The whole fleet.
+#[derive(Debug, Default)]
+pub struct FleetRegistry {
+    vessels: BTreeMap<VesselId, VesselRecord>,
+    origin: Option<LocalNed>,
+    version: u64,
+}
+
+/// What [`FleetRegistry::on_message`] made of a sample.
+#[derive(Debug)]
+pub enum Ingest {
+    /// Stored.
+    Stored,
+    /// Did not decode; counted against the vessel and otherwise ignored.
+    Rejected(DecodeError),
+    /// A topic this station does not decode (stored raw for the dashboard).
+    StoredRaw,
+}
+
+impl FleetRegistry {
+    /// An empty registry whose map origin is `origin`, or the first vessel datum seen.
+    pub fn new(origin: Option<Geodetic>) -> Self {
+        Self {
+            origin: origin.map(LocalNed::new),
+            ..Self::default()
+        }
+    }
+
+    /// The change counter: bumped on every update.
+    pub fn version(&self) -> u64 {
+        self.version
+    }
+
+    /// The map origin.
+    pub fn origin(&self) -> Option<Geodetic> {
+        self.origin.map(|o| o.origin())
+    }
+
+    /// Known vessels.
+    pub fn ids(&self) -> impl Iterator<Item = &VesselId> {
+        self.vessels.keys()
+    }
+
+    /// Alive vessels.
+    pub fn alive_ids(&self) -> Vec<VesselId> {
+        self.vessels.iter().filter(|(_, r)| r.alive).map(|(id, _)| id.clone()).collect()
+    }
+
+    /// One vessel's record.
+    pub fn get(&self, id: &VesselId) -> Option<&VesselRecord> {
+        self.vessels.get(id)
+    }
+
+    /// Liveliness token appeared (`true`) or went (`false`).
+    pub fn on_liveliness(&mut self, id: VesselId, alive: bool) {
+        self.vessels.entry(id).or_default().alive = alive;
+        self.version += 1;
+    }
+
+    /// The operator pressed e-stop (`true`) or re-armed (`false`).
+    pub fn set_estop(&mut self, id: &VesselId, requested: bool) -> bool {
+        match self.vessels.get_mut(id) {
+            Some(r) => {
+                r.estop_requested = requested;
+                self.version += 1;
+                true
+            }
+            None => false,
+        }
+    }
+
+    /// E-stop every known vessel.
+    pub fn estop_all(&mut self) -> Vec<VesselId> {
+        for r in self.vessels.values_mut() {
+            r.estop_requested = true;
+        }
+        self.version += 1;
+        self.vessels.keys().cloned().collect()
+    }
+
+    /// A telemetry sample on `topic` from `id` arrived at `now_ns`.
+    pub fn on_message(&mut self, now_ns: i64, id: &VesselId, topic: Topic, payload: &[u8]) -> Ingest {
+        let record = self.vessels.entry(id.clone()).or_default();
+        let suffix = topic.suffix();
+        // Decode what the station uses; every other topic must at least be a valid envelope.
+        let header = match topic {
+            Topic::State => decode::<VesselState>(payload).map(|env| {
+                let h = (env.seq, env.sent_ns);
+                record.state = Some(env);
+                record.state_received_ns = Some(now_ns);
+                h
+            }),
+            Topic::Health => decode::<Health>(payload).map(|env| {
+                let h = (env.seq, env.sent_ns);
+                if self.origin.is_none() {
+                    self.origin = Some(LocalNed::new(Geodetic::from(env.body.datum)));
+                }
+                record.health = Some(env);
+                record.health_received_ns = Some(now_ns);
+                h
+            }),
+            Topic::Detections => decode::<shared::messages::Detections>(payload).map(|e| (e.seq, e.sent_ns)),
+            Topic::Map => decode::<shared::messages::MapUpdate>(payload).map(|e| (e.seq, e.sent_ns)),
+            Topic::Path => decode::<shared::messages::PlannedPath>(payload).map(|e| (e.seq, e.sent_ns)),
+            Topic::Camera(_) => decode::<shared::messages::CameraFrame>(payload).map(|e| (e.seq, e.sent_ns)),
+            Topic::Acoustic => decode::<shared::messages::AcousticFix>(payload).map(|e| (e.seq, e.sent_ns)),
+        };
+        let (seq, sent_ns) = match header {
+            Ok(h) => h,
+            Err(e) => {
+                record.decode_errors += 1;
+                record.last_decode_error = Some(format!("{suffix}: {e}"));
+                self.version += 1;
+                return Ingest::Rejected(e);
+            }
+        };
+        record.link.record(now_ns, &suffix, seq, sent_ns, payload.len());
+        self.version += 1;
+        let raw: Arc<str> = String::from_utf8_lossy(payload).into();
+        record.topics.insert(
+            suffix,
+            TopicEntry {
+                version: self.version,
+                raw,
+                received_ns: now_ns,
+            },
+        );
+        match topic {
+            Topic::State | Topic::Health => Ingest::Stored,
+            _ => Ingest::StoredRaw,
+        }
+    }
+
+    /// Every vessel's summary at `now_ns`.
+    pub fn summaries(&self, now_ns: i64) -> Vec<VesselSummary> {
+        self.vessels
+            .iter()
+            .map(|(id, r)| self.summary_of(id, r, now_ns))
+            .collect()
+    }
+
+    /// One vessel's summary.
+    pub fn summary(&self, id: &VesselId, now_ns: i64) -> Option<VesselSummary> {
+        self.vessels.get(id).map(|r| self.summary_of(id, r, now_ns))
+    }
+
+    fn summary_of(&self, id: &VesselId, r: &VesselRecord, now_ns: i64) -> VesselSummary {
+        let age = |t: Option<i64>| t.map(|t| (now_ns - t) as f64 / 1e9);
+        let state = r.state.as_ref().map(|e| &e.body);
+        let health = r.health.as_ref().map(|e| &e.body);
+        let local = match (state, self.origin) {
+            (Some(s), Some(frame)) => Some(frame.geodetic_to_ned(Geodetic::from(s.position))),
+            _ => None,
+        };
+        VesselSummary {
+            id: id.clone(),
+            alive: r.alive,
+            lat_deg: state.map(|s| s.position.lat_deg),
+            lon_deg: state.map(|s| s.position.lon_deg),
+            north_m: local.map(|n| n.north_m),
+            east_m: local.map(|n| n.east_m),
+            yaw_rad: state.map(|s| s.yaw_rad),
+            speed_mps: state.map(|s| s.speed_mps),
+            course_rad: state.map(|s| s.course_rad),
+            state_source: state.map(|s| s.source),
+            armed: health.is_some_and(|h| h.armed),
+            killed: health.is_some_and(|h| h.killed),
+            kill_reason: health.and_then(|h| h.kill_reason),
+            heartbeat_age_s: health.and_then(|h| h.heartbeat_age_s),
+            mode: health.map(|h| h.mode),
+            remote_active: health.is_some_and(|h| h.remote_active),
+            thrusters: health.map(|h| h.thrusters.clone()).unwrap_or_default(),
+            estop_requested: r.estop_requested,
+            state_age_s: age(r.state_received_ns),
+            health_age_s: age(r.health_received_ns),
+            link: r.link.summary(now_ns),
+            decode_errors: r.decode_errors,
+        }
+    }
+
+    /// Raw entries newer than `since`, as (vessel, topic suffix, entry).
+    pub fn changed_since(&self, since: u64) -> Vec<(VesselId, String, TopicEntry)> {
+        let mut out = Vec::new();
+        for (id, r) in &self.vessels {
+            for (topic, e) in &r.topics {
+                if e.version > since {
+                    out.push((id.clone(), topic.clone(), e.clone()));
+                }
+            }
+        }
+        out.sort_by_key(|(_, _, e)| e.version);
+        out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use shared::codec::{Envelope, encode};
+    use shared::messages::{DriveMode, GeodeticPosition, StateSource};
+
+    fn id() -> VesselId {
+        VesselId::simulated(0)
+    }
+
+    fn state_payload(seq: u64, sent_ns: i64, north_m: f64) -> Vec<u8> {
+        let frame = LocalNed::new(Geodetic::from_degrees(1.2855, 103.8565, 0.0));
+        let geo = frame.ned_to_geodetic(shared::geodesy::Ned {
+            north_m,
+            east_m: 0.0,
+            down_m: 0.0,
+        });
+        encode(&Envelope::new(
+            seq,
+            sent_ns,
+            sent_ns,
+            VesselState {
+                source: StateSource::SimulatedTruth,
+                position: geo.into(),
+                north_m,
+                east_m: 0.0,
+                down_m: 0.0,
+                roll_rad: 0.0,
+                pitch_rad: 0.0,
+                yaw_rad: 0.5,
+                surge_mps: 1.0,
+                sway_mps: 0.0,
+                heave_mps: 0.0,
+                roll_rate_radps: 0.0,
+                pitch_rate_radps: 0.0,
+                yaw_rate_radps: 0.0,
+                speed_mps: 1.0,
+                course_rad: 0.5,
+            },
+        ))
+        .expect("encodes")
+    }
+
+    fn health_payload(seq: u64, killed: bool) -> Vec<u8> {
+        encode(&Envelope::new(
+            seq,
+            0,
+            0,
+            Health {
+                mode: DriveMode::Remote,
+                armed: !killed,
+                killed,
+                kill_reason: killed.then_some(KillReason::HeartbeatLost),
+                heartbeat_age_s: Some(0.05),
+                remote_active: false,
+                thrusters: vec![],
+                datum: GeodeticPosition {
+                    lat_deg: 1.2855,
+                    lon_deg: 103.8565,
+                    height_m: 0.0,
+                },
+                simulated: true,
+            },
+        ))
+        .expect("encodes")
+    }
+
+    #[test]
+    fn positions_are_given_in_the_station_frame_from_the_first_datum() {
+        let mut r = FleetRegistry::new(None);
+        r.on_liveliness(id(), true);
+        r.on_message(0, &id(), Topic::Health, &health_payload(0, false));
+        r.on_message(1, &id(), Topic::State, &state_payload(0, 0, 42.0));
+        let s = r.summary(&id(), 2).expect("known");
+        assert!((s.north_m.expect("north") - 42.0).abs() < 1e-3);
+        assert!(s.armed && !s.killed && s.alive);
+    }
+
+    #[test]
+    fn loss_comes_from_sequence_gaps_and_latency_from_the_send_stamp() {
+        let mut r = FleetRegistry::new(None);
+        let ms = 1_000_000;
+        for seq in [0u64, 1, 2, 5, 6, 10] {
+            let sent = seq as i64 * 100 * ms;
+            r.on_message(sent + 3 * ms, &id(), Topic::State, &state_payload(seq, sent, 0.0));
+        }
+        let s = r.summary(&id(), 1_000 * ms).expect("known").link;
+        // 6 received, 2 + 3 missing.
+        assert_eq!(s.received_total, 6);
+        assert_eq!(s.lost_total, 5);
+        assert!((s.loss - 5.0 / 11.0).abs() < 1e-12);
+        assert!((s.latency_p50_ms.expect("latency") - 3.0).abs() < 1e-9);
+        assert!((s.rate_hz - 6.0 / 5.0).abs() < 1e-12);
+        // Out of the window, the rate falls to zero but the totals stay.
+        let later = r.summary(&id(), 100_000 * ms).expect("known").link;
+        assert_eq!(later.rate_hz, 0.0);
+        assert_eq!(later.lost_total, 5);
+    }
+
+    #[test]
+    fn malformed_messages_are_counted_and_change_nothing_else() {
+        let mut r = FleetRegistry::new(None);
+        r.on_message(0, &id(), Topic::State, &state_payload(0, 0, 7.0));
+        let before = r.get(&id()).expect("known").state.clone();
+        for bad in [&b"{"[..], b"null", &health_payload(1, true)] {
+            assert!(matches!(r.on_message(1, &id(), Topic::State, bad), Ingest::Rejected(_)));
+        }
+        let rec = r.get(&id()).expect("known");
+        assert_eq!(rec.state, before);
+        assert_eq!(rec.decode_errors, 3);
+        assert_eq!(rec.link.summary(1).received_total, 1);
+    }
+
+    #[test]
+    fn readers_see_only_what_changed() {
+        let mut r = FleetRegistry::new(None);
+        r.on_message(0, &id(), Topic::State, &state_payload(0, 0, 1.0));
+        let v = r.version();
+        assert!(r.changed_since(v).is_empty());
+        r.on_message(1, &id(), Topic::State, &state_payload(1, 0, 2.0));
+        r.on_message(2, &id(), Topic::Health, &health_payload(0, false));
+        let changed = r.changed_since(v);
+        assert_eq!(changed.len(), 2);
+        assert_eq!(changed[0].1, "state");
+        assert_eq!(changed[1].1, "health");
+    }
+}

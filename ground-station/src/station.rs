@@ -1,0 +1,246 @@
+//! The ground station's Zenoh side: it subscribes to `fleet/**` into the registry, follows
+//! vessels' liveliness tokens, sends every known vessel its e-stop heartbeat at 10 Hz, and
+//! sends commands as queries that the vessel answers with an ack or a refusal.
+
+use std::sync::{Arc, Mutex, MutexGuard};
+use std::time::Duration;
+
+use anyhow::anyhow;
+use shared::bus::{Qos, encoding};
+use shared::codec::{Envelope, Sequencer, decode, encode, wall_clock_ns};
+use shared::geodesy::Geodetic;
+use shared::keys::{self, ParsedKey, VesselId};
+use shared::messages::{Command, CommandReply, Heartbeat};
+use tokio::sync::watch;
+use zenoh::sample::SampleKind;
+
+use crate::registry::FleetRegistry;
+
+/// Heartbeat period: 10 Hz (ARCHITECTURE.md).
+pub const HEARTBEAT_PERIOD: Duration = Duration::from_millis(100);
+
+/// Ground station settings.
+#[derive(Debug, Clone)]
+pub struct StationConfig {
+    /// Name written into heartbeats.
+    pub name: String,
+    /// Map origin; the first vessel datum when `None`.
+    pub origin: Option<Geodetic>,
+    /// How long a command waits for the vessel's answer.
+    pub command_timeout: Duration,
+}
+
+impl Default for StationConfig {
+    fn default() -> Self {
+        Self {
+            name: "shore".into(),
+            origin: None,
+            command_timeout: Duration::from_millis(1500),
+        }
+    }
+}
+
+/// What became of a command.
+#[derive(Debug, Clone, PartialEq)]
+pub enum CommandOutcome {
+    /// The vessel acked.
+    Acked,
+    /// The vessel refused, and said why.
+    Refused(String),
+    /// No answer within the timeout.
+    TimedOut,
+}
+
+/// The running station.
+#[derive(Debug)]
+pub struct Station {
+    config: StationConfig,
+    session: zenoh::Session,
+    registry: Mutex<FleetRegistry>,
+    heartbeat_seq: Mutex<Sequencer>,
+    command_seq: Mutex<Sequencer>,
+    changes: watch::Sender<u64>,
+}
+
+impl Station {
+    /// Start on an open session: declare the subscribers and spawn the heartbeat loop.
+    pub async fn start(session: zenoh::Session, config: StationConfig) -> anyhow::Result<Arc<Self>> {
+        let station = Arc::new(Self {
+            registry: Mutex::new(FleetRegistry::new(config.origin)),
+            config,
+            session,
+            heartbeat_seq: Mutex::new(Sequencer::default()),
+            command_seq: Mutex::new(Sequencer::default()),
+            changes: watch::channel(0).0,
+        });
+
+        let s = station.clone();
+        station
+            .session
+            .declare_subscriber(keys::ALL)
+            .callback(move |sample| {
+                let Some(ParsedKey::Telemetry(id, topic)) = keys::parse(sample.key_expr().as_str()) else {
+                    return;
+                };
+                let payload = sample.payload().to_bytes();
+                let version = {
+                    let mut reg = s.registry();
+                    reg.on_message(wall_clock_ns(), &id, topic, &payload);
+                    reg.version()
+                };
+                s.changes.send_replace(version);
+            })
+            .background()
+            .await
+            .map_err(|e| anyhow!("subscribing to {}: {e}", keys::ALL))?;
+
+        let s = station.clone();
+        station
+            .session
+            .liveliness()
+            .declare_subscriber(keys::ALL_ALIVE)
+            .history(true)
+            .callback(move |sample| {
+                let Some(ParsedKey::Alive(id)) = keys::parse(sample.key_expr().as_str()) else {
+                    return;
+                };
+                let alive = sample.kind() == SampleKind::Put;
+                tracing::info!("{id} {}", if alive { "joined" } else { "left" });
+                let version = {
+                    let mut reg = s.registry();
+                    reg.on_liveliness(id, alive);
+                    reg.version()
+                };
+                s.changes.send_replace(version);
+            })
+            .background()
+            .await
+            .map_err(|e| anyhow!("subscribing to liveliness: {e}"))?;
+
+        let s = station.clone();
+        tokio::spawn(async move {
+            let mut tick = tokio::time::interval(HEARTBEAT_PERIOD);
+            tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+            loop {
+                tick.tick().await;
+                let targets: Vec<(VesselId, bool)> = {
+                    let reg = s.registry();
+                    reg.alive_ids()
+                        .into_iter()
+                        .map(|id| {
+                            let kill = reg.get(&id).is_some_and(|r| r.estop_requested);
+                            (id, kill)
+                        })
+                        .collect()
+                };
+                for (id, kill) in targets {
+                    if let Err(e) = s.send_heartbeat(&id, kill).await {
+                        tracing::warn!("heartbeat to {id}: {e}");
+                    }
+                }
+            }
+        });
+        Ok(station)
+    }
+
+    /// The registry, locked. Never held across an await.
+    pub fn registry(&self) -> MutexGuard<'_, FleetRegistry> {
+        self.registry.lock().unwrap_or_else(|p| p.into_inner())
+    }
+
+    /// A receiver that changes whenever the registry does.
+    pub fn subscribe_changes(&self) -> watch::Receiver<u64> {
+        self.changes.subscribe()
+    }
+
+    /// The station's name.
+    pub fn name(&self) -> &str {
+        &self.config.name
+    }
+
+    /// Send `id` one heartbeat now.
+    pub async fn send_heartbeat(&self, id: &VesselId, kill: bool) -> anyhow::Result<()> {
+        let seq = self.heartbeat_seq.lock().unwrap_or_else(|p| p.into_inner()).next_seq();
+        let now = wall_clock_ns();
+        let bytes = encode(&Envelope::new(
+            seq,
+            now,
+            now,
+            Heartbeat {
+                station: self.config.name.clone(),
+                kill,
+            },
+        ))?;
+        let q = Qos::HEARTBEAT;
+        self.session
+            .put(keys::heartbeat(id), bytes)
+            .encoding(encoding::<Heartbeat>())
+            .priority(q.priority)
+            .congestion_control(q.congestion)
+            .express(q.express)
+            .await
+            .map_err(|e| anyhow!("{e}"))
+    }
+
+    /// Send `command` to `id` and wait for its answer.
+    pub async fn command(&self, id: &VesselId, command: Command) -> anyhow::Result<CommandOutcome> {
+        let seq = self.command_seq.lock().unwrap_or_else(|p| p.into_inner()).next_seq();
+        let key = keys::command(id, command.name());
+        let now = wall_clock_ns();
+        let bytes = encode(&Envelope::new(seq, now, now, command))?;
+        let q = Qos::COMMAND;
+        let replies = self
+            .session
+            .get(key.clone())
+            .payload(bytes)
+            .encoding(encoding::<Command>())
+            .priority(q.priority)
+            .congestion_control(q.congestion)
+            .express(q.express)
+            .timeout(self.config.command_timeout)
+            .await
+            .map_err(|e| anyhow!("query {key}: {e}"))?;
+        while let Ok(reply) = replies.recv_async().await {
+            let Ok(sample) = reply.result() else { continue };
+            match decode::<CommandReply>(&sample.payload().to_bytes()) {
+                Ok(env) => {
+                    return Ok(match env.body {
+                        CommandReply::Ack { .. } => CommandOutcome::Acked,
+                        CommandReply::Refused { reason, .. } => CommandOutcome::Refused(reason),
+                    });
+                }
+                Err(e) => tracing::warn!("{key}: undecodable reply: {e}"),
+            }
+        }
+        Ok(CommandOutcome::TimedOut)
+    }
+
+    /// Latch the e-stop for `id`: heartbeats carry the kill flag from now on, one goes out at
+    /// once, and the vessel is told by command too. `false` if the vessel is unknown.
+    pub async fn estop(&self, id: &VesselId) -> anyhow::Result<Option<CommandOutcome>> {
+        if !self.registry().set_estop(id, true) {
+            return Ok(None);
+        }
+        self.changes.send_replace(self.registry().version());
+        self.send_heartbeat(id, true).await?;
+        Ok(Some(self.command(id, Command::Estop).await?))
+    }
+
+    /// Release the station's e-stop for `id` and ask it to arm. A kill-free heartbeat goes out
+    /// first, at a higher priority than the command, so the vessel sees the flag cleared.
+    pub async fn arm(&self, id: &VesselId) -> anyhow::Result<Option<CommandOutcome>> {
+        if !self.registry().set_estop(id, false) {
+            return Ok(None);
+        }
+        self.changes.send_replace(self.registry().version());
+        self.send_heartbeat(id, false).await?;
+        Ok(Some(self.command(id, Command::Arm).await?))
+    }
+
+    /// Close the session.
+    pub async fn close(&self) {
+        if let Err(e) = self.session.close().await {
+            tracing::debug!("closing the station session: {e}");
+        }
+    }
+}

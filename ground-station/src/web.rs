@@ -1,0 +1,322 @@
+//! The HTTP side: the embedded dashboard, the JSON API under `/api/` and the `/ws` WebSocket.
+//!
+//! Viewing and e-stop need no credentials (anyone at the console must be able to stop a boat);
+//! every other command needs `Authorization: Bearer <operator token>`. A command answers 200
+//! once the vessel acked it, 409 with the vessel's reason if it refused, 504 if it did not
+//! answer in time; a missing or wrong token is 401 and changes nothing.
+
+use std::sync::Arc;
+use std::time::Duration;
+
+use axum::Router;
+use axum::body::Bytes;
+use axum::extract::ws::{Message, WebSocket, WebSocketUpgrade};
+use axum::extract::{Path, State};
+use axum::http::{HeaderMap, StatusCode, header};
+use axum::response::{IntoResponse, Response};
+use axum::routing::{get, post};
+use futures::{SinkExt, StreamExt};
+use serde::Deserialize;
+use serde_json::json;
+use shared::codec::wall_clock_ns;
+use shared::keys::VesselId;
+use shared::messages::{Command, GeodeticPosition, ThrusterSetpoint};
+
+use crate::station::{CommandOutcome, Station};
+
+/// Shared state of every handler.
+#[derive(Debug, Clone)]
+pub struct AppState {
+    /// The station.
+    pub station: Arc<Station>,
+    /// The operator token commands must carry.
+    pub operator_token: Arc<str>,
+}
+
+/// Every way a request can fail, as the client sees it.
+#[derive(Debug, thiserror::Error)]
+pub enum ApiError {
+    /// No or wrong operator token.
+    #[error("this command needs the operator token (Authorization: Bearer TOKEN)")]
+    Unauthorized,
+    /// No such vessel.
+    #[error("no vessel {0:?} is known to this station")]
+    UnknownVessel(String),
+    /// The request itself is wrong.
+    #[error("bad request: {0}")]
+    BadRequest(String),
+    /// The vessel refused.
+    #[error("{vessel} refused: {reason}")]
+    Refused {
+        /// The vessel.
+        vessel: VesselId,
+        /// Its reason.
+        reason: String,
+    },
+    /// The vessel did not answer.
+    #[error("{0} did not answer in time")]
+    Timeout(VesselId),
+    /// Something on our side; details go to the log, not the client.
+    #[error("internal error")]
+    Internal(#[source] anyhow::Error),
+}
+
+impl IntoResponse for ApiError {
+    fn into_response(self) -> Response {
+        let status = match &self {
+            ApiError::Unauthorized => StatusCode::UNAUTHORIZED,
+            ApiError::UnknownVessel(_) => StatusCode::NOT_FOUND,
+            ApiError::BadRequest(_) => StatusCode::BAD_REQUEST,
+            ApiError::Refused { .. } => StatusCode::CONFLICT,
+            ApiError::Timeout(_) => StatusCode::GATEWAY_TIMEOUT,
+            ApiError::Internal(e) => {
+                tracing::error!("request failed: {e:#}");
+                StatusCode::INTERNAL_SERVER_ERROR
+            }
+        };
+        let mut body = json!({ "error": self.to_string() });
+        if let ApiError::Refused { reason, .. } = &self {
+            body["reason"] = json!(reason);
+        }
+        let mut response = (status, axum::Json(body)).into_response();
+        if status == StatusCode::UNAUTHORIZED {
+            response
+                .headers_mut()
+                .insert(header::WWW_AUTHENTICATE, header::HeaderValue::from_static("Bearer"));
+        }
+        response
+    }
+}
+
+/// The router.
+pub fn app(state: AppState) -> Router {
+    Router::new()
+        .route("/", get(index))
+        .route("/index.html", get(index))
+        .route("/app.js", get(app_js))
+        .route("/style.css", get(style_css))
+        .route("/api/fleet", get(fleet))
+        .route("/api/vessels/{id}", get(vessel))
+        .route("/api/vessels/{id}/arm", post(arm))
+        .route("/api/vessels/{id}/estop", post(estop))
+        .route("/api/vessels/{id}/remote", post(remote))
+        .route("/api/estop", post(estop_all))
+        .route("/ws", get(ws))
+        .with_state(state)
+}
+
+async fn index() -> impl IntoResponse {
+    (
+        [(header::CONTENT_TYPE, "text/html; charset=utf-8")],
+        include_str!("../../web/index.html"),
+    )
+}
+
+async fn app_js() -> impl IntoResponse {
+    (
+        [(header::CONTENT_TYPE, "text/javascript; charset=utf-8")],
+        include_str!("../../web/app.js"),
+    )
+}
+
+async fn style_css() -> impl IntoResponse {
+    (
+        [(header::CONTENT_TYPE, "text/css; charset=utf-8")],
+        include_str!("../../web/style.css"),
+    )
+}
+
+fn authorize(state: &AppState, headers: &HeaderMap) -> Result<(), ApiError> {
+    let given = headers
+        .get(header::AUTHORIZATION)
+        .and_then(|v| v.to_str().ok())
+        .and_then(|v| v.strip_prefix("Bearer "))
+        .ok_or(ApiError::Unauthorized)?;
+    if constant_time_eq(given.trim().as_bytes(), state.operator_token.as_bytes()) {
+        Ok(())
+    } else {
+        Err(ApiError::Unauthorized)
+    }
+}
+
+fn constant_time_eq(a: &[u8], b: &[u8]) -> bool {
+    a.len() == b.len() && a.iter().zip(b).fold(0u8, |acc, (x, y)| acc | (x ^ y)) == 0
+}
+
+fn known_vessel(state: &AppState, id: &str) -> Result<VesselId, ApiError> {
+    let vid = VesselId::new(id).map_err(|_| ApiError::UnknownVessel(id.to_owned()))?;
+    if state.station.registry().get(&vid).is_some() {
+        Ok(vid)
+    } else {
+        Err(ApiError::UnknownVessel(id.to_owned()))
+    }
+}
+
+fn outcome(id: VesselId, command: &str, o: Option<CommandOutcome>) -> Result<Response, ApiError> {
+    match o {
+        None => Err(ApiError::UnknownVessel(id.to_string())),
+        Some(CommandOutcome::Acked) => {
+            Ok(axum::Json(json!({"status": "acked", "vessel": id, "command": command})).into_response())
+        }
+        Some(CommandOutcome::Refused(reason)) => Err(ApiError::Refused { vessel: id, reason }),
+        Some(CommandOutcome::TimedOut) => Err(ApiError::Timeout(id)),
+    }
+}
+
+fn fleet_json(station: &Station) -> serde_json::Value {
+    let reg = station.registry();
+    let now = wall_clock_ns();
+    json!({
+        "station": station.name(),
+        "now_ns": now,
+        "origin": reg.origin().map(GeodeticPosition::from),
+        "vessels": reg.summaries(now),
+    })
+}
+
+async fn fleet(State(state): State<AppState>) -> impl IntoResponse {
+    axum::Json(fleet_json(&state.station))
+}
+
+async fn vessel(State(state): State<AppState>, Path(id): Path<String>) -> Result<Response, ApiError> {
+    let vid = known_vessel(&state, &id)?;
+    let summary = state.station.registry().summary(&vid, wall_clock_ns());
+    Ok(axum::Json(summary).into_response())
+}
+
+async fn arm(State(state): State<AppState>, Path(id): Path<String>, headers: HeaderMap) -> Result<Response, ApiError> {
+    authorize(&state, &headers)?;
+    let vid = known_vessel(&state, &id)?;
+    let o = state.station.arm(&vid).await.map_err(ApiError::Internal)?;
+    outcome(vid, "arm", o)
+}
+
+async fn estop(State(state): State<AppState>, Path(id): Path<String>) -> Result<Response, ApiError> {
+    let vid = known_vessel(&state, &id)?;
+    let o = state.station.estop(&vid).await.map_err(ApiError::Internal)?;
+    outcome(vid, "estop", o)
+}
+
+async fn estop_all(State(state): State<AppState>) -> Result<Response, ApiError> {
+    let ids: Vec<VesselId> = state.station.registry().ids().cloned().collect();
+    let results = futures::future::join_all(ids.iter().map(|id| state.station.estop(id))).await;
+    let mut vessels = serde_json::Map::new();
+    let mut all_acked = true;
+    for (id, r) in ids.iter().zip(results) {
+        let text = match r.map_err(ApiError::Internal)? {
+            Some(CommandOutcome::Acked) => "acked".to_owned(),
+            Some(CommandOutcome::Refused(reason)) => {
+                all_acked = false;
+                format!("refused: {reason}")
+            }
+            Some(CommandOutcome::TimedOut) | None => {
+                all_acked = false;
+                "no answer (its heartbeat carries the kill flag)".to_owned()
+            }
+        };
+        vessels.insert(id.to_string(), json!(text));
+    }
+    let status = if all_acked {
+        StatusCode::OK
+    } else {
+        StatusCode::GATEWAY_TIMEOUT
+    };
+    Ok((status, axum::Json(json!({"status": if all_acked {"acked"} else {"partial"}, "vessels": vessels}))).into_response())
+}
+
+/// `POST /api/vessels/{id}/remote` body.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RemoteRequest {
+    thrusters: Vec<ThrusterSetpoint>,
+}
+
+async fn remote(
+    State(state): State<AppState>,
+    Path(id): Path<String>,
+    headers: HeaderMap,
+    body: Bytes,
+) -> Result<Response, ApiError> {
+    authorize(&state, &headers)?;
+    let vid = known_vessel(&state, &id)?;
+    let req: RemoteRequest = serde_json::from_slice(&body)
+        .map_err(|e| ApiError::BadRequest(format!("expected {{\"thrusters\":[{{\"force_n\",\"angle_rad\"}},...]}}: {e}")))?;
+    if req.thrusters.len() != 2 {
+        return Err(ApiError::BadRequest(format!(
+            "expected 2 thrusters (left, right), got {}",
+            req.thrusters.len()
+        )));
+    }
+    let o = state
+        .station
+        .command(&vid, Command::Remote {
+            thrusters: req.thrusters,
+        })
+        .await
+        .map_err(ApiError::Internal)?;
+    outcome(vid, "remote", Some(o))
+}
+
+async fn ws(State(state): State<AppState>, upgrade: WebSocketUpgrade) -> Response {
+    upgrade.on_upgrade(move |socket| stream_to_browser(state.station, socket))
+}
+
+/// How often the fleet summary goes to each browser.
+const FLEET_SUMMARY_PERIOD: Duration = Duration::from_millis(500);
+
+/// Send one browser the latest message per vessel and topic as they change, and a fleet
+/// summary twice a second. A slow browser gets the newest data when it is ready for more,
+/// never a backlog: entries are read from the registry at send time, not queued.
+async fn stream_to_browser(station: Arc<Station>, socket: WebSocket) {
+    let (mut tx, mut rx) = socket.split();
+    let mut changes = station.subscribe_changes();
+    let mut sent_version = 0u64;
+    let mut summary = tokio::time::interval(FLEET_SUMMARY_PERIOD);
+    summary.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
+    loop {
+        tokio::select! {
+            changed = changes.changed() => {
+                if changed.is_err() {
+                    break;
+                }
+                let entries = station.registry().changed_since(sent_version);
+                for (id, topic, entry) in entries {
+                    sent_version = sent_version.max(entry.version);
+                    let frame = format!(
+                        r#"{{"type":"telemetry","vessel":"{id}","topic":"{topic}","received_ns":{},"msg":{}}}"#,
+                        entry.received_ns, entry.raw
+                    );
+                    if tx.send(Message::Text(frame.into())).await.is_err() {
+                        return;
+                    }
+                }
+            }
+            _ = summary.tick() => {
+                let mut frame = fleet_json(&station);
+                frame["type"] = json!("fleet");
+                if tx.send(Message::Text(frame.to_string().into())).await.is_err() {
+                    return;
+                }
+            }
+            incoming = rx.next() => {
+                match incoming {
+                    Some(Ok(Message::Close(_))) | None | Some(Err(_)) => break,
+                    Some(Ok(_)) => {}
+                }
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::constant_time_eq;
+
+    #[test]
+    fn token_comparison() {
+        assert!(constant_time_eq(b"abc", b"abc"));
+        assert!(!constant_time_eq(b"abc", b"abd"));
+        assert!(!constant_time_eq(b"abc", b"abcd"));
+        assert!(!constant_time_eq(b"", b"a"));
+    }
+}
