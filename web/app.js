@@ -1,1 +1,321 @@
+// The ground-station dashboard: one ES module, no build step. It keeps a WebSocket to /ws for
+// live telemetry (latest message per vessel and topic) and the fleet summary, draws the map in
+// local metres about the station's origin, and sends commands through the JSON API.
 
+// ---- WGS-84, as in shared::geodesy (paper eq. 33-39) ----
+const A = 6378137.0, B = 6356752.3142, E2 = (A * A - B * B) / (A * A), EP2 = (A * A - B * B) / (B * B);
+const rad = (d) => d * Math.PI / 180, deg = (r) => r * 180 / Math.PI;
+function geodeticToEcef(latRad, lonRad, h) {
+  const n = A * A / Math.sqrt(A * A * Math.cos(latRad) ** 2 + B * B * Math.sin(latRad) ** 2);
+  return [(n + h) * Math.cos(latRad) * Math.cos(lonRad), (n + h) * Math.cos(latRad) * Math.sin(lonRad),
+          (n * (1 - E2) + h) * Math.sin(latRad)];
+}
+function ecefToGeodetic([x, y, z]) {
+  const p = Math.hypot(x, y), th = Math.atan2(z * A, p * B);
+  const lat = Math.atan2(z + EP2 * B * Math.sin(th) ** 3, p - E2 * A * Math.cos(th) ** 3);
+  const lon = x + p > 0 ? 2 * Math.atan(y / (x + p)) : Math.PI;
+  return [lat, lon];
+}
+class LocalNed {
+  constructor(latDeg, lonDeg) {
+    this.lat = rad(latDeg); this.lon = rad(lonDeg);
+    this.o = geodeticToEcef(this.lat, this.lon, 0);
+    const sl = Math.sin(this.lat), cl = Math.cos(this.lat), so = Math.sin(this.lon), co = Math.cos(this.lon);
+    this.r = [[-sl * co, -so, -cl * co], [-sl * so, co, -cl * so], [cl, 0, -sl]]; // R_n^e
+  }
+  toGeodetic(north, east) {
+    const r = this.r, v = [north, east, 0];
+    const e = [0, 1, 2].map((i) => this.o[i] + r[i][0] * v[0] + r[i][1] * v[1] + r[i][2] * v[2]);
+    const [lat, lon] = ecefToGeodetic(e);
+    return [deg(lat), deg(lon)];
+  }
+  toNed(latDeg, lonDeg) {
+    const e = geodeticToEcef(rad(latDeg), rad(lonDeg), 0), d = e.map((v, i) => v - this.o[i]), r = this.r;
+    return [0, 1].map((j) => r[0][j] * d[0] + r[1][j] * d[1] + r[2][j] * d[2]);
+  }
+}
+
+// ---- state ----
+const COLOURS = ['#3fa7ff', '#f0b429', '#2fbf71', '#e879f9', '#fb7185', '#22d3ee', '#a3e635', '#fdba74'];
+const TRAIL_POINTS = 600;
+const STALE_S = 2.0;
+const vessels = new Map();   // id -> { summary, state, trail: [[n,e]], colour }
+let origin = null;           // LocalNed
+let view = { north: 0, east: 0, pxPerM: 4 };
+let fitted = false;
+let selected = null;
+let wsOpen = false;
+
+const $ = (sel) => document.querySelector(sel);
+const canvas = $('#map');
+const ctx = canvas.getContext('2d');
+const tokenInput = $('#token');
+tokenInput.value = sessionStorage.getItem('operator-token') || '';
+tokenInput.addEventListener('change', () => sessionStorage.setItem('operator-token', tokenInput.value.trim()));
+
+function vesselEntry(id) {
+  if (!vessels.has(id)) {
+    vessels.set(id, { summary: null, state: null, trail: [], colour: COLOURS[vessels.size % COLOURS.length] });
+  }
+  return vessels.get(id);
+}
+
+// ---- telemetry ----
+function onTelemetry(frame) {
+  const v = vesselEntry(frame.vessel);
+  if (frame.topic === 'state') {
+    const s = frame.msg.body;
+    v.state = s;
+    v.stateReceivedMs = Date.now();
+    if (origin) {
+      const [n, e] = origin.toNed(s.position.lat_deg, s.position.lon_deg);
+      v.north = n; v.east = e;
+      const last = v.trail[v.trail.length - 1];
+      if (!last || Math.hypot(last[0] - n, last[1] - e) > 0.2) {
+        v.trail.push([n, e]);
+        if (v.trail.length > TRAIL_POINTS) v.trail.shift();
+      }
+    }
+  } else if (frame.topic === 'health') {
+    v.health = frame.msg.body;
+  }
+}
+
+function onFleet(frame) {
+  $('#station').textContent = `station ${frame.station}`;
+  if (frame.origin && !origin) origin = new LocalNed(frame.origin.lat_deg, frame.origin.lon_deg);
+  const seen = new Set();
+  for (const s of frame.vessels) {
+    seen.add(s.id);
+    const v = vesselEntry(s.id);
+    v.summary = s;
+    if (v.north === undefined && s.north_m !== null) { v.north = s.north_m; v.east = s.east_m; }
+  }
+  renderPanels();
+  if (!fitted && [...vessels.values()].some((v) => v.north !== undefined)) { fitFleet(); fitted = true; }
+}
+
+// ---- panels ----
+const fmt = (x, digits = 1, unit = '') => (x === null || x === undefined ? '—' : `${x.toFixed(digits)}${unit}`);
+function safetyBadge(s) {
+  if (!s.alive) return '<span class="badge bad">LOST</span>';
+  if (s.killed) return `<span class="badge bad">KILLED${s.kill_reason ? ' · ' + s.kill_reason.replace('_', ' ') : ''}</span>`;
+  if (s.armed) return '<span class="badge ok">ARMED</span>';
+  return '<span class="badge dim">DISARMED</span>';
+}
+function renderPanels() {
+  const pane = $('#vessels');
+  for (const [id, v] of vessels) {
+    const s = v.summary;
+    if (!s) continue;
+    let el = pane.querySelector(`[data-vessel="${id}"]`);
+    if (!el) {
+      el = document.createElement('div');
+      el.className = 'vessel';
+      el.dataset.vessel = id;
+      el.innerHTML = `
+        <h2><span class="swatch" style="background:${v.colour}"></span><span class="name">${id}</span>
+          <span class="safety"></span></h2>
+        <dl>
+          <dt>mode</dt><dd class="mode"></dd>
+          <dt>heartbeat age</dt><dd class="hb"></dd>
+          <dt>speed</dt><dd class="speed"></dd>
+          <dt>heading</dt><dd class="heading"></dd>
+          <dt>thrust L / R</dt><dd class="thrust"></dd>
+          <dt>link</dt><dd class="link"></dd>
+          <dt>latency p50 / p99</dt><dd class="latency"></dd>
+          <dt>loss</dt><dd class="loss"></dd>
+          <dt>state</dt><dd class="source"></dd>
+        </dl>
+        <div class="actions">
+          <button class="arm" data-action="arm" data-vessel="${id}">Arm</button>
+          <button class="estop" data-action="estop" data-vessel="${id}">E-STOP</button>
+          <button data-action="follow" data-vessel="${id}">Follow</button>
+        </div>`;
+      el.addEventListener('click', (ev) => {
+        const action = ev.target.dataset && ev.target.dataset.action;
+        if (action === 'arm') command(`/api/vessels/${id}/arm`, true, `arm ${id}`);
+        else if (action === 'estop') command(`/api/vessels/${id}/estop`, false, `e-stop ${id}`);
+        else if (action === 'follow') { selected = selected === id ? null : id; renderPanels(); }
+      });
+      pane.appendChild(el);
+    }
+    const stale = !s.alive || s.state_age_s === null || s.state_age_s > STALE_S;
+    el.classList.toggle('stale', stale);
+    el.classList.toggle('selected', selected === id);
+    el.dataset.armed = s.armed; el.dataset.killed = s.killed; el.dataset.alive = s.alive;
+    el.querySelector('.safety').innerHTML = safetyBadge(s) + (s.estop_requested ? ' <span class="badge warn">E-STOP SENT</span>' : '');
+    el.querySelector('.mode').textContent = s.mode || '—';
+    const hbOld = s.heartbeat_age_s === null || s.heartbeat_age_s > 0.5;
+    el.querySelector('.hb').innerHTML = `<span class="${hbOld ? 'alarm' : ''}">${fmt(s.heartbeat_age_s, 2, ' s')}</span>`;
+    el.querySelector('.speed').textContent = fmt(s.speed_mps, 2, ' m/s');
+    el.querySelector('.heading').textContent = s.yaw_rad === null ? '—' : `${((deg(s.yaw_rad) + 360) % 360).toFixed(0)}°`;
+    el.querySelector('.thrust').textContent = s.thrusters.length === 2
+      ? s.thrusters.map((t) => `${t.force_n.toFixed(0)} N ${deg(t.angle_rad).toFixed(0)}°`).join(' / ') : '—';
+    el.querySelector('.link').textContent = `${s.link.rate_hz.toFixed(1)} msg/s · ${(s.link.bytes_per_s * 8 / 1000).toFixed(1)} kbit/s`;
+    el.querySelector('.latency').textContent = `${fmt(s.link.latency_p50_ms, 1)} / ${fmt(s.link.latency_p99_ms, 1)} ms`;
+    el.querySelector('.loss').textContent = `${(100 * s.link.loss).toFixed(1)} %`;
+    el.querySelector('.source').innerHTML = stale
+      ? `<span class="alarm">STALE ${fmt(s.state_age_s, 1, ' s')}</span>`
+      : (s.state_source || '—').replace('_', ' ');
+  }
+}
+
+// ---- commands ----
+function toast(text, error = false) {
+  const t = $('#toast');
+  t.textContent = text; t.className = 'show' + (error ? ' error' : '');
+  clearTimeout(toast.timer);
+  toast.timer = setTimeout(() => { t.className = ''; }, 4000);
+}
+async function command(path, needsToken, what, body) {
+  const headers = { 'content-type': 'application/json' };
+  const token = tokenInput.value.trim();
+  if (needsToken) {
+    if (!token) { toast(`${what}: enter the operator token first`, true); return; }
+    headers.authorization = `Bearer ${token}`;
+  }
+  try {
+    const r = await fetch(path, { method: 'POST', headers, body: body ? JSON.stringify(body) : undefined });
+    const j = await r.json().catch(() => ({}));
+    if (r.ok) toast(`${what}: ${j.status || 'ok'}`);
+    else toast(`${what}: ${j.reason || j.error || r.status}`, true);
+  } catch (e) {
+    toast(`${what}: ${e}`, true);
+  }
+}
+function estopAll() { command('/api/estop', false, 'e-stop all'); }
+$('#estop-all').addEventListener('click', estopAll);
+document.addEventListener('keydown', (ev) => {
+  if (ev.target === tokenInput) return;
+  if (ev.code === 'Space') { ev.preventDefault(); estopAll(); }
+  if (ev.key === 'f' || ev.key === 'F') { selected = null; fitFleet(); }
+});
+
+// ---- map ----
+function resize() {
+  const r = canvas.getBoundingClientRect();
+  canvas.width = Math.round(r.width * devicePixelRatio);
+  canvas.height = Math.round(r.height * devicePixelRatio);
+}
+window.addEventListener('resize', resize);
+resize();
+// Screen x grows east, y grows south.
+const toScreen = (n, e) => [canvas.width / 2 + (e - view.east) * view.pxPerM * devicePixelRatio,
+                            canvas.height / 2 - (n - view.north) * view.pxPerM * devicePixelRatio];
+const toLocal = (x, y) => [view.north - (y * devicePixelRatio - canvas.height / 2) / (view.pxPerM * devicePixelRatio),
+                           view.east + (x * devicePixelRatio - canvas.width / 2) / (view.pxPerM * devicePixelRatio)];
+function fitFleet() {
+  const pts = [...vessels.values()].filter((v) => v.north !== undefined);
+  if (!pts.length) return;
+  const ns = pts.map((v) => v.north), es = pts.map((v) => v.east);
+  view.north = (Math.min(...ns) + Math.max(...ns)) / 2;
+  view.east = (Math.min(...es) + Math.max(...es)) / 2;
+  const span = Math.max(Math.max(...ns) - Math.min(...ns), Math.max(...es) - Math.min(...es), 30);
+  const r = canvas.getBoundingClientRect();
+  view.pxPerM = Math.min(r.width, r.height) / (span * 1.6);
+}
+let drag = null;
+canvas.addEventListener('mousedown', (ev) => { drag = { x: ev.clientX, y: ev.clientY, n: view.north, e: view.east }; canvas.style.cursor = 'grabbing'; });
+window.addEventListener('mouseup', () => { drag = null; canvas.style.cursor = 'grab'; });
+canvas.addEventListener('mousemove', (ev) => {
+  const r = canvas.getBoundingClientRect();
+  if (drag) {
+    selected = null;
+    view.north = drag.n + (ev.clientY - drag.y) / view.pxPerM;
+    view.east = drag.e - (ev.clientX - drag.x) / view.pxPerM;
+  }
+  const [n, e] = toLocal(ev.clientX - r.left, ev.clientY - r.top);
+  let text = `N ${n.toFixed(1)} m  E ${e.toFixed(1)} m`;
+  if (origin) {
+    const [lat, lon] = origin.toGeodetic(n, e);
+    text += `  ·  ${lat.toFixed(6)}°, ${lon.toFixed(6)}°`;
+  }
+  $('#map-readout').textContent = text;
+});
+canvas.addEventListener('wheel', (ev) => {
+  ev.preventDefault();
+  const r = canvas.getBoundingClientRect();
+  const [n0, e0] = toLocal(ev.clientX - r.left, ev.clientY - r.top);
+  view.pxPerM = Math.min(200, Math.max(0.05, view.pxPerM * Math.exp(-ev.deltaY * 0.0015)));
+  const [n1, e1] = toLocal(ev.clientX - r.left, ev.clientY - r.top);
+  view.north += n0 - n1; view.east += e0 - e1;
+}, { passive: false });
+
+function drawGrid() {
+  const dpr = devicePixelRatio;
+  const mPerPx = 1 / (view.pxPerM * dpr);
+  const target = 100 * mPerPx;
+  const step = [1, 2, 5, 10, 20, 50, 100, 200, 500, 1000, 2000, 5000].find((s) => s >= target) || 10000;
+  const [nTop, eLeft] = toLocal(0, 0);
+  const [nBot, eRight] = toLocal(canvas.width / dpr, canvas.height / dpr);
+  ctx.strokeStyle = 'rgba(120,160,190,0.12)'; ctx.lineWidth = 1;
+  ctx.beginPath();
+  for (let e = Math.ceil(eLeft / step) * step; e <= eRight; e += step) { const [x] = toScreen(0, e); ctx.moveTo(x, 0); ctx.lineTo(x, canvas.height); }
+  for (let n = Math.ceil(nBot / step) * step; n <= nTop; n += step) { const [, y] = toScreen(n, 0); ctx.moveTo(0, y); ctx.lineTo(canvas.width, y); }
+  ctx.stroke();
+  // Scale bar.
+  const barPx = step * view.pxPerM * dpr;
+  const x0 = canvas.width - barPx - 20 * dpr, y0 = canvas.height - 40 * dpr;
+  ctx.strokeStyle = '#dce6ef'; ctx.lineWidth = 2 * dpr;
+  ctx.beginPath(); ctx.moveTo(x0, y0); ctx.lineTo(x0 + barPx, y0); ctx.moveTo(x0, y0 - 5 * dpr); ctx.lineTo(x0, y0 + 5 * dpr);
+  ctx.moveTo(x0 + barPx, y0 - 5 * dpr); ctx.lineTo(x0 + barPx, y0 + 5 * dpr); ctx.stroke();
+  ctx.fillStyle = '#dce6ef'; ctx.font = `${12 * dpr}px system-ui`; ctx.textAlign = 'center';
+  ctx.fillText(step >= 1000 ? `${step / 1000} km` : `${step} m`, x0 + barPx / 2, y0 - 8 * dpr);
+  // North arrow.
+  ctx.textAlign = 'left'; ctx.fillText('N ↑', 12 * dpr, 20 * dpr);
+}
+
+function drawVessel(id, v) {
+  const dpr = devicePixelRatio;
+  if (v.trail.length > 1) {
+    ctx.strokeStyle = v.colour; ctx.globalAlpha = 0.5; ctx.lineWidth = 1.5 * dpr;
+    ctx.beginPath();
+    v.trail.forEach(([n, e], i) => { const [x, y] = toScreen(n, e); i ? ctx.lineTo(x, y) : ctx.moveTo(x, y); });
+    ctx.stroke(); ctx.globalAlpha = 1;
+  }
+  const [x, y] = toScreen(v.north, v.east);
+  const yaw = v.state ? v.state.yaw_rad : (v.summary && v.summary.yaw_rad) || 0;
+  // Hull outline to scale (4.9 m x 2.4 m) but never smaller than a readable icon.
+  const scale = Math.max(view.pxPerM * dpr, 14 * dpr / 4.9);
+  ctx.save();
+  ctx.translate(x, y); ctx.rotate(yaw);
+  ctx.fillStyle = v.colour;
+  const s = v.summary;
+  ctx.strokeStyle = s && s.killed ? '#e5484d' : (s && s.armed ? '#2fbf71' : '#dce6ef');
+  ctx.lineWidth = 2 * dpr;
+  ctx.beginPath();
+  ctx.moveTo(0, -2.45 * scale); ctx.lineTo(1.2 * scale, 2.45 * scale); ctx.lineTo(0, 1.6 * scale); ctx.lineTo(-1.2 * scale, 2.45 * scale);
+  ctx.closePath(); ctx.fill(); ctx.stroke();
+  ctx.restore();
+  ctx.fillStyle = '#dce6ef'; ctx.font = `${12 * dpr}px system-ui`; ctx.textAlign = 'left';
+  ctx.fillText(id + (s && s.killed ? ' ✖' : ''), x + 14 * dpr, y - 10 * dpr);
+}
+
+function frame() {
+  if (selected && vessels.get(selected) && vessels.get(selected).north !== undefined) {
+    view.north = vessels.get(selected).north; view.east = vessels.get(selected).east;
+  }
+  ctx.clearRect(0, 0, canvas.width, canvas.height);
+  drawGrid();
+  for (const [id, v] of vessels) if (v.north !== undefined) drawVessel(id, v);
+  requestAnimationFrame(frame);
+}
+requestAnimationFrame(frame);
+
+// ---- WebSocket ----
+function connect() {
+  const ws = new WebSocket(`${location.protocol === 'https:' ? 'wss' : 'ws'}://${location.host}/ws`);
+  const status = $('#link-status');
+  ws.onopen = () => { wsOpen = true; status.textContent = 'live'; status.className = 'badge ok'; };
+  ws.onclose = () => {
+    wsOpen = false; status.textContent = 'station unreachable'; status.className = 'badge bad';
+    setTimeout(connect, 1000);
+  };
+  ws.onmessage = (ev) => {
+    const f = JSON.parse(ev.data);
+    if (f.type === 'telemetry') onTelemetry(f);
+    else if (f.type === 'fleet') onFleet(f);
+  };
+}
+connect();

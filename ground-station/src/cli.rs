@@ -77,7 +77,10 @@ pub struct DemoArgs {
 fn parse_origin(s: &str) -> Result<Geodetic, String> {
     let (lat, lon) = s.split_once(',').ok_or("expected LAT,LON")?;
     let lat: f64 = lat.trim().parse().map_err(|_| "latitude is not a number")?;
-    let lon: f64 = lon.trim().parse().map_err(|_| "longitude is not a number")?;
+    let lon: f64 = lon
+        .trim()
+        .parse()
+        .map_err(|_| "longitude is not a number")?;
     if !(lat.abs() <= 90.0 && lon.abs() <= 180.0) {
         return Err("latitude must be within ±90 and longitude within ±180".into());
     }
@@ -109,7 +112,10 @@ pub async fn start(
     operator_token: String,
     config: StationConfig,
 ) -> anyhow::Result<RunningStation> {
-    anyhow::ensure!(!operator_token.trim().is_empty(), "the operator token must not be empty");
+    anyhow::ensure!(
+        !operator_token.trim().is_empty(),
+        "the operator token must not be empty"
+    );
     let session = shared::bus::open(zenoh.config(&[DEFAULT_LISTEN.into()])?).await?;
     let station = Station::start(session, config).await?;
     let listener = tokio::net::TcpListener::bind(http)
@@ -158,7 +164,9 @@ pub async fn run(cli: Cli) -> anyhow::Result<()> {
         }
         _ => None,
     };
-    tokio::signal::ctrl_c().await.context("waiting for Ctrl-C")?;
+    tokio::signal::ctrl_c()
+        .await
+        .context("waiting for Ctrl-C")?;
     stop.store(true, Ordering::Relaxed);
     if let Some(fleet) = fleet {
         fleet.await.map_err(|e| anyhow!("fleet task: {e}"))??;
@@ -195,7 +203,9 @@ pub fn demo_fleet(demo: &DemoArgs, station_zenoh: &ZenohArgs) -> anyhow::Result<
 }
 
 /// The whole program.
-pub fn main_with_args<I: IntoIterator<Item = std::ffi::OsString>>(args: I) -> std::process::ExitCode {
+pub fn main_with_args<I: IntoIterator<Item = std::ffi::OsString>>(
+    args: I,
+) -> std::process::ExitCode {
     let cli = match Cli::try_parse_from(args) {
         Ok(c) => c,
         Err(e) => {
@@ -208,7 +218,10 @@ pub fn main_with_args<I: IntoIterator<Item = std::ffi::OsString>>(args: I) -> st
         }
     };
     vessel::cli::init_tracing();
-    let runtime = match tokio::runtime::Builder::new_multi_thread().enable_all().build() {
+    let runtime = match tokio::runtime::Builder::new_multi_thread()
+        .enable_all()
+        .build()
+    {
         Ok(r) => r,
         Err(e) => {
             eprintln!("error: starting the runtime: {e}");

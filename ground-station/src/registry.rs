@@ -89,7 +89,11 @@ impl LinkStats {
     }
 
     fn expire(&mut self, now_ns: i64) {
-        while self.arrivals.front().is_some_and(|(t, _, _)| now_ns - t > LINK_WINDOW_NS) {
+        while self
+            .arrivals
+            .front()
+            .is_some_and(|(t, _, _)| now_ns - t > LINK_WINDOW_NS)
+        {
             self.arrivals.pop_front();
         }
     }
@@ -244,7 +248,11 @@ impl FleetRegistry {
 
     /// Alive vessels.
     pub fn alive_ids(&self) -> Vec<VesselId> {
-        self.vessels.iter().filter(|(_, r)| r.alive).map(|(id, _)| id.clone()).collect()
+        self.vessels
+            .iter()
+            .filter(|(_, r)| r.alive)
+            .map(|(id, _)| id.clone())
+            .collect()
     }
 
     /// One vessel's record.
@@ -280,7 +288,13 @@ impl FleetRegistry {
     }
 
     /// A telemetry sample on `topic` from `id` arrived at `now_ns`.
-    pub fn on_message(&mut self, now_ns: i64, id: &VesselId, topic: Topic, payload: &[u8]) -> Ingest {
+    pub fn on_message(
+        &mut self,
+        now_ns: i64,
+        id: &VesselId,
+        topic: Topic,
+        payload: &[u8],
+    ) -> Ingest {
         let record = self.vessels.entry(id.clone()).or_default();
         let suffix = topic.suffix();
         // Decode what the station uses; every other topic must at least be a valid envelope.
@@ -300,11 +314,21 @@ impl FleetRegistry {
                 record.health_received_ns = Some(now_ns);
                 h
             }),
-            Topic::Detections => decode::<shared::messages::Detections>(payload).map(|e| (e.seq, e.sent_ns)),
-            Topic::Map => decode::<shared::messages::MapUpdate>(payload).map(|e| (e.seq, e.sent_ns)),
-            Topic::Path => decode::<shared::messages::PlannedPath>(payload).map(|e| (e.seq, e.sent_ns)),
-            Topic::Camera(_) => decode::<shared::messages::CameraFrame>(payload).map(|e| (e.seq, e.sent_ns)),
-            Topic::Acoustic => decode::<shared::messages::AcousticFix>(payload).map(|e| (e.seq, e.sent_ns)),
+            Topic::Detections => {
+                decode::<shared::messages::Detections>(payload).map(|e| (e.seq, e.sent_ns))
+            }
+            Topic::Map => {
+                decode::<shared::messages::MapUpdate>(payload).map(|e| (e.seq, e.sent_ns))
+            }
+            Topic::Path => {
+                decode::<shared::messages::PlannedPath>(payload).map(|e| (e.seq, e.sent_ns))
+            }
+            Topic::Camera(_) => {
+                decode::<shared::messages::CameraFrame>(payload).map(|e| (e.seq, e.sent_ns))
+            }
+            Topic::Acoustic => {
+                decode::<shared::messages::AcousticFix>(payload).map(|e| (e.seq, e.sent_ns))
+            }
         };
         let (seq, sent_ns) = match header {
             Ok(h) => h,
@@ -315,7 +339,9 @@ impl FleetRegistry {
                 return Ingest::Rejected(e);
             }
         };
-        record.link.record(now_ns, &suffix, seq, sent_ns, payload.len());
+        record
+            .link
+            .record(now_ns, &suffix, seq, sent_ns, payload.len());
         self.version += 1;
         let raw: Arc<str> = String::from_utf8_lossy(payload).into();
         record.topics.insert(
@@ -478,7 +504,12 @@ mod tests {
         let ms = 1_000_000;
         for seq in [0u64, 1, 2, 5, 6, 10] {
             let sent = seq as i64 * 100 * ms;
-            r.on_message(sent + 3 * ms, &id(), Topic::State, &state_payload(seq, sent, 0.0));
+            r.on_message(
+                sent + 3 * ms,
+                &id(),
+                Topic::State,
+                &state_payload(seq, sent, 0.0),
+            );
         }
         let s = r.summary(&id(), 1_000 * ms).expect("known").link;
         // 6 received, 2 + 3 missing.
@@ -499,7 +530,10 @@ mod tests {
         r.on_message(0, &id(), Topic::State, &state_payload(0, 0, 7.0));
         let before = r.get(&id()).expect("known").state.clone();
         for bad in [&b"{"[..], b"null", &health_payload(1, true)] {
-            assert!(matches!(r.on_message(1, &id(), Topic::State, bad), Ingest::Rejected(_)));
+            assert!(matches!(
+                r.on_message(1, &id(), Topic::State, bad),
+                Ingest::Rejected(_)
+            ));
         }
         let rec = r.get(&id()).expect("known");
         assert_eq!(rec.state, before);

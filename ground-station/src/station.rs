@@ -64,7 +64,10 @@ pub struct Station {
 
 impl Station {
     /// Start on an open session: declare the subscribers and spawn the heartbeat loop.
-    pub async fn start(session: zenoh::Session, config: StationConfig) -> anyhow::Result<Arc<Self>> {
+    pub async fn start(
+        session: zenoh::Session,
+        config: StationConfig,
+    ) -> anyhow::Result<Arc<Self>> {
         let station = Arc::new(Self {
             registry: Mutex::new(FleetRegistry::new(config.origin)),
             config,
@@ -79,7 +82,8 @@ impl Station {
             .session
             .declare_subscriber(keys::ALL)
             .callback(move |sample| {
-                let Some(ParsedKey::Telemetry(id, topic)) = keys::parse(sample.key_expr().as_str()) else {
+                let Some(ParsedKey::Telemetry(id, topic)) = keys::parse(sample.key_expr().as_str())
+                else {
                     return;
                 };
                 let payload = sample.payload().to_bytes();
@@ -160,7 +164,11 @@ impl Station {
 
     /// Send `id` one heartbeat now.
     pub async fn send_heartbeat(&self, id: &VesselId, kill: bool) -> anyhow::Result<()> {
-        let seq = self.heartbeat_seq.lock().unwrap_or_else(|p| p.into_inner()).next_seq();
+        let seq = self
+            .heartbeat_seq
+            .lock()
+            .unwrap_or_else(|p| p.into_inner())
+            .next_seq();
         let now = wall_clock_ns();
         let bytes = encode(&Envelope::new(
             seq,
@@ -184,7 +192,11 @@ impl Station {
 
     /// Send `command` to `id` and wait for its answer.
     pub async fn command(&self, id: &VesselId, command: Command) -> anyhow::Result<CommandOutcome> {
-        let seq = self.command_seq.lock().unwrap_or_else(|p| p.into_inner()).next_seq();
+        let seq = self
+            .command_seq
+            .lock()
+            .unwrap_or_else(|p| p.into_inner())
+            .next_seq();
         let key = keys::command(id, command.name());
         let now = wall_clock_ns();
         let bytes = encode(&Envelope::new(seq, now, now, command))?;

@@ -80,9 +80,10 @@ impl IntoResponse for ApiError {
         }
         let mut response = (status, axum::Json(body)).into_response();
         if status == StatusCode::UNAUTHORIZED {
-            response
-                .headers_mut()
-                .insert(header::WWW_AUTHENTICATE, header::HeaderValue::from_static("Bearer"));
+            response.headers_mut().insert(
+                header::WWW_AUTHENTICATE,
+                header::HeaderValue::from_static("Bearer"),
+            );
         }
         response
     }
@@ -155,9 +156,10 @@ fn known_vessel(state: &AppState, id: &str) -> Result<VesselId, ApiError> {
 fn outcome(id: VesselId, command: &str, o: Option<CommandOutcome>) -> Result<Response, ApiError> {
     match o {
         None => Err(ApiError::UnknownVessel(id.to_string())),
-        Some(CommandOutcome::Acked) => {
-            Ok(axum::Json(json!({"status": "acked", "vessel": id, "command": command})).into_response())
-        }
+        Some(CommandOutcome::Acked) => Ok(axum::Json(
+            json!({"status": "acked", "vessel": id, "command": command}),
+        )
+        .into_response()),
         Some(CommandOutcome::Refused(reason)) => Err(ApiError::Refused { vessel: id, reason }),
         Some(CommandOutcome::TimedOut) => Err(ApiError::Timeout(id)),
     }
@@ -178,22 +180,36 @@ async fn fleet(State(state): State<AppState>) -> impl IntoResponse {
     axum::Json(fleet_json(&state.station))
 }
 
-async fn vessel(State(state): State<AppState>, Path(id): Path<String>) -> Result<Response, ApiError> {
+async fn vessel(
+    State(state): State<AppState>,
+    Path(id): Path<String>,
+) -> Result<Response, ApiError> {
     let vid = known_vessel(&state, &id)?;
     let summary = state.station.registry().summary(&vid, wall_clock_ns());
     Ok(axum::Json(summary).into_response())
 }
 
-async fn arm(State(state): State<AppState>, Path(id): Path<String>, headers: HeaderMap) -> Result<Response, ApiError> {
+async fn arm(
+    State(state): State<AppState>,
+    Path(id): Path<String>,
+    headers: HeaderMap,
+) -> Result<Response, ApiError> {
     authorize(&state, &headers)?;
     let vid = known_vessel(&state, &id)?;
     let o = state.station.arm(&vid).await.map_err(ApiError::Internal)?;
     outcome(vid, "arm", o)
 }
 
-async fn estop(State(state): State<AppState>, Path(id): Path<String>) -> Result<Response, ApiError> {
+async fn estop(
+    State(state): State<AppState>,
+    Path(id): Path<String>,
+) -> Result<Response, ApiError> {
     let vid = known_vessel(&state, &id)?;
-    let o = state.station.estop(&vid).await.map_err(ApiError::Internal)?;
+    let o = state
+        .station
+        .estop(&vid)
+        .await
+        .map_err(ApiError::Internal)?;
     outcome(vid, "estop", o)
 }
 
@@ -221,7 +237,11 @@ async fn estop_all(State(state): State<AppState>) -> Result<Response, ApiError> 
     } else {
         StatusCode::GATEWAY_TIMEOUT
     };
-    Ok((status, axum::Json(json!({"status": if all_acked {"acked"} else {"partial"}, "vessels": vessels}))).into_response())
+    Ok((
+        status,
+        axum::Json(json!({"status": if all_acked {"acked"} else {"partial"}, "vessels": vessels})),
+    )
+        .into_response())
 }
 
 /// `POST /api/vessels/{id}/remote` body.
@@ -239,8 +259,11 @@ async fn remote(
 ) -> Result<Response, ApiError> {
     authorize(&state, &headers)?;
     let vid = known_vessel(&state, &id)?;
-    let req: RemoteRequest = serde_json::from_slice(&body)
-        .map_err(|e| ApiError::BadRequest(format!("expected {{\"thrusters\":[{{\"force_n\",\"angle_rad\"}},...]}}: {e}")))?;
+    let req: RemoteRequest = serde_json::from_slice(&body).map_err(|e| {
+        ApiError::BadRequest(format!(
+            "expected {{\"thrusters\":[{{\"force_n\",\"angle_rad\"}},...]}}: {e}"
+        ))
+    })?;
     if req.thrusters.len() != 2 {
         return Err(ApiError::BadRequest(format!(
             "expected 2 thrusters (left, right), got {}",
@@ -249,9 +272,12 @@ async fn remote(
     }
     let o = state
         .station
-        .command(&vid, Command::Remote {
-            thrusters: req.thrusters,
-        })
+        .command(
+            &vid,
+            Command::Remote {
+                thrusters: req.thrusters,
+            },
+        )
         .await
         .map_err(ApiError::Internal)?;
     outcome(vid, "remote", Some(o))

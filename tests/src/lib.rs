@@ -1,1 +1,180 @@
+//! Harness for end-to-end tests: free loopback ports, child processes that die with the test,
+//! an HTTP client for the station's API, a Zenoh observer, and a timeout on every wait.
 
+use std::future::Future;
+use std::net::TcpListener;
+use std::process::Stdio;
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, bail};
+use serde_json::Value;
+
+/// A free TCP port on 127.0.0.1, and `count - 1` free ports after it.
+pub fn free_ports(count: u16) -> anyhow::Result<u16> {
+    for _ in 0..200 {
+        let probe = TcpListener::bind("127.0.0.1:0")?;
+        let base = probe.local_addr()?.port();
+        drop(probe);
+        if base.checked_add(count).is_none() {
+            continue;
+        }
+        if (0..count).all(|i| TcpListener::bind(("127.0.0.1", base + i)).is_ok()) {
+            return Ok(base);
+        }
+    }
+    bail!("no run of {count} free ports found")
+}
+
+/// A child process killed when dropped.
+#[derive(Debug)]
+pub struct Child {
+    name: String,
+    child: tokio::process::Child,
+}
+
+impl Child {
+    /// Start `program` with `args`, output to this test's stderr.
+    pub fn spawn(
+        name: &str,
+        program: &str,
+        args: &[String],
+        env: &[(&str, &str)],
+    ) -> anyhow::Result<Self> {
+        let mut cmd = tokio::process::Command::new(program);
+        cmd.args(args)
+            .stdin(Stdio::null())
+            .stdout(Stdio::inherit())
+            .stderr(Stdio::inherit())
+            .kill_on_drop(true);
+        for (k, v) in env {
+            cmd.env(k, v);
+        }
+        let child = cmd
+            .spawn()
+            .with_context(|| format!("starting {name} ({program})"))?;
+        Ok(Self {
+            name: name.to_owned(),
+            child,
+        })
+    }
+
+    /// SIGKILL and reap.
+    pub async fn kill(&mut self) -> anyhow::Result<()> {
+        self.child
+            .kill()
+            .await
+            .with_context(|| format!("killing {}", self.name))
+    }
+}
+
+/// Poll `f` every 50 ms until it yields `Some`, or fail after `limit` with `what`.
+pub async fn wait_for<T, F, Fut>(limit: Duration, what: &str, mut f: F) -> anyhow::Result<T>
+where
+    F: FnMut() -> Fut,
+    Fut: Future<Output = Option<T>>,
+{
+    let start = Instant::now();
+    loop {
+        if let Some(v) = f().await {
+            return Ok(v);
+        }
+        if start.elapsed() > limit {
+            bail!("timed out after {limit:?} waiting for {what}");
+        }
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+}
+
+/// The station's HTTP API.
+#[derive(Debug, Clone)]
+pub struct Api {
+    /// `http://127.0.0.1:PORT`.
+    pub base: String,
+    /// The operator token.
+    pub token: String,
+    client: reqwest::Client,
+}
+
+impl Api {
+    /// A client for the station at `base` with `token`.
+    pub fn new(base: String, token: String) -> Self {
+        let client = reqwest::Client::builder()
+            .timeout(Duration::from_secs(5))
+            .no_proxy()
+            .build()
+            .unwrap_or_default();
+        Self {
+            base,
+            token,
+            client,
+        }
+    }
+
+    /// `GET /api/fleet`, `None` while the station is unreachable.
+    pub async fn fleet(&self) -> Option<Value> {
+        let r = self
+            .client
+            .get(format!("{}/api/fleet", self.base))
+            .send()
+            .await
+            .ok()?;
+        r.json().await.ok()
+    }
+
+    /// One vessel's row of the fleet.
+    pub async fn vessel(&self, id: &str) -> Option<Value> {
+        let fleet = self.fleet().await?;
+        fleet["vessels"]
+            .as_array()?
+            .iter()
+            .find(|v| v["id"] == id)
+            .cloned()
+    }
+
+    /// POST `path` with `body`, with or without the token; returns status and JSON.
+    pub async fn post(
+        &self,
+        path: &str,
+        body: Option<Value>,
+        with_token: bool,
+    ) -> anyhow::Result<(u16, Value)> {
+        let mut req = self.client.post(format!("{}{path}", self.base));
+        if with_token {
+            req = req.bearer_auth(&self.token);
+        }
+        if let Some(b) = body {
+            req = req.json(&b);
+        }
+        let r = req.send().await.with_context(|| format!("POST {path}"))?;
+        let status = r.status().as_u16();
+        let json = r.json().await.unwrap_or(Value::Null);
+        Ok((status, json))
+    }
+}
+
+/// A Zenoh config for a test observer that connects to `endpoints` and listens nowhere.
+pub fn observer_config(endpoints: &[String]) -> anyhow::Result<zenoh::Config> {
+    let args = shared::bus::ZenohArgs::loopback(vec!["tcp/127.0.0.1:0".into()], endpoints.to_vec());
+    Ok(args.config(&[])?)
+}
+
+/// True if `program` is on the PATH.
+pub fn have(program: &str) -> bool {
+    std::env::var_os("PATH")
+        .is_some_and(|paths| std::env::split_paths(&paths).any(|p| p.join(program).is_file()))
+}
+
+/// Skip a test that needs `program` on a machine without it, loudly; under CI (`CI` set) the
+/// missing tool is a failure, because `.ci/run` installs it.
+pub fn require_tool(program: &str, install: &str) -> bool {
+    if have(program) {
+        return true;
+    }
+    if std::env::var_os("CI").is_some() {
+        panic!("{program} is missing under CI: .ci/run must install it ({install})");
+    }
+    eprintln!(
+        "\n*** SKIPPED: {program} not found. Install it with `{install}` to run this test. ***\n"
+    );
+    false
+}

@@ -1,0 +1,3 @@
+fn main() -> std::process::ExitCode {
+    ground_station::cli::main_with_args(std::env::args_os())
+}

@@ -1,0 +1,4 @@
+//! End-to-end scenarios, one binary (see the modules).
+
+mod dashboard;
+mod estop;
