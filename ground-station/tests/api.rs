@@ -1,0 +1,197 @@
+//! The JSON API through `Router::oneshot`, against a real station session and a real simulated
+//! vessel on loopback Zenoh.
+
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+use axum::body::Body;
+use axum::http::{Request, StatusCode};
+use ground_station::station::{Station, StationConfig};
+use ground_station::web::{AppState, app};
+use serde_json::{Value, json};
+use shared::bus::ZenohArgs;
+use tower::ServiceExt;
+use vessel::services::{FleetOptions, Warp, run_fleet};
+
+const TOKEN: &str = "test-token";
+
+fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .and_then(|l| l.local_addr())
+        .map(|a| a.port())
+        .expect("a free port")
+}
+
+struct Setup {
+    state: AppState,
+    stop: Arc<AtomicBool>,
+    fleet: tokio::task::JoinHandle<anyhow::Result<vessel::services::FleetReport>>,
+    endpoint: String,
+}
+
+async fn setup() -> Setup {
+    let endpoint = format!("tcp/127.0.0.1:{}", free_port());
+    let config = ZenohArgs::loopback(vec![endpoint.clone()], vec![]).config(&[]).expect("config");
+    let session = shared::bus::open(config).await.expect("session");
+    let station = Station::start(session, StationConfig::default()).await.expect("station");
+    let mut options = FleetOptions::new(1);
+    options.warp = Warp::Factor(1.0);
+    options.zenoh = ZenohArgs::loopback(vec!["tcp/127.0.0.1:0".into()], vec![endpoint.clone()]);
+    let stop = Arc::new(AtomicBool::new(false));
+    let fleet = tokio::spawn(run_fleet(options, stop.clone()));
+    let state = AppState {
+        station,
+        operator_token: TOKEN.into(),
+    };
+    // Wait until the vessel is known and has reported health.
+    let start = Instant::now();
+    loop {
+        let (_, fleet) = call(&state, "GET", "/api/fleet", None, None).await;
+        let ready = fleet["vessels"]
+            .as_array()
+            .is_some_and(|v| v.iter().any(|v| v["id"] == "wamv-1" && v["heartbeat_age_s"].is_number()));
+        if ready {
+            break;
+        }
+        assert!(start.elapsed() < Duration::from_secs(20), "vessel never appeared: {fleet}");
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+    Setup {
+        state,
+        stop,
+        fleet,
+        endpoint,
+    }
+}
+
+async fn teardown(s: Setup) {
+    s.stop.store(true, Ordering::Relaxed);
+    s.fleet.await.expect("fleet task").expect("fleet ran");
+    s.state.station.close().await;
+}
+
+async fn call(state: &AppState, method: &str, path: &str, token: Option<&str>, body: Option<&str>) -> (StatusCode, Value) {
+    let mut req = Request::builder().method(method).uri(path);
+    if let Some(t) = token {
+        req = req.header("authorization", format!("Bearer {t}"));
+    }
+    let req = req
+        .header("content-type", "application/json")
+        .body(body.map(|b| Body::from(b.to_owned())).unwrap_or_else(Body::empty))
+        .expect("request");
+    let resp = app(state.clone()).oneshot(req).await.expect("infallible");
+    let status = resp.status();
+    let bytes = axum::body::to_bytes(resp.into_body(), 1 << 20).await.expect("body");
+    (status, serde_json::from_slice(&bytes).unwrap_or(Value::Null))
+}
+
+async fn armed(state: &AppState) -> bool {
+    // Health goes out at once on a change; give it a moment to arrive.
+    tokio::time::sleep(Duration::from_millis(200)).await;
+    let (_, v) = call(state, "GET", "/api/vessels/wamv-1", None, None).await;
+    v["armed"] == true
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn commands_need_the_token_and_answer_with_the_vessels_decision() {
+    let s = setup().await;
+    let st = &s.state;
+
+    let (status, fleet) = call(st, "GET", "/api/fleet", None, None).await;
+    assert_eq!(status, StatusCode::OK);
+    let v = &fleet["vessels"][0];
+    for field in ["id", "lat_deg", "lon_deg", "north_m", "east_m", "yaw_rad", "speed_mps", "armed", "killed", "heartbeat_age_s"] {
+        assert!(v.get(field).is_some(), "missing {field} in {v}");
+    }
+    assert!((v["lat_deg"].as_f64().expect("lat") - 1.2855).abs() < 0.01);
+
+    // No token, a wrong token, a malformed header: 401 and nothing changes.
+    for token in [None, Some("wrong"), Some("")] {
+        let (status, body) = call(st, "POST", "/api/vessels/wamv-1/arm", token, None).await;
+        assert_eq!(status, StatusCode::UNAUTHORIZED, "{token:?}: {body}");
+    }
+    assert!(!armed(st).await);
+
+    // Arm with the token.
+    let (status, body) = call(st, "POST", "/api/vessels/wamv-1/arm", Some(TOKEN), None).await;
+    assert_eq!(status, StatusCode::OK, "{body}");
+    assert_eq!(body["status"], "acked");
+    assert!(armed(st).await);
+
+    // Malformed remote bodies are 400 before anything is sent.
+    for bad in [
+        "{",
+        "{}",
+        r#"{"thrusters":[{"force_n":1.0,"angle_rad":0.0}]}"#,
+        r#"{"thrusters":[{"force_n":1.0},{"force_n":1.0,"angle_rad":0.0}]}"#,
+        r#"{"thrusters":[{"force_n":NaN,"angle_rad":0.0},{"force_n":1.0,"angle_rad":0.0}]}"#,
+        r#"{"thrusters":[{"force_n":1,"angle_rad":0,"turbo":1},{"force_n":1,"angle_rad":0}]}"#,
+    ] {
+        let (status, body) = call(st, "POST", "/api/vessels/wamv-1/remote", Some(TOKEN), Some(bad)).await;
+        assert_eq!(status, StatusCode::BAD_REQUEST, "{bad}: {body}");
+    }
+    // Out of the thrusters' range: the vessel refuses with a reason (409).
+    let too_much = json!({"thrusters": [{"force_n": 5000.0, "angle_rad": 0.0}, {"force_n": 0.0, "angle_rad": 0.0}]});
+    let (status, body) = call(st, "POST", "/api/vessels/wamv-1/remote", Some(TOKEN), Some(&too_much.to_string())).await;
+    assert_eq!(status, StatusCode::CONFLICT, "{body}");
+    assert!(body["reason"].as_str().expect("reason").contains("force_n"), "{body}");
+    // A good set point is acked.
+    let ok = json!({"thrusters": [{"force_n": 80.0, "angle_rad": 0.1}, {"force_n": 80.0, "angle_rad": 0.1}]});
+    let (status, body) = call(st, "POST", "/api/vessels/wamv-1/remote", Some(TOKEN), Some(&ok.to_string())).await;
+    assert_eq!(status, StatusCode::OK, "{body}");
+
+    // E-stop needs no token; afterwards driving is refused until re-armed.
+    let (status, body) = call(st, "POST", "/api/vessels/wamv-1/estop", None, None).await;
+    assert_eq!(status, StatusCode::OK, "{body}");
+    assert!(!armed(st).await);
+    let (_, v) = call(st, "GET", "/api/vessels/wamv-1", None, None).await;
+    assert_eq!(v["killed"], true, "{v}");
+    assert_eq!(v["estop_requested"], true, "{v}");
+    let (status, _) = call(st, "POST", "/api/vessels/wamv-1/remote", Some(TOKEN), Some(&ok.to_string())).await;
+    assert_eq!(status, StatusCode::CONFLICT);
+    let (status, _) = call(st, "POST", "/api/vessels/wamv-1/arm", Some(TOKEN), None).await;
+    assert_eq!(status, StatusCode::OK);
+    assert!(armed(st).await);
+
+    // E-stop all, without a token.
+    let (status, body) = call(st, "POST", "/api/estop", None, None).await;
+    assert_eq!(status, StatusCode::OK, "{body}");
+    assert!(!armed(st).await);
+
+    // Unknown vessels are 404, with or without a token.
+    for path in ["/api/vessels/nobody/arm", "/api/vessels/nobody/estop", "/api/vessels/NOT%20AN%20ID/estop"] {
+        let (status, _) = call(st, "POST", path, Some(TOKEN), None).await;
+        assert_eq!(status, StatusCode::NOT_FOUND, "{path}");
+    }
+    teardown(s).await;
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn a_vessel_that_never_answers_is_a_504() {
+    let s = setup().await;
+    // A "vessel" that announces itself but serves no commands.
+    let ghost_config = ZenohArgs::loopback(vec!["tcp/127.0.0.1:0".into()], vec![s.endpoint.clone()])
+        .config(&[])
+        .expect("config");
+    let ghost = shared::bus::open(ghost_config).await.expect("ghost session");
+    let _token = ghost
+        .liveliness()
+        .declare_token("fleet/ghost-1/alive")
+        .await
+        .expect("token");
+    let start = Instant::now();
+    while call(&s.state, "GET", "/api/vessels/ghost-1", None, None).await.0 != StatusCode::OK {
+        assert!(start.elapsed() < Duration::from_secs(10), "ghost never appeared");
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+    let (status, body) = call(&s.state, "POST", "/api/vessels/ghost-1/arm", Some(TOKEN), None).await;
+    assert_eq!(status, StatusCode::GATEWAY_TIMEOUT, "{body}");
+    // E-stop still latches the kill flag for its heartbeats even though no ack came.
+    let (status, _) = call(&s.state, "POST", "/api/vessels/ghost-1/estop", None, None).await;
+    assert_eq!(status, StatusCode::GATEWAY_TIMEOUT);
+    let (_, v) = call(&s.state, "GET", "/api/vessels/ghost-1", None, None).await;
+    assert_eq!(v["estop_requested"], true, "{v}");
+    ghost.close().await.expect("close");
+    teardown(s).await;
+}
