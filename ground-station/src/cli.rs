@@ -127,6 +127,12 @@ pub async fn start(
         station: station.clone(),
         operator_token: operator_token.clone(),
     });
+    // Telemetry frames are small and latency matters more than packet count: no Nagle.
+    let listener = axum::serve::ListenerExt::tap_io(listener, |tcp| {
+        if let Err(e) = tcp.set_nodelay(true) {
+            tracing::debug!("TCP_NODELAY: {e}");
+        }
+    });
     let server = tokio::spawn(async move {
         if let Err(e) = axum::serve(listener, router).await {
             tracing::error!("HTTP server stopped: {e}");

@@ -32,9 +32,13 @@ struct Setup {
 
 async fn setup() -> Setup {
     let endpoint = format!("tcp/127.0.0.1:{}", free_port());
-    let config = ZenohArgs::loopback(vec![endpoint.clone()], vec![]).config(&[]).expect("config");
+    let config = ZenohArgs::loopback(vec![endpoint.clone()], vec![])
+        .config(&[])
+        .expect("config");
     let session = shared::bus::open(config).await.expect("session");
-    let station = Station::start(session, StationConfig::default()).await.expect("station");
+    let station = Station::start(session, StationConfig::default())
+        .await
+        .expect("station");
     let mut options = FleetOptions::new(1);
     options.warp = Warp::Factor(1.0);
     options.zenoh = ZenohArgs::loopback(vec!["tcp/127.0.0.1:0".into()], vec![endpoint.clone()]);
@@ -48,13 +52,17 @@ async fn setup() -> Setup {
     let start = Instant::now();
     loop {
         let (_, fleet) = call(&state, "GET", "/api/fleet", None, None).await;
-        let ready = fleet["vessels"]
-            .as_array()
-            .is_some_and(|v| v.iter().any(|v| v["id"] == "wamv-1" && v["heartbeat_age_s"].is_number()));
+        let ready = fleet["vessels"].as_array().is_some_and(|v| {
+            v.iter()
+                .any(|v| v["id"] == "wamv-1" && v["heartbeat_age_s"].is_number())
+        });
         if ready {
             break;
         }
-        assert!(start.elapsed() < Duration::from_secs(20), "vessel never appeared: {fleet}");
+        assert!(
+            start.elapsed() < Duration::from_secs(20),
+            "vessel never appeared: {fleet}"
+        );
         tokio::time::sleep(Duration::from_millis(50)).await;
     }
     Setup {
@@ -71,19 +79,33 @@ async fn teardown(s: Setup) {
     s.state.station.close().await;
 }
 
-async fn call(state: &AppState, method: &str, path: &str, token: Option<&str>, body: Option<&str>) -> (StatusCode, Value) {
+async fn call(
+    state: &AppState,
+    method: &str,
+    path: &str,
+    token: Option<&str>,
+    body: Option<&str>,
+) -> (StatusCode, Value) {
     let mut req = Request::builder().method(method).uri(path);
     if let Some(t) = token {
         req = req.header("authorization", format!("Bearer {t}"));
     }
     let req = req
         .header("content-type", "application/json")
-        .body(body.map(|b| Body::from(b.to_owned())).unwrap_or_else(Body::empty))
+        .body(
+            body.map(|b| Body::from(b.to_owned()))
+                .unwrap_or_else(Body::empty),
+        )
         .expect("request");
     let resp = app(state.clone()).oneshot(req).await.expect("infallible");
     let status = resp.status();
-    let bytes = axum::body::to_bytes(resp.into_body(), 1 << 20).await.expect("body");
-    (status, serde_json::from_slice(&bytes).unwrap_or(Value::Null))
+    let bytes = axum::body::to_bytes(resp.into_body(), 1 << 20)
+        .await
+        .expect("body");
+    (
+        status,
+        serde_json::from_slice(&bytes).unwrap_or(Value::Null),
+    )
 }
 
 async fn armed(state: &AppState) -> bool {
@@ -101,7 +123,18 @@ async fn commands_need_the_token_and_answer_with_the_vessels_decision() {
     let (status, fleet) = call(st, "GET", "/api/fleet", None, None).await;
     assert_eq!(status, StatusCode::OK);
     let v = &fleet["vessels"][0];
-    for field in ["id", "lat_deg", "lon_deg", "north_m", "east_m", "yaw_rad", "speed_mps", "armed", "killed", "heartbeat_age_s"] {
+    for field in [
+        "id",
+        "lat_deg",
+        "lon_deg",
+        "north_m",
+        "east_m",
+        "yaw_rad",
+        "speed_mps",
+        "armed",
+        "killed",
+        "heartbeat_age_s",
+    ] {
         assert!(v.get(field).is_some(), "missing {field} in {v}");
     }
     assert!((v["lat_deg"].as_f64().expect("lat") - 1.2855).abs() < 0.01);
@@ -128,17 +161,41 @@ async fn commands_need_the_token_and_answer_with_the_vessels_decision() {
         r#"{"thrusters":[{"force_n":NaN,"angle_rad":0.0},{"force_n":1.0,"angle_rad":0.0}]}"#,
         r#"{"thrusters":[{"force_n":1,"angle_rad":0,"turbo":1},{"force_n":1,"angle_rad":0}]}"#,
     ] {
-        let (status, body) = call(st, "POST", "/api/vessels/wamv-1/remote", Some(TOKEN), Some(bad)).await;
+        let (status, body) = call(
+            st,
+            "POST",
+            "/api/vessels/wamv-1/remote",
+            Some(TOKEN),
+            Some(bad),
+        )
+        .await;
         assert_eq!(status, StatusCode::BAD_REQUEST, "{bad}: {body}");
     }
     // Out of the thrusters' range: the vessel refuses with a reason (409).
     let too_much = json!({"thrusters": [{"force_n": 5000.0, "angle_rad": 0.0}, {"force_n": 0.0, "angle_rad": 0.0}]});
-    let (status, body) = call(st, "POST", "/api/vessels/wamv-1/remote", Some(TOKEN), Some(&too_much.to_string())).await;
+    let (status, body) = call(
+        st,
+        "POST",
+        "/api/vessels/wamv-1/remote",
+        Some(TOKEN),
+        Some(&too_much.to_string()),
+    )
+    .await;
     assert_eq!(status, StatusCode::CONFLICT, "{body}");
-    assert!(body["reason"].as_str().expect("reason").contains("force_n"), "{body}");
+    assert!(
+        body["reason"].as_str().expect("reason").contains("force_n"),
+        "{body}"
+    );
     // A good set point is acked.
     let ok = json!({"thrusters": [{"force_n": 80.0, "angle_rad": 0.1}, {"force_n": 80.0, "angle_rad": 0.1}]});
-    let (status, body) = call(st, "POST", "/api/vessels/wamv-1/remote", Some(TOKEN), Some(&ok.to_string())).await;
+    let (status, body) = call(
+        st,
+        "POST",
+        "/api/vessels/wamv-1/remote",
+        Some(TOKEN),
+        Some(&ok.to_string()),
+    )
+    .await;
     assert_eq!(status, StatusCode::OK, "{body}");
 
     // E-stop needs no token; afterwards driving is refused until re-armed.
@@ -148,7 +205,14 @@ async fn commands_need_the_token_and_answer_with_the_vessels_decision() {
     let (_, v) = call(st, "GET", "/api/vessels/wamv-1", None, None).await;
     assert_eq!(v["killed"], true, "{v}");
     assert_eq!(v["estop_requested"], true, "{v}");
-    let (status, _) = call(st, "POST", "/api/vessels/wamv-1/remote", Some(TOKEN), Some(&ok.to_string())).await;
+    let (status, _) = call(
+        st,
+        "POST",
+        "/api/vessels/wamv-1/remote",
+        Some(TOKEN),
+        Some(&ok.to_string()),
+    )
+    .await;
     assert_eq!(status, StatusCode::CONFLICT);
     let (status, _) = call(st, "POST", "/api/vessels/wamv-1/arm", Some(TOKEN), None).await;
     assert_eq!(status, StatusCode::OK);
@@ -160,7 +224,11 @@ async fn commands_need_the_token_and_answer_with_the_vessels_decision() {
     assert!(!armed(st).await);
 
     // Unknown vessels are 404, with or without a token.
-    for path in ["/api/vessels/nobody/arm", "/api/vessels/nobody/estop", "/api/vessels/NOT%20AN%20ID/estop"] {
+    for path in [
+        "/api/vessels/nobody/arm",
+        "/api/vessels/nobody/estop",
+        "/api/vessels/NOT%20AN%20ID/estop",
+    ] {
         let (status, _) = call(st, "POST", path, Some(TOKEN), None).await;
         assert_eq!(status, StatusCode::NOT_FOUND, "{path}");
     }
@@ -171,21 +239,38 @@ async fn commands_need_the_token_and_answer_with_the_vessels_decision() {
 async fn a_vessel_that_never_answers_is_a_504() {
     let s = setup().await;
     // A "vessel" that announces itself but serves no commands.
-    let ghost_config = ZenohArgs::loopback(vec!["tcp/127.0.0.1:0".into()], vec![s.endpoint.clone()])
-        .config(&[])
-        .expect("config");
-    let ghost = shared::bus::open(ghost_config).await.expect("ghost session");
+    let ghost_config =
+        ZenohArgs::loopback(vec!["tcp/127.0.0.1:0".into()], vec![s.endpoint.clone()])
+            .config(&[])
+            .expect("config");
+    let ghost = shared::bus::open(ghost_config)
+        .await
+        .expect("ghost session");
     let _token = ghost
         .liveliness()
         .declare_token("fleet/ghost-1/alive")
         .await
         .expect("token");
     let start = Instant::now();
-    while call(&s.state, "GET", "/api/vessels/ghost-1", None, None).await.0 != StatusCode::OK {
-        assert!(start.elapsed() < Duration::from_secs(10), "ghost never appeared");
+    while call(&s.state, "GET", "/api/vessels/ghost-1", None, None)
+        .await
+        .0
+        != StatusCode::OK
+    {
+        assert!(
+            start.elapsed() < Duration::from_secs(10),
+            "ghost never appeared"
+        );
         tokio::time::sleep(Duration::from_millis(50)).await;
     }
-    let (status, body) = call(&s.state, "POST", "/api/vessels/ghost-1/arm", Some(TOKEN), None).await;
+    let (status, body) = call(
+        &s.state,
+        "POST",
+        "/api/vessels/ghost-1/arm",
+        Some(TOKEN),
+        None,
+    )
+    .await;
     assert_eq!(status, StatusCode::GATEWAY_TIMEOUT, "{body}");
     // E-stop still latches the kill flag for its heartbeats even though no ack came.
     let (status, _) = call(&s.state, "POST", "/api/vessels/ghost-1/estop", None, None).await;

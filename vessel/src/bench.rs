@@ -1,12 +1,411 @@
-//! `vessel bench`: placeholder until the rows are written.
-/// Flags.
+//! `vessel bench`: the headline figures, each measured against a baseline in the same run and
+//! reported as `ratio` = baseline time / our time (bigger is better). `--json` prints one
+//! object per row. BENCHMARKS.md records the table and the command that made it.
+//!
+//! Rows:
+//! - `sim_10_vessels_warp_max`: simulated seconds per wall second for 10 vessels at `--warp
+//!   max` with their full services (own Zenoh session each, telemetry over TCP to a shore
+//!   subscriber), against the same 10 hulls stepped bare (physics only, no services).
+//! - `telemetry_latency_vessel_gs_ws`: a simulated vessel's `state` from its publish stamp to
+//!   a WebSocket client of a ground-station process, against a bare Zenoh put → subscriber
+//!   delivery of the same payload between two sessions on loopback.
+//! - `codec_state_round_trip`: encode + decode of a `state` envelope through `shared::codec`
+//!   (which refuses NaN by reading its output back), against plain serde_json.
+
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, anyhow, bail};
+use futures::StreamExt;
+use serde_json::{Value, json};
+use shared::bus::ZenohArgs;
+use shared::codec::{Envelope, decode, encode, wall_clock_ns};
+use shared::geodesy::{Geodetic, LocalNed};
+
+use crate::config::VesselConfig;
+use crate::services::fleet::{PHYSICS_DT_S, state_message};
+use crate::services::{FleetOptions, Warp, run_fleet};
+use crate::sim::world::{SimVessel, World, WorldSpec};
+
+/// `vessel bench` flags.
 #[derive(Debug, Clone, clap::Args)]
 pub struct BenchArgs {
     /// One JSON object per row.
     #[arg(long)]
     pub json: bool,
+    /// The ground-station binary for the latency row; by default the one beside this binary.
+    #[arg(long)]
+    pub ground_station: Option<PathBuf>,
+    /// Simulated seconds for the fleet row.
+    #[arg(long, default_value_t = 1800.0)]
+    pub sim_seconds: f64,
+    /// Latency samples per path.
+    #[arg(long, default_value_t = 500)]
+    pub samples: usize,
 }
-/// Run.
-pub async fn run(_args: BenchArgs) -> anyhow::Result<()> {
-    anyhow::bail!("not yet")
+
+/// One row of the table.
+#[derive(Debug, Clone)]
+pub struct Row {
+    /// What is measured.
+    pub name: &'static str,
+    /// Our figures, units in the names.
+    pub figures: Vec<(&'static str, f64)>,
+    /// The baseline's name.
+    pub baseline: &'static str,
+    /// The baseline's figures.
+    pub baseline_figures: Vec<(&'static str, f64)>,
+    /// Baseline time / our time.
+    pub ratio: f64,
+}
+
+impl Row {
+    /// The row as one JSON object.
+    pub fn to_json(&self) -> Value {
+        let mut o = serde_json::Map::new();
+        o.insert("name".into(), json!(self.name));
+        for (k, v) in &self.figures {
+            o.insert((*k).into(), json!(v));
+        }
+        let mut b = serde_json::Map::new();
+        b.insert("name".into(), json!(self.baseline));
+        for (k, v) in &self.baseline_figures {
+            b.insert((*k).into(), json!(v));
+        }
+        o.insert("baseline".into(), Value::Object(b));
+        o.insert("ratio".into(), json!(self.ratio));
+        Value::Object(o)
+    }
+}
+
+fn free_port() -> anyhow::Result<u16> {
+    Ok(std::net::TcpListener::bind("127.0.0.1:0")?
+        .local_addr()?
+        .port())
+}
+
+fn percentile(sorted: &[f64], p: f64) -> f64 {
+    if sorted.is_empty() {
+        return f64::NAN;
+    }
+    sorted[((sorted.len() - 1) as f64 * p).round() as usize]
+}
+
+/// Simulated seconds per wall second of 10 vessels at warp max, with services vs bare physics.
+pub async fn sim_fleet_row(sim_seconds: f64) -> anyhow::Result<Row> {
+    const VESSELS: usize = 10;
+    let spec = WorldSpec::default_world();
+    let config = VesselConfig::default();
+
+    let steps = (sim_seconds / PHYSICS_DT_S).round() as u64;
+    let sims = (0..VESSELS)
+        .map(|i| SimVessel::new(config.hull, config.thrusters, spec.spawn(i)))
+        .collect();
+    let mut world = World::new(spec.clone(), sims, 1);
+    let frame = LocalNed::new(Geodetic::from(spec.file().datum));
+    let start = Instant::now();
+    let mut checksum = 0.0;
+    for step in 0..steps {
+        world.step(PHYSICS_DT_S);
+        if step % 10 == 0 {
+            // The bare loop still forms each state message, so only the services differ.
+            for v in world.vessels() {
+                checksum += state_message(v, world.environment().current_ned(), &frame).speed_mps;
+            }
+        }
+    }
+    let bare_s = start.elapsed().as_secs_f64();
+    std::hint::black_box(checksum);
+
+    // A shore subscriber, so telemetry really crosses TCP.
+    let port = free_port()?;
+    let endpoint = format!("tcp/127.0.0.1:{port}");
+    let shore =
+        shared::bus::open(ZenohArgs::loopback(vec![endpoint.clone()], vec![]).config(&[])?).await?;
+    let received = Arc::new(AtomicU64::new(0));
+    let counter = received.clone();
+    let _sub = shore
+        .declare_subscriber(shared::keys::ALL)
+        .callback(move |_| {
+            counter.fetch_add(1, Ordering::Relaxed);
+        })
+        .await
+        .map_err(|e| anyhow!("{e}"))?;
+    let mut options = FleetOptions::new(VESSELS);
+    options.warp = Warp::Max;
+    options.duration_s = Some(sim_seconds);
+    options.zenoh = ZenohArgs::loopback(vec!["tcp/127.0.0.1:0".into()], vec![endpoint]);
+    // Let every vessel's link to the shore come up before timing.
+    let report = run_fleet(options, Arc::new(AtomicBool::new(false))).await?;
+    tokio::time::sleep(Duration::from_millis(300)).await;
+    let delivered = received.load(Ordering::Relaxed) as f64;
+    shore.close().await.map_err(|e| anyhow!("{e}"))?;
+
+    let ours_rtf = report.sim_time_s / report.wall_time_s;
+    let bare_rtf = sim_seconds / bare_s;
+    Ok(Row {
+        name: "sim_10_vessels_warp_max",
+        figures: vec![
+            ("realtime_factor", ours_rtf),
+            ("wall_s", report.wall_time_s),
+            (
+                "messages_per_wall_s",
+                report.messages as f64 / report.wall_time_s,
+            ),
+            (
+                "delivered_fraction",
+                delivered / report.messages.max(1) as f64,
+            ),
+        ],
+        baseline: "same_10_hulls_physics_only",
+        baseline_figures: vec![("realtime_factor", bare_rtf), ("wall_s", bare_s)],
+        ratio: bare_s / report.wall_time_s * (report.sim_time_s / sim_seconds),
+    })
+}
+
+/// Latency of `state` from a simulated vessel through a ground-station process to a WebSocket.
+pub async fn latency_row(ground_station: &std::path::Path, samples: usize) -> anyhow::Result<Row> {
+    if !ground_station.is_file() {
+        bail!(
+            "ground-station binary not found at {} (build it with `cargo build --release -p ground-station`, \
+             or pass --ground-station PATH)",
+            ground_station.display()
+        );
+    }
+    // Baseline: a bare put -> subscriber between two sessions on loopback.
+    let baseline_ms = bare_zenoh_latency_ms(samples).await?;
+
+    let zport = free_port()?;
+    let hport = free_port()?;
+    let mut gs = tokio::process::Command::new(ground_station)
+        .args([
+            "--listen",
+            &format!("tcp/127.0.0.1:{zport}"),
+            "--http",
+            &format!("127.0.0.1:{hport}"),
+            "--operator-token",
+            "bench",
+        ])
+        .env("RUST_LOG", "warn")
+        .stdout(std::process::Stdio::null())
+        .kill_on_drop(true)
+        .spawn()
+        .with_context(|| format!("starting {}", ground_station.display()))?;
+
+    let mut options = FleetOptions::new(1);
+    options.warp = Warp::Factor(1.0);
+    let mut config = VesselConfig::default();
+    config.rates.state_hz = 50.0;
+    options.settings = config.validate()?;
+    options.zenoh = ZenohArgs::loopback(
+        vec!["tcp/127.0.0.1:0".into()],
+        vec![format!("tcp/127.0.0.1:{zport}")],
+    );
+    let stop = Arc::new(AtomicBool::new(false));
+    let fleet = tokio::spawn(run_fleet(options, stop.clone()));
+
+    let url = format!("ws://127.0.0.1:{hport}/ws");
+    let deadline = Instant::now() + Duration::from_secs(20);
+    let (mut ws, _) = loop {
+        match tokio_tungstenite::connect_async(url.as_str()).await {
+            Ok(c) => break c,
+            Err(e) if Instant::now() > deadline => bail!("connecting to {url}: {e}"),
+            Err(_) => tokio::time::sleep(Duration::from_millis(100)).await,
+        }
+    };
+    let mut latencies_ms = Vec::with_capacity(samples);
+    let warmup = 20;
+    let mut seen = 0usize;
+    let deadline = Instant::now() + Duration::from_secs(120);
+    while latencies_ms.len() < samples && Instant::now() < deadline {
+        let Ok(Some(msg)) = tokio::time::timeout(Duration::from_secs(5), ws.next()).await else {
+            bail!("no telemetry on {url}");
+        };
+        let text = match msg? {
+            tokio_tungstenite::tungstenite::Message::Text(t) => t,
+            _ => continue,
+        };
+        let now = wall_clock_ns();
+        let frame: Value = serde_json::from_str(&text)?;
+        if frame["type"] != "telemetry" || frame["topic"] != "state" {
+            continue;
+        }
+        seen += 1;
+        if seen <= warmup {
+            continue;
+        }
+        let sent = frame["msg"]["sent_ns"].as_i64().context("sent_ns")?;
+        latencies_ms.push((now - sent) as f64 / 1e6);
+    }
+    stop.store(true, Ordering::Relaxed);
+    fleet.await??;
+    let _ = gs.kill().await;
+    latencies_ms.sort_by(f64::total_cmp);
+    let (p50, p99) = (
+        percentile(&latencies_ms, 0.5),
+        percentile(&latencies_ms, 0.99),
+    );
+    let (b50, b99) = (
+        percentile(&baseline_ms, 0.5),
+        percentile(&baseline_ms, 0.99),
+    );
+    Ok(Row {
+        name: "telemetry_latency_vessel_gs_ws",
+        figures: vec![
+            ("p50_ms", p50),
+            ("p99_ms", p99),
+            ("samples", latencies_ms.len() as f64),
+        ],
+        baseline: "bare_zenoh_put_to_subscriber",
+        baseline_figures: vec![
+            ("p50_ms", b50),
+            ("p99_ms", b99),
+            ("samples", baseline_ms.len() as f64),
+        ],
+        ratio: b50 / p50,
+    })
+}
+
+async fn bare_zenoh_latency_ms(samples: usize) -> anyhow::Result<Vec<f64>> {
+    let port = free_port()?;
+    let endpoint = format!("tcp/127.0.0.1:{port}");
+    let a =
+        shared::bus::open(ZenohArgs::loopback(vec![endpoint.clone()], vec![]).config(&[])?).await?;
+    let b = shared::bus::open(
+        ZenohArgs::loopback(vec!["tcp/127.0.0.1:0".into()], vec![endpoint]).config(&[])?,
+    )
+    .await?;
+    let sub = b
+        .declare_subscriber("bench/latency")
+        .await
+        .map_err(|e| anyhow!("{e}"))?;
+    let publisher = a
+        .declare_publisher("bench/latency")
+        .await
+        .map_err(|e| anyhow!("{e}"))?;
+    // Same payload size as a state envelope.
+    let filler = "x".repeat(520);
+    let mut out = Vec::with_capacity(samples);
+    let deadline = Instant::now() + Duration::from_secs(60);
+    let mut tick = tokio::time::interval(Duration::from_millis(20));
+    let mut sent_count = 0usize;
+    while out.len() < samples && Instant::now() < deadline {
+        tick.tick().await;
+        publisher
+            .put(format!("{} {filler}", wall_clock_ns()))
+            .await
+            .map_err(|e| anyhow!("{e}"))?;
+        sent_count += 1;
+        // Wait for this sample's delivery before the next put, as the telemetry path does at
+        // 50 Hz; the first 20 warm the link up.
+        if let Ok(Ok(s)) = tokio::time::timeout(Duration::from_millis(15), sub.recv_async()).await {
+            let now = wall_clock_ns();
+            let text = String::from_utf8_lossy(&s.payload().to_bytes()).into_owned();
+            let sent = text.split(' ').next().and_then(|t| t.parse::<i64>().ok());
+            if let (Some(sent), true) = (sent, sent_count > 20) {
+                out.push((now - sent) as f64 / 1e6);
+            }
+        }
+    }
+    a.close().await.map_err(|e| anyhow!("{e}"))?;
+    b.close().await.map_err(|e| anyhow!("{e}"))?;
+    out.sort_by(f64::total_cmp);
+    Ok(out)
+}
+
+/// Encode + decode of a state envelope, ours against plain serde_json.
+pub fn codec_row(iterations: usize) -> anyhow::Result<Row> {
+    let spec = WorldSpec::default_world();
+    let config = VesselConfig::default();
+    let v = SimVessel::new(config.hull, config.thrusters, spec.spawn(0));
+    let frame = LocalNed::new(Geodetic::from(spec.file().datum));
+    let env = Envelope::new(1, 2, 3, state_message(&v, (0.1, 0.0), &frame));
+    let time = |f: &dyn Fn() -> anyhow::Result<()>| -> anyhow::Result<Vec<f64>> {
+        let mut t = Vec::with_capacity(iterations);
+        for _ in 0..iterations {
+            let s = Instant::now();
+            f()?;
+            t.push(s.elapsed().as_secs_f64() * 1e6);
+        }
+        t.sort_by(f64::total_cmp);
+        Ok(t)
+    };
+    let ours = time(&|| {
+        let bytes = encode(&env)?;
+        let back = decode::<shared::messages::VesselState>(&bytes)?;
+        std::hint::black_box(back);
+        Ok(())
+    })?;
+    let plain = time(&|| {
+        let bytes = serde_json::to_vec(&env)?;
+        let back: Envelope<shared::messages::VesselState> = serde_json::from_slice(&bytes)?;
+        std::hint::black_box(back);
+        Ok(())
+    })?;
+    let (m, p) = (percentile(&ours, 0.5), percentile(&ours, 0.99));
+    let (bm, bp) = (percentile(&plain, 0.5), percentile(&plain, 0.99));
+    Ok(Row {
+        name: "codec_state_round_trip",
+        figures: vec![("median_us", m), ("p99_us", p)],
+        baseline: "serde_json_unchecked",
+        baseline_figures: vec![("median_us", bm), ("p99_us", bp)],
+        ratio: bm / m,
+    })
+}
+
+fn print_row(row: &Row, json: bool) {
+    if json {
+        println!("{}", row.to_json());
+    } else {
+        let figs = |f: &[(&str, f64)]| {
+            f.iter()
+                .map(|(k, v)| format!("{k}={v:.3}"))
+                .collect::<Vec<_>>()
+                .join(" ")
+        };
+        println!(
+            "{:<32} {}  | {} {}  | ratio {:.3}",
+            row.name,
+            figs(&row.figures),
+            row.baseline,
+            figs(&row.baseline_figures),
+            row.ratio
+        );
+    }
+}
+
+/// Run every row.
+pub async fn run(args: BenchArgs) -> anyhow::Result<()> {
+    anyhow::ensure!(
+        args.sim_seconds > 0.0 && args.samples > 0,
+        "--sim-seconds and --samples must be positive"
+    );
+    let gs = match args.ground_station.clone() {
+        Some(p) => p,
+        None => std::env::current_exe()?
+            .parent()
+            .map(|d| d.join("ground-station"))
+            .context("locating the ground-station binary")?,
+    };
+    print_row(&codec_row(20_000)?, args.json);
+    print_row(&sim_fleet_row(args.sim_seconds).await?, args.json);
+    print_row(&latency_row(&gs, args.samples).await?, args.json);
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn codec_row_measures_both_paths() {
+        let row = codec_row(200).expect("runs");
+        let j = row.to_json();
+        assert_eq!(j["name"], "codec_state_round_trip");
+        assert!(j["median_us"].as_f64().expect("median") > 0.0);
+        assert!(j["baseline"]["median_us"].as_f64().expect("baseline") > 0.0);
+        assert!(j["ratio"].as_f64().expect("ratio").is_finite());
+    }
 }

@@ -105,20 +105,14 @@ pub enum ConfigError {
     },
 }
 
-/// A validated [`VesselConfig`].
-#[derive(Debug, Clone, PartialEq)]
+/// A validated [`VesselConfig`] (the defaults are valid, which a test checks).
+#[derive(Debug, Clone, PartialEq, Default)]
 pub struct VesselSettings(VesselConfig);
 
 impl VesselSettings {
     /// The configuration.
     pub fn get(&self) -> &VesselConfig {
         &self.0
-    }
-}
-
-impl Default for VesselSettings {
-    fn default() -> Self {
-        Self(VesselConfig::default())
     }
 }
 

@@ -53,14 +53,12 @@ impl Default for PropellerConfig {
     /// WAM-V thruster limits (VRX `wamv_gazebo` thruster plugin, maxForceFwd/maxForceRev), with
     /// a 0.4 m/rev lead and 1500 rpm top speed typical of an electric outboard.
     fn default() -> Self {
-        let max_speed_radps = 1500.0 / 60.0 * std::f64::consts::TAU;
-        let lead_m_per_rev = 0.4;
-        let slip_mps = lead_m_per_rev * max_speed_radps / std::f64::consts::TAU;
+        // At 1500 rpm a 0.4 m/rev lead advances 10 m/s, so k = F / (10 m/s)².
         Self {
-            k_ahead_kg_per_m: 250.0 / (slip_mps * slip_mps),
-            k_astern_kg_per_m: 100.0 / (slip_mps * slip_mps),
-            lead_m_per_rev,
-            max_speed_radps,
+            k_ahead_kg_per_m: 2.5,
+            k_astern_kg_per_m: 1.0,
+            lead_m_per_rev: 0.4,
+            max_speed_radps: 1500.0 / 60.0 * std::f64::consts::TAU,
         }
     }
 }

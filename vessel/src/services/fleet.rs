@@ -188,7 +188,7 @@ pub async fn run_fleet(
                 }
             }
             Warp::Max => {
-                if step % schedule.control_every == 0 {
+                if step.is_multiple_of(schedule.control_every) {
                     tokio::task::yield_now().await;
                 }
             }
@@ -221,7 +221,7 @@ pub async fn run_fleet(
             }
             node.stack.tick_safety(now_link);
             let sim = world.vessel_mut(i).context("vessel index")?;
-            if step % schedule.control_every == 0 {
+            if step.is_multiple_of(schedule.control_every) {
                 let out = node.stack.control_step(now_link, &sim.thruster_readings());
                 sim.command(out.demands, out.powered);
             } else if !node.stack.output().powered {
@@ -232,7 +232,7 @@ pub async fn run_fleet(
 
             let health = node.stack.health(now_link, datum_msg, true);
             let flags = (health.armed, health.killed);
-            if flags != last_flags[i] || step % schedule.health_every == 0 {
+            if flags != last_flags[i] || step.is_multiple_of(schedule.health_every) {
                 last_flags[i] = flags;
                 report.bytes += node.health.put(stamp_ns, health).await? as u64;
                 report.messages += 1;
@@ -242,7 +242,7 @@ pub async fn run_fleet(
         world.step(PHYSICS_DT_S);
         step += 1;
 
-        if step % schedule.state_every == 0 {
+        if step.is_multiple_of(schedule.state_every) {
             let stamp_ns = epoch_ns + (world.time_s() * 1e9) as i64;
             let current = world.environment().current_ned();
             for (node, sim) in nodes.iter_mut().zip(world.vessels()) {

@@ -147,8 +147,8 @@ impl WorldSpec {
         if !(d.lat_deg.is_finite()
             && d.lat_deg.abs() <= 90.0
             && d.lon_deg.is_finite()
-            && d.lon_deg.abs() <= 180.0)
-            || !d.height_m.is_finite()
+            && d.lon_deg.abs() <= 180.0
+            && d.height_m.is_finite())
         {
             return Err(bad(format!("datum {d:?} is not a position on Earth")));
         }
