@@ -147,18 +147,25 @@ pub async fn run_fleet(
     let frame = LocalNed::new(Geodetic::from(datum_msg));
     let config = options.settings.get().clone();
 
-    let mut sims = Vec::with_capacity(options.vessels);
-    let mut nodes = Vec::with_capacity(options.vessels);
+    let sims = (0..options.vessels)
+        .map(|i| SimVessel::new(config.hull, config.thrusters, spec.spawn(i)))
+        .collect();
+    // Sessions open concurrently, each in its own task: each may wait out Zenoh's scouting
+    // delay, and that wait blocks the task it runs in.
+    let mut opening = Vec::with_capacity(options.vessels);
     for i in 0..options.vessels {
-        sims.push(SimVessel::new(config.hull, config.thrusters, spec.spawn(i)));
         let id = VesselId::simulated(i);
-        let zc = vessel_zenoh_config(&options.zenoh, i)?;
         let stack = VesselStack::new(id.clone(), options.settings.clone());
-        nodes.push(
+        let zc = vessel_zenoh_config(&options.zenoh, i)?;
+        opening.push(tokio::spawn(async move {
             VesselNode::open(stack, zc)
                 .await
-                .with_context(|| format!("starting {id}"))?,
-        );
+                .with_context(|| format!("starting {id}"))
+        }));
+    }
+    let mut nodes = Vec::with_capacity(options.vessels);
+    for task in opening {
+        nodes.push(task.await.context("opening a vessel session")??);
     }
     let mut world = World::new(spec, sims, options.seed);
     let schedule = Schedule::new(&options.settings);

@@ -11,9 +11,9 @@
 //! Parameters (all in [`HullConfig::default`]): mass, yaw inertia and the linear and quadratic
 //! damping are VRX's published WAM-V values (osrf/vrx, `wamv_gazebo` dynamics plugin and base
 //! URDF: m = 180 kg, I_z = 446 kg m², X_u = 51.3, X_|u|u = 72.4, Y_v = 40, N_r = 400, Y_|v|v =
-//! N_|r|r = 0). VRX sets added mass to zero; this model keeps it, with strip-theory estimates
-//! for two slender demi-hulls (see the field docs), because added mass is what makes the
-//! Munk moment and the sway/yaw coupling of a real hull.
+//! N_|r|r = 0). VRX sets added mass to zero; this model keeps a modest added mass (see
+//! [`HullConfig::default`]) so that accelerations, the Munk moment and the sway/yaw coupling
+//! through C_A are present, while keeping the hull directionally stable as a real WAM-V is.
 
 use nalgebra::{Matrix3, Vector3};
 use serde::{Deserialize, Serialize};
@@ -61,11 +61,14 @@ impl Default for HullConfig {
             yaw_inertia_kg_m2: 446.0,
             // Surge: ~5% of displacement for a slender body (Fossen 2011, §6.4 rule of thumb).
             added_mass_surge_kg: 9.0,
-            // Sway: a half-submerged circular section has added mass equal to its displaced
-            // mass, so the two demi-hulls together add about the displacement (180 kg).
-            added_mass_sway_kg: 180.0,
-            // Yaw: the sway added mass distributed over a 4.9 m hull, a_v L²/12.
-            added_inertia_yaw_kg_m2: 360.0,
+            // Sway and yaw: 10% of the rigid-body values. Strip theory would give a sway added
+            // mass near the displacement (~180 kg), but without the hull-lift cross terms Y_r,
+            // N_v (which VRX does not publish) the Munk moment (a_v − a_u) u v then makes
+            // straight running unstable: the linear criterion Y_v N_r > (a_v − a_u)(m + a_u) U²
+            // fails above a_v ≈ 26 kg at the 2.2 m/s top speed. 18 kg keeps it stable; the
+            // test `straight_running_is_directionally_stable` checks it.
+            added_mass_sway_kg: 18.0,
+            added_inertia_yaw_kg_m2: 45.0,
             surge_damping_linear: 51.3,
             surge_damping_quadratic: 72.4,
             sway_damping_linear: 40.0,
@@ -243,6 +246,35 @@ mod tests {
                 energy = e;
             }
         }
+    }
+
+    #[test]
+    fn straight_running_is_directionally_stable() {
+        let c = HullConfig::default();
+        let model = HullModel::new(c);
+        // The linear sway-yaw stability criterion at 2.5 m/s, faster than the WAM-V goes.
+        let u = 2.5;
+        let destabilising = (c.added_mass_sway_kg - c.added_mass_surge_kg)
+            * (c.mass_kg + c.added_mass_surge_kg)
+            * u
+            * u;
+        assert!(c.sway_damping_linear * c.yaw_damping_linear > destabilising);
+        // A kicked straight run: constant thrust ahead, an initial yaw rate and sway; both die out.
+        let mut s = PlanarState {
+            surge_rel_mps: 2.0,
+            sway_rel_mps: 0.3,
+            yaw_rate_radps: 0.3,
+            ..Default::default()
+        };
+        let tau = Vector3::new(51.3 * 2.0 + 72.4 * 4.0, 0.0, 0.0);
+        for _ in 0..6000 {
+            s = model.step(&s, &tau, (0.0, 0.0), 0.01);
+        }
+        assert!(
+            s.yaw_rate_radps.abs() < 1e-3 && s.sway_rel_mps.abs() < 1e-3,
+            "{s:?}"
+        );
+        assert_relative_eq!(s.surge_rel_mps, 2.0, epsilon = 1e-3);
     }
 
     #[test]
