@@ -142,7 +142,19 @@ pub fn init_tracing() {
 pub fn main_with_args<I: IntoIterator<Item = std::ffi::OsString>>(
     args: I,
 ) -> std::process::ExitCode {
-    let cli = match Cli::try_parse_from(args) {
+    run_main(args, run)
+}
+
+/// Shared `main` of the project's binaries: parse `C` (printing clap's message and exiting 2
+/// on bad flags), initialise logging, and drive `run` on a multi-thread tokio runtime.
+pub fn run_main<C, I, F, Fut>(args: I, run: F) -> std::process::ExitCode
+where
+    C: Parser,
+    I: IntoIterator<Item = std::ffi::OsString>,
+    F: FnOnce(C) -> Fut,
+    Fut: std::future::Future<Output = anyhow::Result<()>>,
+{
+    let cli = match C::try_parse_from(args) {
         Ok(c) => c,
         Err(e) => {
             let _ = e.print();

@@ -15,6 +15,7 @@ use vessel::services::{FleetOptions, Warp, run_fleet};
 
 #[tokio::test(flavor = "multi_thread")]
 async fn dashboard_shows_the_fleet_and_its_estop_buttons_work() -> anyhow::Result<()> {
+    let _serial = crate::SERIAL.lock().await;
     let apt = "apt-get install chromium chromium-driver";
     if !require_tool("chromium", apt) || !require_tool("chromedriver", apt) {
         return Ok(());

@@ -16,6 +16,7 @@ const TOKEN: &str = "e2e-operator-token";
 
 #[tokio::test(flavor = "multi_thread")]
 async fn heartbeat_loss_stops_every_thruster_within_600_ms() -> anyhow::Result<()> {
+    let _serial = crate::SERIAL.lock().await;
     let gs_zenoh = free_ports(1)?;
     let vessel_base = free_ports(2)?;
     let http = free_ports(1)?;
