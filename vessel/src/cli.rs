@@ -152,7 +152,7 @@ where
     C: Parser,
     I: IntoIterator<Item = std::ffi::OsString>,
     F: FnOnce(C) -> Fut,
-    Fut: std::future::Future<Output = anyhow::Result<()>>,
+    Fut: Future<Output = anyhow::Result<()>>,
 {
     let cli = match C::try_parse_from(args) {
         Ok(c) => c,
