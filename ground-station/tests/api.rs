@@ -108,11 +108,18 @@ async fn call(
     )
 }
 
-async fn armed(state: &AppState) -> bool {
-    // Health goes out at once on a change; give it a moment to arrive.
-    tokio::time::sleep(Duration::from_millis(200)).await;
-    let (_, v) = call(state, "GET", "/api/vessels/wamv-1", None, None).await;
-    v["armed"] == true
+/// Whether wamv-1 reports itself armed, once its health has had time to say so: up to 5 s for
+/// an expected `true`, and a fixed 300 ms for an expected `false` (proving nothing changed).
+async fn armed(state: &AppState, expect: bool) -> bool {
+    let start = Instant::now();
+    loop {
+        tokio::time::sleep(Duration::from_millis(if expect { 25 } else { 300 })).await;
+        let (_, v) = call(state, "GET", "/api/vessels/wamv-1", None, None).await;
+        let armed = v["armed"] == true;
+        if !expect || armed || start.elapsed() > Duration::from_secs(5) {
+            return armed;
+        }
+    }
 }
 
 #[tokio::test(flavor = "multi_thread")]
@@ -144,13 +151,13 @@ async fn commands_need_the_token_and_answer_with_the_vessels_decision() {
         let (status, body) = call(st, "POST", "/api/vessels/wamv-1/arm", token, None).await;
         assert_eq!(status, StatusCode::UNAUTHORIZED, "{token:?}: {body}");
     }
-    assert!(!armed(st).await);
+    assert!(!armed(st, false).await);
 
     // Arm with the token.
     let (status, body) = call(st, "POST", "/api/vessels/wamv-1/arm", Some(TOKEN), None).await;
     assert_eq!(status, StatusCode::OK, "{body}");
     assert_eq!(body["status"], "acked");
-    assert!(armed(st).await);
+    assert!(armed(st, true).await);
 
     // Malformed remote bodies are 400 before anything is sent.
     for bad in [
@@ -201,7 +208,7 @@ async fn commands_need_the_token_and_answer_with_the_vessels_decision() {
     // E-stop needs no token; afterwards driving is refused until re-armed.
     let (status, body) = call(st, "POST", "/api/vessels/wamv-1/estop", None, None).await;
     assert_eq!(status, StatusCode::OK, "{body}");
-    assert!(!armed(st).await);
+    assert!(!armed(st, false).await);
     let (_, v) = call(st, "GET", "/api/vessels/wamv-1", None, None).await;
     assert_eq!(v["killed"], true, "{v}");
     assert_eq!(v["estop_requested"], true, "{v}");
@@ -216,12 +223,12 @@ async fn commands_need_the_token_and_answer_with_the_vessels_decision() {
     assert_eq!(status, StatusCode::CONFLICT);
     let (status, _) = call(st, "POST", "/api/vessels/wamv-1/arm", Some(TOKEN), None).await;
     assert_eq!(status, StatusCode::OK);
-    assert!(armed(st).await);
+    assert!(armed(st, true).await);
 
     // E-stop all, without a token.
     let (status, body) = call(st, "POST", "/api/estop", None, None).await;
     assert_eq!(status, StatusCode::OK, "{body}");
-    assert!(!armed(st).await);
+    assert!(!armed(st, false).await);
 
     // Unknown vessels are 404, with or without a token.
     for path in [
