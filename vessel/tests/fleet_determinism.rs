@@ -48,8 +48,7 @@ async fn run(seed: u64) -> States {
         .expect("fleet runs");
     tokio::time::sleep(std::time::Duration::from_millis(200)).await;
     observer.close().await.expect("close");
-    let out = states.lock().expect("lock").clone();
-    out
+    states.lock().expect("lock").clone()
 }
 
 #[tokio::test(flavor = "multi_thread")]
