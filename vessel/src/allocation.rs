@@ -61,6 +61,23 @@ pub struct ThrusterGeometry {
     pub max_angle_step_rad: f64,
 }
 
+impl ThrusterGeometry {
+    /// The allocator's view of a configured thruster for a control period of `dt_s`: the
+    /// force range is eq. 17's static thrust at full speed astern and ahead.
+    pub fn from_config(t: &crate::sim::thruster::ThrusterConfig, dt_s: f64) -> Self {
+        let model = crate::thrust::PropellerModel::new(t.propeller);
+        let max = t.propeller.max_speed_radps;
+        Self {
+            position_x_m: t.position_x_m,
+            position_y_m: t.position_y_m,
+            min_force_n: model.thrust_n(-max, 0.0),
+            max_force_n: model.thrust_n(max, 0.0),
+            max_angle_rad: t.max_angle_rad,
+            max_angle_step_rad: t.slew_rate_radps * dt_s,
+        }
+    }
+}
+
 /// Weights and iteration limits.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]

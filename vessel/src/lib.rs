@@ -7,6 +7,7 @@ pub mod autonomy;
 pub mod bench;
 pub mod cli;
 pub mod config;
+pub mod control;
 pub mod kinematics;
 pub mod safety;
 pub mod services;

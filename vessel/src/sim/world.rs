@@ -362,6 +362,18 @@ impl World {
         }
     }
 
+    /// A world like [`World::new`] but with `environment` in place of the world file's.
+    pub fn with_environment(
+        spec: WorldSpec,
+        vessels: Vec<SimVessel>,
+        environment: EnvironmentConfig,
+        seed: u64,
+    ) -> Self {
+        let mut world = Self::new(spec, vessels, seed);
+        world.environment = Environment::new(environment);
+        world
+    }
+
     /// The description.
     pub fn spec(&self) -> &WorldSpec {
         &self.spec
