@@ -11,6 +11,11 @@
 //!   delivery of the same payload between two sessions on loopback.
 //! - `codec_state_round_trip`: encode + decode of a `state` envelope through `shared::codec`
 //!   (which refuses NaN by reading its output back), against plain serde_json.
+//! - `allocation_sqp_clarabel`: one control step's allocation (eq. 13-16: SQP, each QP by the
+//!   reused Clarabel solver) over a slowly varying demand, against the unconstrained
+//!   pseudo-inverse of the extended thrust configuration matrix for the same demands.
+//! - `control_step`: tracking law (eq. 7) + allocation + inverse propeller model (eq. 17),
+//!   against the same with the pseudo-inverse allocation.
 
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -355,6 +360,146 @@ pub fn codec_row(iterations: usize) -> anyhow::Result<Row> {
     })
 }
 
+/// A slowly varying demand τ(t) sampled at 20 Hz, like station keeping in gusts produces.
+fn demand(step: usize) -> [f64; 3] {
+    let t = step as f64 * 0.05;
+    [
+        150.0 + 100.0 * (0.3 * t).sin(),
+        60.0 * (0.2 * t).sin(),
+        200.0 * (0.25 * t).sin(),
+    ]
+}
+
+/// The unconstrained baseline: τ = B_e u with u = [F_L cos α_L, F_L sin α_L, F_R cos α_R,
+/// F_R sin α_R] and B_e constant, so u = B_e⁺ τ; forces and angles are read off u.
+struct PseudoInverse {
+    pinv: nalgebra::Matrix4x3<f64>,
+}
+
+impl PseudoInverse {
+    fn new(geometry: &[crate::allocation::ThrusterGeometry; 2]) -> Self {
+        let mut be = nalgebra::Matrix3x4::zeros();
+        for (i, t) in geometry.iter().enumerate() {
+            be[(0, 2 * i)] = 1.0;
+            be[(1, 2 * i + 1)] = 1.0;
+            be[(2, 2 * i)] = -t.position_y_m;
+            be[(2, 2 * i + 1)] = t.position_x_m;
+        }
+        let pinv = be.transpose()
+            * (be * be.transpose())
+                .try_inverse()
+                .unwrap_or_else(nalgebra::Matrix3::identity);
+        Self { pinv }
+    }
+
+    fn allocate(&self, tau: [f64; 3]) -> ([f64; 2], [f64; 2]) {
+        let u = self.pinv * nalgebra::Vector3::from(tau);
+        let f = [u[0].hypot(u[1]), u[2].hypot(u[3])];
+        let a = [u[1].atan2(u[0]), u[3].atan2(u[2])];
+        (f, a)
+    }
+}
+
+fn timed_percentiles(mut samples_us: Vec<f64>) -> (f64, f64) {
+    samples_us.sort_by(f64::total_cmp);
+    (percentile(&samples_us, 0.5), percentile(&samples_us, 0.99))
+}
+
+/// Allocation per control step: SQP with Clarabel against the pseudo-inverse.
+pub fn allocation_row(steps: usize) -> anyhow::Result<Row> {
+    use crate::allocation::{AllocationConfig, ThrustAllocator, ThrusterGeometry};
+    let config = VesselConfig::default();
+    let geometry = config
+        .thrusters
+        .map(|t| ThrusterGeometry::from_config(&t, 0.05));
+    let mut sqp = ThrustAllocator::new(geometry, AllocationConfig::default())?;
+    let pinv = PseudoInverse::new(&geometry);
+    let mut ours = Vec::with_capacity(steps);
+    let mut base = Vec::with_capacity(steps);
+    let mut iterations = 0u64;
+    for step in 0..steps {
+        let tau = demand(step);
+        let s = Instant::now();
+        let out = std::hint::black_box(sqp.allocate(tau));
+        ours.push(s.elapsed().as_secs_f64() * 1e6);
+        iterations += u64::from(out.iterations);
+        let s = Instant::now();
+        std::hint::black_box(pinv.allocate(std::hint::black_box(tau)));
+        base.push(s.elapsed().as_secs_f64() * 1e6);
+    }
+    let (m, p) = timed_percentiles(ours);
+    let (bm, bp) = timed_percentiles(base);
+    Ok(Row {
+        name: "allocation_sqp_clarabel",
+        figures: vec![
+            ("median_us", m),
+            ("p99_us", p),
+            ("sqp_iterations_mean", iterations as f64 / steps as f64),
+        ],
+        baseline: "unconstrained_pseudo_inverse",
+        baseline_figures: vec![("median_us", bm), ("p99_us", bp)],
+        ratio: bm / m,
+    })
+}
+
+/// The whole control step: tracking law, allocation, inverse propeller model.
+pub fn control_step_row(steps: usize) -> anyhow::Result<Row> {
+    use crate::allocation::{AllocationConfig, ThrustAllocator, ThrusterGeometry};
+    use crate::control::{PlanarMotion, TrackingConfig, TrackingController};
+    use crate::thrust::PropellerModel;
+    let config = VesselConfig::default();
+    let controller = TrackingController::new(&config.hull, &TrackingConfig::default(), 0.05)?;
+    let geometry = config
+        .thrusters
+        .map(|t| ThrusterGeometry::from_config(&t, 0.05));
+    let mut sqp = ThrustAllocator::new(geometry, AllocationConfig::default())?;
+    let pinv = PseudoInverse::new(&geometry);
+    let props = config.thrusters.map(|t| PropellerModel::new(t.propeller));
+    let reference = PlanarMotion::default();
+    let state_at = |step: usize| {
+        let t = step as f64 * 0.05;
+        PlanarMotion {
+            q: nalgebra::Vector3::new(
+                0.5 * (0.1 * t).sin(),
+                0.4 * (0.13 * t).cos(),
+                0.05 * (0.07 * t).sin(),
+            ),
+            q_dot: nalgebra::Vector3::new(
+                0.05 * (0.1 * t).cos(),
+                -0.05 * (0.13 * t).sin(),
+                0.0035 * (0.07 * t).cos(),
+            ),
+        }
+    };
+    let mut ours = Vec::with_capacity(steps);
+    let mut base = Vec::with_capacity(steps);
+    for step in 0..steps {
+        let state = state_at(step);
+        let s = Instant::now();
+        let tau = controller.control(&state, &reference, &nalgebra::Vector3::zeros());
+        let out = sqp.allocate([tau.x, tau.y, tau.z]);
+        let w: [f64; 2] =
+            std::array::from_fn(|i| props[i].speed_for_thrust(out.forces_n[i], 0.3).speed_radps);
+        std::hint::black_box(w);
+        ours.push(s.elapsed().as_secs_f64() * 1e6);
+        let s = Instant::now();
+        let tau = controller.control(&state, &reference, &nalgebra::Vector3::zeros());
+        let (f, _) = pinv.allocate([tau.x, tau.y, tau.z]);
+        let w: [f64; 2] = std::array::from_fn(|i| props[i].speed_for_thrust(f[i], 0.3).speed_radps);
+        std::hint::black_box(w);
+        base.push(s.elapsed().as_secs_f64() * 1e6);
+    }
+    let (m, p) = timed_percentiles(ours);
+    let (bm, bp) = timed_percentiles(base);
+    Ok(Row {
+        name: "control_step",
+        figures: vec![("median_us", m), ("p99_us", p)],
+        baseline: "control_step_with_pseudo_inverse",
+        baseline_figures: vec![("median_us", bm), ("p99_us", bp)],
+        ratio: bm / m,
+    })
+}
+
 fn print_row(row: &Row, json: bool) {
     if json {
         println!("{}", row.to_json());
@@ -390,6 +535,8 @@ pub async fn run(args: BenchArgs) -> anyhow::Result<()> {
             .context("locating the ground-station binary")?,
     };
     print_row(&codec_row(20_000)?, args.json);
+    print_row(&allocation_row(20_000)?, args.json);
+    print_row(&control_step_row(20_000)?, args.json);
     print_row(&sim_fleet_row(args.sim_seconds).await?, args.json);
     print_row(&latency_row(&gs, args.samples).await?, args.json);
     Ok(())
@@ -398,6 +545,36 @@ pub async fn run(args: BenchArgs) -> anyhow::Result<()> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn allocation_rows_measure_both_paths() {
+        for row in [
+            allocation_row(50).expect("runs"),
+            control_step_row(50).expect("runs"),
+        ] {
+            let j = row.to_json();
+            assert!(j["median_us"].as_f64().expect("median") > 0.0, "{j}");
+            assert!(
+                j["baseline"]["median_us"].as_f64().expect("baseline") >= 0.0,
+                "{j}"
+            );
+        }
+    }
+
+    #[test]
+    fn pseudo_inverse_baseline_reproduces_tau() {
+        use crate::allocation::{ThrusterGeometry, configuration_matrix};
+        let config = VesselConfig::default();
+        let g = config
+            .thrusters
+            .map(|t| ThrusterGeometry::from_config(&t, 0.05));
+        let (f, a) = PseudoInverse::new(&g).allocate([120.0, 30.0, -50.0]);
+        let tau = configuration_matrix(&g, a) * nalgebra::Vector2::from(f);
+        assert!(
+            (tau - nalgebra::Vector3::new(120.0, 30.0, -50.0)).norm() < 1e-9,
+            "{tau}"
+        );
+    }
 
     #[test]
     fn codec_row_measures_both_paths() {
