@@ -314,102 +314,55 @@ impl ThrustAllocator {
         let mut a = Vector2::from(a0);
         let mut iterations = 0;
         let mut qp_iterations = 0;
-        let mut escape_stall = false;
         for _ in 0..self.config.max_iterations {
             iterations += 1;
-            let fk = [f.x, f.y];
-            let ak = [a.x, a.y];
-            let B = configuration_matrix(&self.thrusters, ak);
-            // At f = 0 the equality's sensitivity to steering vanishes and the QP cannot see
-            // that turning a thruster would help (pure sway from rest is a stationary point of
-            // φ). When the exact linearisation stalls short of τ, the next QP linearises about
-            // at least 5% of full thrust, which keeps steering visible; the line search still
-            // judges every step on the true cost.
-            let floor = if escape_stall {
-                0.05 * self.force_scale_n
-            } else {
-                0.0
+            let mut step = match self.qp_step(&tau_v, &f, &a, &a0, f) {
+                Ok((candidate, qpi)) => {
+                    qp_iterations += qpi;
+                    candidate
+                }
+                Err(qpi) => return self.hold(tau_v, iterations, qp_iterations + qpi),
             };
-            let f_lin = fk.map(|x| {
-                if x.abs() < floor {
-                    floor.copysign(if x == 0.0 { 1.0 } else { x })
-                } else {
-                    x
-                }
-            });
-            let J = angle_jacobian(&self.thrusters, ak, f_lin);
-            // The QP is posed about (f_lin, α); f_lin = f except when escaping a stall.
-            let base = Vector2::from(f_lin);
-            let fs = self.force_scale_n;
-            // Rows of eq. 16b divided by F_s: B Δf̃ + (J/F_s) Δα + s̃ = (τ − B f)/F_s.
-            for c in 0..2 {
-                for r in 0..3 {
-                    self.a_values[a_index(c, r)] = B[(r, c)];
-                    self.a_values[a_index(c + 2, r)] = J[(r, c)] / fs;
-                }
-            }
-            let rhs = (tau_v - B * base) / fs;
-            self.b[..3].copy_from_slice(rhs.as_slice());
-            let steering = self.config.steering_weight / (fs * fs);
-            for i in 0..2 {
-                let t = &self.thrusters[i];
-                let done = a[i] - a0[i];
-                let lo_a = (-t.max_angle_rad - a[i]).max(-t.max_angle_step_rad - done);
-                let hi_a = (t.max_angle_rad - a[i])
-                    .min(t.max_angle_step_rad - done)
-                    .max(lo_a);
-                // Upper rows: x_i ≤ hi; lower rows: −x_i ≤ −lo.
-                self.b[3 + i] = (t.max_force_n - base[i]) / fs;
-                self.b[7 + i] = -(t.min_force_n - base[i]) / fs;
-                self.b[5 + i] = hi_a;
-                self.b[9 + i] = -lo_a;
-                self.q[i] = 2.0 * self.config.thrust_weight * base[i] / fs;
-                self.q[2 + i] = 2.0 * steering * done;
-            }
-            let updated = self
-                .solver
-                .update_A(&self.a_values)
-                .and_then(|_| self.solver.update_b(&self.b))
-                .and_then(|_| self.solver.update_q(&self.q));
-            if updated.is_err() {
-                return self.hold(tau_v, iterations, qp_iterations);
-            }
-            self.solver.solve();
-            let sol = &self.solver.solution;
-            qp_iterations += sol.iterations;
-            if !matches!(
-                sol.status,
-                SolverStatus::Solved | SolverStatus::AlmostSolved
-            ) {
-                return self.hold(tau_v, iterations, qp_iterations);
-            }
-            let fs = self.force_scale_n;
-            let (df, da) = (
-                Vector2::new(sol.x[0] * fs, sol.x[1] * fs),
-                Vector2::new(sol.x[2], sol.x[3]),
-            );
-            // Backtracking on the merit function φ.
-            let phi_now = self.merit(&tau_v, &f, &a, &a0);
-            let mut step = 1.0;
-            let mut accepted = None;
-            for _ in 0..10 {
-                let (fc, ac) = self.clamp(f + (base + df - f) * step, a + da * step, &a0);
-                if self.merit(&tau_v, &fc, &ac, &a0) < phi_now {
-                    accepted = Some((fc, ac));
+            if step.is_none() {
+                // At f = 0 the equality's sensitivity to steering vanishes, so the QP cannot
+                // see that turning the thrusters would help: pure sway from rest is a saddle
+                // of φ. When the exact linearisation stalls short of τ, linearise instead about
+                // ±5% of full thrust on the idle thrusters, each sign pattern in turn, and
+                // take the best step the line search accepts.
+                let unmet = (tau_v - configuration_matrix(&self.thrusters, [a.x, a.y]) * f).norm();
+                if unmet <= 1e-3 * (1.0 + tau_v.norm()) {
                     break;
                 }
-                step *= 0.5;
-            }
-            let Some((fc, ac)) = accepted else {
-                let unmet = (tau_v - configuration_matrix(&self.thrusters, [a.x, a.y]) * f).norm();
-                if !escape_stall && unmet > 1e-3 * (1.0 + tau_v.norm()) {
-                    escape_stall = true;
-                    continue;
+                let floor = 0.05 * self.force_scale_n;
+                let mut best: Option<(Vector2<f64>, Vector2<f64>, f64)> = None;
+                for signs in [[1.0, 1.0], [1.0, -1.0], [-1.0, 1.0], [-1.0, -1.0]] {
+                    let f_lin = Vector2::new(
+                        if f.x.abs() < floor {
+                            signs[0] * floor
+                        } else {
+                            f.x
+                        },
+                        if f.y.abs() < floor {
+                            signs[1] * floor
+                        } else {
+                            f.y
+                        },
+                    );
+                    match self.qp_step(&tau_v, &f, &a, &a0, f_lin) {
+                        Ok((Some((fc, ac)), qpi)) => {
+                            qp_iterations += qpi;
+                            let phi = self.merit(&tau_v, &fc, &ac, &a0);
+                            if best.is_none_or(|b| phi < b.2) {
+                                best = Some((fc, ac, phi));
+                            }
+                        }
+                        Ok((None, qpi)) | Err(qpi) => qp_iterations += qpi,
+                    }
                 }
-                // No descent along the QP's direction: (f, α) is stationary to working precision.
-                break;
-            };
-            escape_stall = false;
+                step = best.map(|(fc, ac, _)| (fc, ac));
+            }
+            // No descent along any QP direction: (f, α) is stationary to working precision.
+            let Some((fc, ac)) = step else { break };
             let moved_f = (fc - f).abs().max();
             let moved_a = (ac - a).abs().max();
             f = fc;
@@ -421,6 +374,80 @@ impl ThrustAllocator {
         self.forces_n = [f.x, f.y];
         self.angles_rad = [a.x, a.y];
         self.outcome(tau_v, iterations, qp_iterations, true)
+    }
+
+    /// One QP of eq. 16 posed about (`f_lin`, α) (f_lin = f except when escaping a stall),
+    /// then a backtracking line search on φ from (f, α). `Ok(None)` when no step lowers φ;
+    /// `Err` when the QP could not be solved. Carries the interior-point iteration count.
+    fn qp_step(
+        &mut self,
+        tau_v: &Vector3<f64>,
+        f: &Vector2<f64>,
+        a: &Vector2<f64>,
+        a0: &[f64; 2],
+        f_lin: Vector2<f64>,
+    ) -> Result<(Option<(Vector2<f64>, Vector2<f64>)>, u32), u32> {
+        let ak = [a.x, a.y];
+        let B = configuration_matrix(&self.thrusters, ak);
+        let J = angle_jacobian(&self.thrusters, ak, [f_lin.x, f_lin.y]);
+        let fs = self.force_scale_n;
+        // Rows of eq. 16b divided by F_s: B Δf̃ + (J/F_s) Δα + s̃ = (τ − B f_lin)/F_s.
+        for c in 0..2 {
+            for r in 0..3 {
+                self.a_values[a_index(c, r)] = B[(r, c)];
+                self.a_values[a_index(c + 2, r)] = J[(r, c)] / fs;
+            }
+        }
+        let rhs = (tau_v - B * f_lin) / fs;
+        self.b[..3].copy_from_slice(rhs.as_slice());
+        let steering = self.config.steering_weight / (fs * fs);
+        for i in 0..2 {
+            let t = &self.thrusters[i];
+            let done = a[i] - a0[i];
+            let lo_a = (-t.max_angle_rad - a[i]).max(-t.max_angle_step_rad - done);
+            let hi_a = (t.max_angle_rad - a[i])
+                .min(t.max_angle_step_rad - done)
+                .max(lo_a);
+            // Upper rows: x_i ≤ hi; lower rows: −x_i ≤ −lo.
+            self.b[3 + i] = (t.max_force_n - f_lin[i]) / fs;
+            self.b[7 + i] = -(t.min_force_n - f_lin[i]) / fs;
+            self.b[5 + i] = hi_a;
+            self.b[9 + i] = -lo_a;
+            self.q[i] = 2.0 * self.config.thrust_weight * f_lin[i] / fs;
+            self.q[2 + i] = 2.0 * steering * done;
+        }
+        let updated = self
+            .solver
+            .update_A(&self.a_values)
+            .and_then(|_| self.solver.update_b(&self.b))
+            .and_then(|_| self.solver.update_q(&self.q));
+        if updated.is_err() {
+            return Err(0);
+        }
+        self.solver.solve();
+        let sol = &self.solver.solution;
+        let qpi = sol.iterations;
+        if !matches!(
+            sol.status,
+            SolverStatus::Solved | SolverStatus::AlmostSolved
+        ) {
+            return Err(qpi);
+        }
+        let (df, da) = (
+            Vector2::new(sol.x[0] * fs, sol.x[1] * fs),
+            Vector2::new(sol.x[2], sol.x[3]),
+        );
+        // Backtracking on the merit function φ, from (f, α) towards (f_lin + Δf, α + Δα).
+        let phi_now = self.merit(tau_v, f, a, a0);
+        let mut step = 1.0;
+        for _ in 0..10 {
+            let (fc, ac) = self.clamp(f + (f_lin + df - f) * step, a + da * step, a0);
+            if self.merit(tau_v, &fc, &ac, a0) < phi_now {
+                return Ok((Some((fc, ac)), qpi));
+            }
+            step *= 0.5;
+        }
+        Ok((None, qpi))
     }
 
     /// φ(f, α): the cost of eq. 13 with the slack that the equality leaves.
@@ -604,8 +631,6 @@ mod tests {
     }
 
     #[test]
-    #[ignore = "open: from exact rest (f = 0, α = 0) pure sway is a saddle of φ that the SQP does \
-                not leave yet; the stall escape needs opposite-signed linearisation forces"]
     fn sway_is_reached_by_steering_within_the_slew_limit() {
         // Pure sway needs the thrusters turned; the allocator gets there one slew step at a time.
         let mut alloc = ThrustAllocator::new(wamv(), AllocationConfig::default()).expect("builds");
