@@ -179,6 +179,13 @@ const fn a_index(col: usize, row: usize) -> usize {
     col * 5 + row
 }
 
+/// An SQP iterate (f, α).
+type Iterate = (Vector2<f64>, Vector2<f64>);
+
+/// What one QP step gave: the accepted next iterate (`None` if no step lowered φ) and the
+/// interior-point iterations, or (as `Err`) the iterations spent on a QP that failed.
+type QpStep = Result<(Option<Iterate>, u32), u32>;
+
 /// The SQP allocator with its Clarabel solver and working memory, allocated once.
 pub struct ThrustAllocator {
     thrusters: [ThrusterGeometry; 2],
@@ -334,7 +341,7 @@ impl ThrustAllocator {
                     break;
                 }
                 let floor = 0.05 * self.force_scale_n;
-                let mut best: Option<(Vector2<f64>, Vector2<f64>, f64)> = None;
+                let mut best: Option<(Iterate, f64)> = None;
                 for signs in [[1.0, 1.0], [1.0, -1.0], [-1.0, 1.0], [-1.0, -1.0]] {
                     let f_lin = Vector2::new(
                         if f.x.abs() < floor {
@@ -352,14 +359,14 @@ impl ThrustAllocator {
                         Ok((Some((fc, ac)), qpi)) => {
                             qp_iterations += qpi;
                             let phi = self.merit(&tau_v, &fc, &ac, &a0);
-                            if best.is_none_or(|b| phi < b.2) {
-                                best = Some((fc, ac, phi));
+                            if best.is_none_or(|b| phi < b.1) {
+                                best = Some(((fc, ac), phi));
                             }
                         }
                         Ok((None, qpi)) | Err(qpi) => qp_iterations += qpi,
                     }
                 }
-                step = best.map(|(fc, ac, _)| (fc, ac));
+                step = best.map(|(next, _)| next);
             }
             // No descent along any QP direction: (f, α) is stationary to working precision.
             let Some((fc, ac)) = step else { break };
@@ -386,7 +393,7 @@ impl ThrustAllocator {
         a: &Vector2<f64>,
         a0: &[f64; 2],
         f_lin: Vector2<f64>,
-    ) -> Result<(Option<(Vector2<f64>, Vector2<f64>)>, u32), u32> {
+    ) -> QpStep {
         let ak = [a.x, a.y];
         let B = configuration_matrix(&self.thrusters, ak);
         let J = angle_jacobian(&self.thrusters, ak, [f_lin.x, f_lin.y]);
