@@ -2,7 +2,6 @@
 //! runs a simulated fleet in the same process, connected to it over loopback Zenoh.
 
 use std::net::SocketAddr;
-use std::path::PathBuf;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 
@@ -10,9 +9,8 @@ use anyhow::{Context, anyhow};
 use clap::{Parser, Subcommand};
 use shared::bus::ZenohArgs;
 use shared::geodesy::Geodetic;
-use vessel::config::{VesselConfig, VesselSettings};
-use vessel::services::{FleetOptions, Warp, run_fleet};
-use vessel::sim::world::WorldSpec;
+use vessel::cli::FleetArgs;
+use vessel::services::{FleetOptions, run_fleet};
 
 use crate::station::{Station, StationConfig};
 use crate::web::{AppState, app};
@@ -50,28 +48,8 @@ pub struct Cli {
 pub enum GsCommand {
     /// Serve the station (the default).
     Serve,
-    /// Serve the station and a simulated fleet connected to it.
-    Demo(DemoArgs),
-}
-
-/// `demo` flags.
-#[derive(Debug, Clone, clap::Args)]
-pub struct DemoArgs {
-    /// Number of simulated vessels.
-    #[arg(long, default_value_t = 3)]
-    pub vessels: usize,
-    /// World file; the built-in Marina Bay world when omitted.
-    #[arg(long)]
-    pub world: Option<PathBuf>,
-    /// Seed of the world's randomness.
-    #[arg(long, default_value_t = 0)]
-    pub seed: u64,
-    /// Simulated seconds per wall second, or `max`.
-    #[arg(long, default_value = "1")]
-    pub warp: Warp,
-    /// Vessel configuration file.
-    #[arg(long)]
-    pub config: Option<PathBuf>,
+    /// Serve the station and a simulated fleet (3 vessels unless told) connected to it.
+    Demo(FleetArgs),
 }
 
 fn parse_origin(s: &str) -> Result<Geodetic, String> {
@@ -183,29 +161,16 @@ pub async fn run(cli: Cli) -> anyhow::Result<()> {
 
 /// The simulated fleet of `demo`: vessels listen on free loopback ports and connect to the
 /// station's listeners.
-pub fn demo_fleet(demo: &DemoArgs, station_zenoh: &ZenohArgs) -> anyhow::Result<FleetOptions> {
-    let world = match &demo.world {
-        Some(p) => WorldSpec::load(p)?,
-        None => WorldSpec::default_world(),
-    };
-    let settings = match &demo.config {
-        Some(p) => VesselConfig::load(p)?,
-        None => VesselSettings::default(),
-    };
+pub fn demo_fleet(demo: &FleetArgs, station_zenoh: &ZenohArgs) -> anyhow::Result<FleetOptions> {
     let connect = if station_zenoh.listen.is_empty() {
         vec![DEFAULT_LISTEN.to_owned()]
     } else {
         station_zenoh.listen.clone()
     };
-    Ok(FleetOptions {
-        vessels: demo.vessels,
-        world,
-        seed: demo.seed,
-        warp: demo.warp,
-        settings,
-        zenoh: ZenohArgs::loopback(vec!["tcp/127.0.0.1:0".into()], connect),
-        duration_s: None,
-    })
+    demo.fleet_options(
+        3,
+        ZenohArgs::loopback(vec!["tcp/127.0.0.1:0".into()], connect),
+    )
 }
 
 /// The whole program.

@@ -31,12 +31,12 @@ pub enum VesselCommand {
     Bench(crate::bench::BenchArgs),
 }
 
-/// `vessel sim` flags.
+/// The flags that describe a simulated fleet, shared by `vessel sim` and `ground-station demo`.
 #[derive(Debug, Clone, clap::Args)]
-pub struct SimArgs {
+pub struct FleetArgs {
     /// Number of vessels (ids wamv-1, wamv-2, ...).
-    #[arg(long, default_value_t = 1)]
-    pub vessels: usize,
+    #[arg(long)]
+    pub vessels: Option<usize>,
     /// World file (TOML); the built-in Marina Bay world when omitted.
     #[arg(long)]
     pub world: Option<PathBuf>,
@@ -52,14 +52,16 @@ pub struct SimArgs {
     /// Stop after this many simulated seconds.
     #[arg(long)]
     pub duration: Option<f64>,
-    /// Zenoh connection.
-    #[command(flatten)]
-    pub zenoh: ZenohArgs,
 }
 
-impl SimArgs {
-    /// Load and validate the world and config the flags name.
-    pub fn fleet_options(&self) -> anyhow::Result<FleetOptions> {
+impl FleetArgs {
+    /// Load and validate the world and config the flags name; `default_vessels` when
+    /// `--vessels` is not given.
+    pub fn fleet_options(
+        &self,
+        default_vessels: usize,
+        zenoh: ZenohArgs,
+    ) -> anyhow::Result<FleetOptions> {
         let world = match &self.world {
             Some(p) => WorldSpec::load(p)?,
             None => WorldSpec::default_world(),
@@ -75,15 +77,26 @@ impl SimArgs {
             );
         }
         Ok(FleetOptions {
-            vessels: self.vessels,
+            vessels: self.vessels.unwrap_or(default_vessels),
             world,
             seed: self.seed,
             warp: self.warp,
             settings,
-            zenoh: self.zenoh.clone(),
+            zenoh,
             duration_s: self.duration,
         })
     }
+}
+
+/// `vessel sim` flags.
+#[derive(Debug, Clone, clap::Args)]
+pub struct SimArgs {
+    /// The fleet.
+    #[command(flatten)]
+    pub fleet: FleetArgs,
+    /// Zenoh connection.
+    #[command(flatten)]
+    pub zenoh: ZenohArgs,
 }
 
 /// Set `stop` on Ctrl-C.
@@ -102,7 +115,7 @@ pub fn stop_on_ctrl_c() -> Arc<AtomicBool> {
 pub async fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         VesselCommand::Sim(args) => {
-            let options = args.fleet_options()?;
+            let options = args.fleet.fleet_options(1, args.zenoh.clone())?;
             tracing::info!(
                 "simulating {} vessel(s) in world {:?}, seed {}, warp {:?}",
                 options.vessels,

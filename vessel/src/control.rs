@@ -145,6 +145,27 @@ pub struct TrackingConfig {
     pub moment_weight: f64,
 }
 
+impl TrackingConfig {
+    /// The LQR weights as matrices: Q over [e; ė] (north, east, yaw, then their rates) and R
+    /// over the generalised force [X, Y, N].
+    pub fn weight_matrices(&self) -> (DMatrix<f64>, DMatrix<f64>) {
+        let q = DMatrix::from_diagonal(&nalgebra::DVector::from_vec(vec![
+            self.position_weight,
+            self.position_weight,
+            self.heading_weight,
+            self.velocity_weight,
+            self.velocity_weight,
+            self.yaw_rate_weight,
+        ]));
+        let r = DMatrix::from_diagonal(&nalgebra::DVector::from_vec(vec![
+            self.force_weight,
+            self.force_weight,
+            self.moment_weight,
+        ]));
+        (q, r)
+    }
+}
+
 impl Default for TrackingConfig {
     /// Bryson's rule: 1/(acceptable value)² with 0.5 m, 5°, 0.3 m/s, 5°/s, 150 N and 300 N m.
     fn default() -> Self {
@@ -213,20 +234,7 @@ impl TrackingController {
         let mut G = DMatrix::<f64>::zeros(6, 3);
         G.view_mut((3, 0), (3, 3)).copy_from(&B);
         let (phi, gamma) = discretise(&F, &G, dt_s);
-        let w = weights;
-        let Q = DMatrix::from_diagonal(&nalgebra::DVector::from_vec(vec![
-            w.position_weight,
-            w.position_weight,
-            w.heading_weight,
-            w.velocity_weight,
-            w.velocity_weight,
-            w.yaw_rate_weight,
-        ]));
-        let R = DMatrix::from_diagonal(&nalgebra::DVector::from_vec(vec![
-            w.force_weight,
-            w.force_weight,
-            w.moment_weight,
-        ]));
+        let (Q, R) = weights.weight_matrices();
         let X = solve_dare(&phi, &gamma, &Q, &R)?;
         let K = lqr_gain(&phi, &gamma, &R, &X)?;
         let closed = &phi - &gamma * &K;

@@ -32,20 +32,7 @@ fn wamv_lqr_matches_scipy() {
     let (phi, gamma) = discretise(&f, &g, 0.05);
     assert!((&phi - &phi_ref).norm() < 1e-12 * phi_ref.norm());
     assert!((&gamma - &gamma_ref).norm() < 1e-12 * gamma_ref.norm());
-    let w = TrackingConfig::default();
-    let q = DMatrix::from_diagonal(&nalgebra::DVector::from_vec(vec![
-        w.position_weight,
-        w.position_weight,
-        w.heading_weight,
-        w.velocity_weight,
-        w.velocity_weight,
-        w.yaw_rate_weight,
-    ]));
-    let r = DMatrix::from_diagonal(&nalgebra::DVector::from_vec(vec![
-        w.force_weight,
-        w.force_weight,
-        w.moment_weight,
-    ]));
+    let (q, r) = TrackingConfig::default().weight_matrices();
     let x = solve_dare(&phi, &gamma, &q, &r).expect("solves");
     assert!(
         (&x - &x_ref).norm() < 1e-8 * x_ref.norm(),
