@@ -100,9 +100,9 @@ impl Default for AllocationConfig {
             thrust_weight: 1.0,
             steering_weight: 200.0,
             slack_weight: 1.0e6,
-            // Real time: a few SQP iterations per 20 Hz step, continued at the next step from
+            // Real time: two SQP iterations per 20 Hz step, continued at the next step from
             // this one's solution (the demand moves slowly between steps).
-            max_iterations: 3,
+            max_iterations: 2,
             step_tolerance: 1e-4,
         }
     }
