@@ -417,12 +417,14 @@ pub fn allocation_row(steps: usize) -> anyhow::Result<Row> {
     let mut ours = Vec::with_capacity(steps);
     let mut base = Vec::with_capacity(steps);
     let mut iterations = 0u64;
+    let mut qp_iterations = 0u64;
     for step in 0..steps {
         let tau = demand(step);
         let s = Instant::now();
         let out = std::hint::black_box(sqp.allocate(tau));
         ours.push(s.elapsed().as_secs_f64() * 1e6);
         iterations += u64::from(out.iterations);
+        qp_iterations += u64::from(out.qp_iterations);
         let s = Instant::now();
         std::hint::black_box(pinv.allocate(std::hint::black_box(tau)));
         base.push(s.elapsed().as_secs_f64() * 1e6);
@@ -435,6 +437,7 @@ pub fn allocation_row(steps: usize) -> anyhow::Result<Row> {
             ("median_us", m),
             ("p99_us", p),
             ("sqp_iterations_mean", iterations as f64 / steps as f64),
+            ("ip_iterations_mean", qp_iterations as f64 / steps as f64),
         ],
         baseline: "unconstrained_pseudo_inverse",
         baseline_figures: vec![("median_us", bm), ("p99_us", bp)],
@@ -473,11 +476,13 @@ pub fn control_step_row(steps: usize) -> anyhow::Result<Row> {
     };
     let mut ours = Vec::with_capacity(steps);
     let mut base = Vec::with_capacity(steps);
+    let mut qp_iterations = 0u64;
     for step in 0..steps {
         let state = state_at(step);
         let s = Instant::now();
         let tau = controller.control(&state, &reference, &nalgebra::Vector3::zeros());
         let out = sqp.allocate([tau.x, tau.y, tau.z]);
+        qp_iterations += u64::from(out.qp_iterations);
         let w: [f64; 2] =
             std::array::from_fn(|i| props[i].speed_for_thrust(out.forces_n[i], 0.3).speed_radps);
         std::hint::black_box(w);
@@ -493,7 +498,11 @@ pub fn control_step_row(steps: usize) -> anyhow::Result<Row> {
     let (bm, bp) = timed_percentiles(base);
     Ok(Row {
         name: "control_step",
-        figures: vec![("median_us", m), ("p99_us", p)],
+        figures: vec![
+            ("median_us", m),
+            ("p99_us", p),
+            ("ip_iterations_mean", qp_iterations as f64 / steps as f64),
+        ],
         baseline: "control_step_with_pseudo_inverse",
         baseline_figures: vec![("median_us", bm), ("p99_us", bp)],
         ratio: bm / m,
