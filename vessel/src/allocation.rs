@@ -530,16 +530,10 @@ mod tests {
     use approx::assert_relative_eq;
     use proptest::prelude::*;
 
-    pub(crate) fn wamv() -> [ThrusterGeometry; 2] {
-        let t = |y: f64| ThrusterGeometry {
-            position_x_m: -2.374,
-            position_y_m: y,
-            min_force_n: -100.0,
-            max_force_n: 250.0,
-            max_angle_rad: std::f64::consts::FRAC_PI_4,
-            max_angle_step_rad: 0.6 * 0.05,
-        };
-        [t(-1.027), t(1.027)]
+    fn wamv() -> [ThrusterGeometry; 2] {
+        crate::config::VesselConfig::default()
+            .thrusters
+            .map(|t| ThrusterGeometry::from_config(&t, 0.05))
     }
 
     #[test]

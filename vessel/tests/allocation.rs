@@ -8,16 +8,36 @@ use vessel::allocation::{
     AllocationConfig, ThrustAllocator, ThrusterGeometry, configuration_matrix,
 };
 
+/// The default WAM-V at a 20 Hz control step, which must be the geometry the script used.
 fn wamv() -> [ThrusterGeometry; 2] {
-    let t = |y: f64| ThrusterGeometry {
-        position_x_m: -2.374,
-        position_y_m: y,
-        min_force_n: -100.0,
-        max_force_n: 250.0,
-        max_angle_rad: std::f64::consts::FRAC_PI_4,
-        max_angle_step_rad: 0.6 * 0.05,
-    };
-    [t(-1.027), t(1.027)]
+    let g = vessel::config::VesselConfig::default()
+        .thrusters
+        .map(|t| ThrusterGeometry::from_config(&t, 0.05));
+    for (t, y) in g.iter().zip([-1.027, 1.027]) {
+        let script = [
+            -2.374,
+            y,
+            -100.0,
+            250.0,
+            std::f64::consts::FRAC_PI_4,
+            0.6 * 0.05,
+        ];
+        let ours = [
+            t.position_x_m,
+            t.position_y_m,
+            t.min_force_n,
+            t.max_force_n,
+            t.max_angle_rad,
+            t.max_angle_step_rad,
+        ];
+        for (a, b) in ours.iter().zip(script) {
+            assert!(
+                (a - b).abs() < 1e-9,
+                "defaults drifted from make_allocation_reference.py: {ours:?}"
+            );
+        }
+    }
+    g
 }
 
 fn cost(c: &AllocationConfig, f: [f64; 2], a: [f64; 2], a0: [f64; 2], s: [f64; 3]) -> f64 {
