@@ -12,6 +12,7 @@ use shared::codec::{DecodeError, Envelope, decode};
 use shared::geodesy::{Geodetic, LocalNed};
 use shared::keys::{Topic, VesselId};
 use shared::messages::{Health, KillReason, ThrusterStatus, VesselState};
+use shared::mission::{MissionKind, MissionStatus};
 
 /// Window of the rate, throughput and loss statistics.
 pub const LINK_WINDOW_NS: i64 = 5_000_000_000;
@@ -140,6 +141,8 @@ pub struct VesselRecord {
     pub state: Option<Envelope<VesselState>>,
     /// The last health.
     pub health: Option<Envelope<Health>>,
+    /// The last mission status.
+    pub mission: Option<Envelope<MissionStatus>>,
     /// When the last state arrived, wall ns.
     pub state_received_ns: Option<i64>,
     /// When the last health arrived, wall ns.
@@ -201,6 +204,12 @@ pub struct VesselSummary {
     pub link: LinkSummary,
     /// Messages that failed to decode.
     pub decode_errors: u64,
+    /// The mission, per the vessel's last mission status.
+    pub mission: Option<MissionKind>,
+    /// The mission has reached its last waypoint.
+    pub mission_arrived: bool,
+    /// The waypoint being approached.
+    pub active_waypoint: Option<u32>,
 }
 
 /// The whole fleet.
@@ -329,6 +338,11 @@ impl FleetRegistry {
             Topic::Acoustic => {
                 decode::<shared::messages::AcousticFix>(payload).map(|e| (e.seq, e.sent_ns))
             }
+            Topic::Mission => decode::<MissionStatus>(payload).map(|env| {
+                let h = (env.seq, env.sent_ns);
+                record.mission = Some(env);
+                h
+            }),
         };
         let (seq, sent_ns) = match header {
             Ok(h) => h,
@@ -353,7 +367,7 @@ impl FleetRegistry {
             },
         );
         match topic {
-            Topic::State | Topic::Health => Ingest::Stored,
+            Topic::State | Topic::Health | Topic::Mission => Ingest::Stored,
             _ => Ingest::StoredRaw,
         }
     }
@@ -402,6 +416,9 @@ impl FleetRegistry {
             health_age_s: age(r.health_received_ns),
             link: r.link.summary(now_ns),
             decode_errors: r.decode_errors,
+            mission: r.mission.as_ref().map(|m| m.body.kind),
+            mission_arrived: r.mission.as_ref().is_some_and(|m| m.body.arrived),
+            active_waypoint: r.mission.as_ref().and_then(|m| m.body.active_waypoint),
         }
     }
 

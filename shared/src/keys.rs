@@ -9,6 +9,7 @@
 //! fleet/{id}/health         vessel -> shore    1 Hz + on arm/kill change   Data, drop
 //! fleet/{id}/camera/{n}     vessel -> shore   <=1 Hz       Background, drop
 //! fleet/{id}/acoustic       vessel -> shore    per ping    Data, drop
+//! fleet/{id}/mission        vessel -> shore    1 Hz + on change   Data, drop
 //! fleet/{id}/alive          liveliness token while the vessel runs
 //! fleet/{id}/heartbeat      shore -> vessel   10 Hz        RealTime, express
 //! fleet/{id}/cmd/{name}     shore -> vessel   query + ack  InteractiveHigh, block
@@ -121,6 +122,8 @@ pub enum Topic {
     Camera(u8),
     /// A hydroacoustic fix, per ping.
     Acoustic,
+    /// Mission progress, 1 Hz and on change.
+    Mission,
 }
 
 impl Topic {
@@ -134,6 +137,7 @@ impl Topic {
             Topic::Health => "health".into(),
             Topic::Camera(n) => format!("camera/{n}"),
             Topic::Acoustic => "acoustic".into(),
+            Topic::Mission => "mission".into(),
         }
     }
 }
@@ -147,11 +151,18 @@ pub enum CommandName {
     Estop,
     /// Set thrust and steering per thruster (RobotX remote mode).
     Remote,
+    /// Start, change or stop an autonomous mission.
+    Mission,
 }
 
 impl CommandName {
     /// Every command, in key order.
-    pub const ALL: [CommandName; 3] = [CommandName::Arm, CommandName::Estop, CommandName::Remote];
+    pub const ALL: [CommandName; 4] = [
+        CommandName::Arm,
+        CommandName::Estop,
+        CommandName::Remote,
+        CommandName::Mission,
+    ];
 
     /// The last chunk of the command's key.
     pub fn as_str(self) -> &'static str {
@@ -159,6 +170,7 @@ impl CommandName {
             CommandName::Arm => "arm",
             CommandName::Estop => "estop",
             CommandName::Remote => "remote",
+            CommandName::Mission => "mission",
         }
     }
 
@@ -233,6 +245,7 @@ pub fn parse(key: &str) -> Option<ParsedKey> {
         ["path"] => ParsedKey::Telemetry(id, Topic::Path),
         ["health"] => ParsedKey::Telemetry(id, Topic::Health),
         ["acoustic"] => ParsedKey::Telemetry(id, Topic::Acoustic),
+        ["mission"] => ParsedKey::Telemetry(id, Topic::Mission),
         ["camera", n] => ParsedKey::Telemetry(id, Topic::Camera(n.parse().ok()?)),
         ["alive"] => ParsedKey::Alive(id),
         ["heartbeat"] => ParsedKey::Heartbeat(id),
@@ -260,6 +273,7 @@ mod tests {
             Topic::Health,
             Topic::Camera(3),
             Topic::Acoustic,
+            Topic::Mission,
         ];
         for t in topics {
             assert_eq!(

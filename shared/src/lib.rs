@@ -10,6 +10,7 @@ pub mod codec;
 pub mod geodesy;
 pub mod keys;
 pub mod messages;
+pub mod mission;
 pub mod schema;
 
 pub use codec::{DecodeError, Envelope, SCHEMA_VERSION};

@@ -326,6 +326,12 @@ pub enum Command {
         /// Left and right set points.
         thrusters: Vec<ThrusterSetpoint>,
     },
+    /// Start, change or stop an autonomous mission (RobotX mode 2); a remote set point
+    /// afterwards takes over and ends the mission.
+    Mission {
+        /// What to do.
+        mission: crate::mission::MissionSpec,
+    },
 }
 
 impl Command {
@@ -336,6 +342,7 @@ impl Command {
             Command::Arm => CommandName::Arm,
             Command::Estop => CommandName::Estop,
             Command::Remote { .. } => CommandName::Remote,
+            Command::Mission { .. } => CommandName::Mission,
         }
     }
 }

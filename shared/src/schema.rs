@@ -24,6 +24,10 @@ pub fn all() -> Vec<(&'static str, Schema)> {
         (Health::KIND, envelope_schema::<Health>()),
         (CameraFrame::KIND, envelope_schema::<CameraFrame>()),
         (AcousticFix::KIND, envelope_schema::<AcousticFix>()),
+        (
+            crate::mission::MissionStatus::KIND,
+            envelope_schema::<crate::mission::MissionStatus>(),
+        ),
         (Heartbeat::KIND, envelope_schema::<Heartbeat>()),
         (Command::KIND, envelope_schema::<Command>()),
         (CommandReply::KIND, envelope_schema::<CommandReply>()),

@@ -1,18 +1,31 @@
-//! One vessel's onboard stack wired together, stepped by time: heartbeats and operator
-//! commands in, thruster demands and telemetry out. For now the stack is the e-stop
-//! ([`crate::safety`]), RobotX remote operation and the propeller model ([`crate::thrust`]);
-//! the controller, allocator, estimator and mission plug in here.
+//! One vessel's onboard stack wired together, stepped by time: heartbeats, operator commands
+//! and the navigation solution in; thruster demands and telemetry out. The e-stop
+//! ([`crate::safety`]) gates everything. Below it, either RobotX remote operation (an operator's
+//! thruster set points) or autonomy: the mission ([`crate::mission`]) gives a reference, the
+//! tracking law of eq. 7 ([`crate::control`]) turns it into a generalised force τ, the SQP
+//! allocator ([`crate::allocation`]) into thrust and steering per thruster, and the inverse of
+//! eq. 17 ([`crate::thrust`]) into propeller speeds at the measured inflow.
 //!
 //! Two clocks are passed in: link time (monotonic seconds, for everything the radio link
 //! decides: heartbeat loss, remote set-point lapse) and the vessel's own time (simulated or
 //! real) for control. On a real boat they are the same clock.
+//!
+//! Mode rules: a mission command starts autonomy and cancels any remote set point; a remote set
+//! point ends the mission; a kill ends both, and a re-armed vessel idles until told what to do.
 
+use shared::geodesy::{Geodetic, LocalNed};
 use shared::keys::VesselId;
 use shared::messages::{
-    Command, DriveMode, GeodeticPosition, Health, Heartbeat, ThrusterSetpoint, ThrusterStatus,
+    Command, DriveMode, GeodeticPosition, Health, Heartbeat, KillReason, NorthEast,
+    ThrusterSetpoint, ThrusterStatus,
 };
+use shared::mission::{Geofence, MissionStatus};
 
+use crate::allocation::{Allocation, AllocationError, ThrustAllocator, ThrusterGeometry};
 use crate::config::VesselSettings;
+use crate::control::{PlanarMotion, RiccatiError, TrackingController};
+use crate::guidance::Pose2;
+use crate::mission::{Mission, MissionRefusal};
 use crate::safety::{ArmRefusal, HeartbeatMonitor, SafetyState};
 use crate::thrust::{PropellerModel, ThrusterDemand, ThrusterReading};
 
@@ -22,7 +35,7 @@ pub enum CommandRefusal {
     /// Arming was refused by the e-stop monitor.
     #[error("cannot arm: {0}")]
     Arm(#[from] ArmRefusal),
-    /// Remote set points while not armed.
+    /// Driving commands while not armed.
     #[error("not armed ({state}): arm before driving")]
     NotArmed {
         /// Where the monitor is.
@@ -48,6 +61,31 @@ pub enum CommandRefusal {
         /// Upper bound.
         max: f64,
     },
+    /// The mission was refused.
+    #[error("mission refused: {0}")]
+    Mission(#[from] MissionRefusal),
+}
+
+/// Why the stack cannot be built from its settings.
+#[derive(Debug, thiserror::Error)]
+pub enum StackError {
+    /// The LQR design failed.
+    #[error("tracking controller: {0}")]
+    Control(#[from] RiccatiError),
+    /// The allocator could not be built.
+    #[error("thrust allocator: {0}")]
+    Allocation(#[from] AllocationError),
+}
+
+/// Where the vessel operates: its NED datum and the geofence missions must stay inside.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Site {
+    /// Origin of the NED frame.
+    pub datum: GeodeticPosition,
+    /// The operating area.
+    pub geofence: Geofence,
+    /// True in the simulator.
+    pub simulated: bool,
 }
 
 /// What the stack tells the thrusters at a control step.
@@ -72,9 +110,16 @@ struct RemoteSetpoint {
 pub struct VesselStack {
     id: VesselId,
     settings: VesselSettings,
+    site: Site,
     safety: HeartbeatMonitor,
     propellers: [PropellerModel; 2],
+    controller: TrackingController,
+    allocator: ThrustAllocator,
+    mission: Mission,
     remote: Option<RemoteSetpoint>,
+    nav: Option<PlanarMotion>,
+    autonomous_last_step: bool,
+    allocation: Option<Allocation>,
     output: ActuatorOutput,
 }
 
@@ -87,26 +132,42 @@ fn state_name(s: SafetyState) -> &'static str {
 }
 
 impl VesselStack {
-    /// A disarmed stack with its thrusters at rest.
-    pub fn new(id: VesselId, settings: VesselSettings) -> Self {
+    /// A disarmed stack with its thrusters at rest, its controller designed and its allocator
+    /// built for the configured control rate.
+    pub fn new(id: VesselId, settings: VesselSettings, site: Site) -> Result<Self, StackError> {
         let c = settings.get();
+        let dt_s = 1.0 / c.rates.control_hz;
+        let controller = TrackingController::new(&c.hull, &c.tracking, dt_s)?;
+        let allocator = ThrustAllocator::new(
+            c.thrusters.map(|t| ThrusterGeometry::from_config(&t, dt_s)),
+            c.allocation,
+        )?;
+        let frame = LocalNed::new(Geodetic::from(site.datum));
+        let mission = Mission::new(site.geofence.clone(), frame, c.guidance, c.mission);
         let idle = ThrusterStatus {
             force_n: 0.0,
             angle_rad: 0.0,
             propeller_radps: 0.0,
         };
-        Self {
+        Ok(Self {
             id,
             safety: HeartbeatMonitor::new(c.safety),
             propellers: c.thrusters.map(|t| PropellerModel::new(t.propeller)),
+            controller,
+            allocator,
+            mission,
             settings,
+            site,
             remote: None,
+            nav: None,
+            autonomous_last_step: false,
+            allocation: None,
             output: ActuatorOutput {
                 demands: [ThrusterDemand::default(); 2],
                 powered: false,
                 status: [idle; 2],
             },
-        }
+        })
     }
 
     /// The vessel's id.
@@ -114,9 +175,24 @@ impl VesselStack {
         &self.id
     }
 
+    /// Where it operates.
+    pub fn site(&self) -> &Site {
+        &self.site
+    }
+
     /// The e-stop state.
     pub fn safety_state(&self) -> SafetyState {
         self.safety.state()
+    }
+
+    /// The mission.
+    pub fn mission(&self) -> &Mission {
+        &self.mission
+    }
+
+    /// The allocator's report from the last autonomous control step.
+    pub fn last_allocation(&self) -> Option<Allocation> {
+        self.allocation
     }
 
     /// A heartbeat arrived at link time `link_s`.
@@ -149,18 +225,36 @@ impl VesselStack {
             }
             Command::Remote { thrusters } => {
                 let thrusters = self.validate_remote(thrusters)?;
-                if !self.safety.thrust_allowed() {
-                    return Err(CommandRefusal::NotArmed {
-                        state: state_name(self.safety.state()),
-                    });
-                }
+                self.require_armed()?;
                 self.remote = Some(RemoteSetpoint {
                     thrusters,
                     received_link_s: link_s,
                 });
+                self.mission.stop("remote control took over");
+            }
+            Command::Mission { mission } => {
+                self.require_armed()?;
+                let nav = self.nav.ok_or(MissionRefusal::NoNavigation)?;
+                let here = Pose2 {
+                    north_m: nav.q.x,
+                    east_m: nav.q.y,
+                    yaw_rad: nav.q.z,
+                };
+                self.mission.start(mission, here)?;
+                self.remote = None;
             }
         }
         Ok(())
+    }
+
+    fn require_armed(&self) -> Result<(), CommandRefusal> {
+        if self.safety.thrust_allowed() {
+            Ok(())
+        } else {
+            Err(CommandRefusal::NotArmed {
+                state: state_name(self.safety.state()),
+            })
+        }
     }
 
     fn validate_remote(
@@ -207,18 +301,66 @@ impl VesselStack {
                 .is_some_and(|r| link_s - r.received_link_s <= self.settings.get().remote.timeout_s)
     }
 
-    /// A control step at link time `link_s` with the thrusters' latest readings.
-    pub fn control_step(&mut self, link_s: f64, readings: &[ThrusterReading; 2]) -> ActuatorOutput {
+    /// How the vessel is being driven.
+    pub fn mode(&self) -> DriveMode {
+        if self.mission.is_active() {
+            DriveMode::Autonomous
+        } else {
+            DriveMode::Remote
+        }
+    }
+
+    /// A control step at link time `link_s` and vessel time `time_s`, with the navigation
+    /// solution (`None` while there is none) and the thrusters' latest readings.
+    pub fn control_step(
+        &mut self,
+        link_s: f64,
+        time_s: f64,
+        nav: Option<PlanarMotion>,
+        readings: &[ThrusterReading; 2],
+    ) -> ActuatorOutput {
         self.safety.tick(link_s);
-        let active = self.remote_active(link_s);
-        let setpoints = match (active, self.remote) {
-            (true, Some(r)) => r.thrusters,
-            // Hold the last steering angle, zero thrust.
-            _ => self.output.status.map(|s| ThrusterSetpoint {
-                force_n: 0.0,
-                angle_rad: s.angle_rad,
-            }),
+        self.nav = nav;
+        let armed = self.safety.thrust_allowed();
+        if let (true, Some(n)) = (armed, nav) {
+            self.mission.set_home_once(NorthEast {
+                north_m: n.q.x,
+                east_m: n.q.y,
+            });
+        }
+        let hold = self.output.status.map(|s| ThrusterSetpoint {
+            force_n: 0.0,
+            angle_rad: s.angle_rad,
+        });
+        let mut autonomous = false;
+        let setpoints = if let (true, Some(r)) = (self.remote_active(link_s), self.remote) {
+            r.thrusters
+        } else if let (true, Some(n)) = (armed, nav) {
+            match self.mission.reference(time_s, &n) {
+                Some(reference) => {
+                    if !self.autonomous_last_step {
+                        self.allocator
+                            .reset(readings.map(|r| r.force_n), readings.map(|r| r.angle_rad));
+                    }
+                    autonomous = true;
+                    let desired = PlanarMotion {
+                        q: reference.q,
+                        q_dot: reference.q_dot,
+                    };
+                    let tau = self.controller.control(&n, &desired, &reference.q_ddot);
+                    let a = self.allocator.allocate([tau.x, tau.y, tau.z]);
+                    self.allocation = Some(a);
+                    std::array::from_fn(|i| ThrusterSetpoint {
+                        force_n: a.forces_n[i],
+                        angle_rad: a.angles_rad[i],
+                    })
+                }
+                None => hold,
+            }
+        } else {
+            hold
         };
+        self.autonomous_last_step = autonomous;
         for i in 0..2 {
             let sp = self.propellers[i]
                 .speed_for_thrust(setpoints[i].force_n, readings[i].axial_inflow_mps);
@@ -237,16 +379,24 @@ impl VesselStack {
                 propeller_radps: speed,
             };
         }
-        self.output.powered = self.safety.thrust_allowed();
+        self.output.powered = armed;
         self.apply_safety();
         self.output
     }
 
-    /// Zero every demand when thrust is not allowed: killed means zero thrust now.
+    /// Zero every demand when thrust is not allowed: killed means zero thrust now, and the
+    /// mission and any remote set point end (a re-armed vessel idles until told otherwise).
     fn apply_safety(&mut self) {
         if !self.safety.thrust_allowed() {
             self.output.powered = false;
             self.remote = None;
+            self.autonomous_last_step = false;
+            let why = match self.safety.state() {
+                SafetyState::Killed(KillReason::Estop) => "killed by e-stop",
+                SafetyState::Killed(KillReason::HeartbeatLost) => "killed: heartbeat lost",
+                _ => "disarmed",
+            };
+            self.mission.stop(why);
             for (d, s) in self.output.demands.iter_mut().zip(&mut self.output.status) {
                 d.speed_radps = 0.0;
                 s.force_n = 0.0;
@@ -260,11 +410,16 @@ impl VesselStack {
         self.output
     }
 
+    /// The `mission` message.
+    pub fn mission_status(&self) -> MissionStatus {
+        self.mission.status()
+    }
+
     /// The `health` message at `link_s`.
-    pub fn health(&self, link_s: f64, datum: GeodeticPosition, simulated: bool) -> Health {
+    pub fn health(&self, link_s: f64) -> Health {
         let state = self.safety.state();
         Health {
-            mode: DriveMode::Remote,
+            mode: self.mode(),
             armed: state == SafetyState::Armed,
             killed: matches!(state, SafetyState::Killed(_)),
             kill_reason: match state {
@@ -274,8 +429,8 @@ impl VesselStack {
             heartbeat_age_s: self.safety.heartbeat_age_s(link_s),
             remote_active: self.remote_active(link_s),
             thrusters: self.output.status.to_vec(),
-            datum,
-            simulated,
+            datum: self.site.datum,
+            simulated: self.site.simulated,
         }
     }
 }
@@ -283,10 +438,35 @@ impl VesselStack {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use shared::messages::KillReason;
 
     fn stack() -> VesselStack {
-        VesselStack::new(VesselId::simulated(0), VesselSettings::default())
+        VesselStack::new(
+            VesselId::simulated(0),
+            VesselSettings::default(),
+            test_site(),
+        )
+        .expect("default settings build")
+    }
+
+    fn test_site() -> Site {
+        Site {
+            datum: GeodeticPosition {
+                lat_deg: 1.2855,
+                lon_deg: 103.8565,
+                height_m: 0.0,
+            },
+            geofence: Geofence(
+                [
+                    (-100.0, -100.0),
+                    (100.0, -100.0),
+                    (100.0, 100.0),
+                    (-100.0, 100.0),
+                ]
+                .map(|(north_m, east_m)| NorthEast { north_m, east_m })
+                .to_vec(),
+            ),
+            simulated: true,
+        }
     }
 
     fn hb(kill: bool) -> Heartbeat {
@@ -313,7 +493,7 @@ mod tests {
         s.on_heartbeat(0.0, &hb(false));
         s.on_command(0.0, &Command::Arm).expect("arms");
         s.on_command(0.0, &drive(100.0, 0.2)).expect("drives");
-        let out = s.control_step(0.05, &r);
+        let out = s.control_step(0.05, 0.05, None, &r);
         assert!(out.powered);
         assert!(out.demands[0].speed_radps > 0.0);
         assert!((out.status[1].force_n - 100.0).abs() < 1e-9);
@@ -322,7 +502,7 @@ mod tests {
         for i in 1..=12 {
             s.on_heartbeat(i as f64 * 0.1, &hb(false));
         }
-        let out = s.control_step(1.2, &r);
+        let out = s.control_step(1.2, 1.2, None, &r);
         assert!(out.powered, "still armed");
         assert_eq!(out.status[0].force_n, 0.0);
         assert_eq!(out.demands[0].speed_radps, 0.0);
@@ -338,7 +518,7 @@ mod tests {
         s.on_heartbeat(0.0, &hb(false));
         s.on_command(0.0, &Command::Arm).expect("arms");
         s.on_command(0.0, &drive(50.0, 0.1)).expect("drives");
-        let before = s.control_step(0.01, &[ThrusterReading::default(); 2]);
+        let before = s.control_step(0.01, 0.01, None, &[ThrusterReading::default(); 2]);
         for bad in [
             drive(1000.0, 0.0),
             drive(-500.0, 0.0),
@@ -350,7 +530,7 @@ mod tests {
             assert!(s.on_command(0.02, &bad).is_err(), "{bad:?}");
         }
         assert_eq!(
-            s.control_step(0.03, &[ThrusterReading::default(); 2]),
+            s.control_step(0.03, 0.03, None, &[ThrusterReading::default(); 2]),
             before
         );
     }
@@ -362,7 +542,7 @@ mod tests {
         s.on_command(0.0, &Command::Arm).expect("arms");
         s.on_command(0.0, &drive(200.0, 0.0)).expect("drives");
         assert!(
-            s.control_step(0.1, &[ThrusterReading::default(); 2])
+            s.control_step(0.1, 0.1, None, &[ThrusterReading::default(); 2])
                 .powered
         );
         assert!(s.tick_safety(0.5).is_none());
@@ -373,21 +553,13 @@ mod tests {
                 .iter()
                 .all(|t| t.force_n == 0.0 && t.propeller_radps == 0.0)
         );
-        let h = s.health(
-            0.51,
-            GeodeticPosition {
-                lat_deg: 0.0,
-                lon_deg: 0.0,
-                height_m: 0.0,
-            },
-            true,
-        );
+        let h = s.health(0.51);
         assert!(h.killed && !h.armed);
         assert_eq!(h.kill_reason, Some(KillReason::HeartbeatLost));
         // A late heartbeat does not bring thrust back.
         s.on_heartbeat(0.6, &hb(false));
         assert!(
-            !s.control_step(0.6, &[ThrusterReading::default(); 2])
+            !s.control_step(0.6, 0.6, None, &[ThrusterReading::default(); 2])
                 .powered
         );
     }
@@ -398,7 +570,7 @@ mod tests {
         s.on_heartbeat(0.0, &hb(false));
         s.on_command(0.0, &Command::Arm).expect("arms");
         s.on_command(0.0, &drive(200.0, 0.0)).expect("drives");
-        s.control_step(0.05, &[ThrusterReading::default(); 2]);
+        s.control_step(0.05, 0.05, None, &[ThrusterReading::default(); 2]);
         s.on_heartbeat(0.1, &hb(true));
         assert!(!s.output().powered);
         assert_eq!(s.output().status[0].force_n, 0.0);

@@ -29,6 +29,28 @@ pub enum VesselCommand {
     Sim(SimArgs),
     /// Measure the headline figures against baselines measured in the same run.
     Bench(crate::bench::BenchArgs),
+    /// Run a task headless in the simulator and score it as VRX does.
+    Score(ScoreArgs),
+}
+
+/// `vessel score` flags.
+#[derive(Debug, Clone, clap::Args)]
+pub struct ScoreArgs {
+    /// Which task.
+    #[arg(long, value_enum)]
+    pub task: crate::score::Task,
+    /// Seed that draws the task's goals and weather.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// World file (TOML); the built-in Marina Bay world when omitted.
+    #[arg(long)]
+    pub world: Option<PathBuf>,
+    /// Vessel configuration (TOML); the WAM-V defaults when omitted.
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Print one JSON object on stdout.
+    #[arg(long)]
+    pub json: bool,
 }
 
 /// The flags that describe a simulated fleet, shared by `vessel sim` and `ground-station demo`.
@@ -136,6 +158,27 @@ pub async fn run(cli: Cli) -> anyhow::Result<()> {
             Ok(())
         }
         VesselCommand::Bench(args) => crate::bench::run(args).await,
+        VesselCommand::Score(args) => {
+            let world = match &args.world {
+                Some(p) => WorldSpec::load(p)?,
+                None => WorldSpec::default_world(),
+            };
+            let settings = match &args.config {
+                Some(p) => VesselConfig::load(p)?,
+                None => VesselSettings::default(),
+            };
+            let report = tokio::task::spawn_blocking(move || {
+                crate::score::run(args.task, args.seed, world, settings)
+            })
+            .await
+            .context("score task")??;
+            if args.json {
+                println!("{}", serde_json::to_string(&report)?);
+            } else {
+                println!("{}", serde_json::to_string_pretty(&report)?);
+            }
+            Ok(())
+        }
     }
 }
 

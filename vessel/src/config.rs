@@ -7,6 +7,10 @@ use std::path::Path;
 
 use serde::{Deserialize, Serialize};
 
+use crate::allocation::AllocationConfig;
+use crate::control::TrackingConfig;
+use crate::guidance::TrajectoryLimits;
+use crate::mission::MissionConfig;
 use crate::safety::SafetyConfig;
 use crate::sim::hull::HullConfig;
 use crate::sim::thruster::{Side, ThrusterConfig};
@@ -61,6 +65,14 @@ pub struct VesselConfig {
     pub remote: RemoteConfig,
     /// Loop rates.
     pub rates: RatesConfig,
+    /// LQR weights of the tracking law (eq. 7).
+    pub tracking: TrackingConfig,
+    /// Thrust allocation weights and SQP limits (eq. 13-16).
+    pub allocation: AllocationConfig,
+    /// Reference trajectory limits.
+    pub guidance: TrajectoryLimits,
+    /// Mission tuning.
+    pub mission: MissionConfig,
 }
 
 impl Default for VesselConfig {
@@ -74,6 +86,10 @@ impl Default for VesselConfig {
             safety: SafetyConfig::default(),
             remote: RemoteConfig::default(),
             rates: RatesConfig::default(),
+            tracking: TrackingConfig::default(),
+            allocation: AllocationConfig::default(),
+            guidance: TrajectoryLimits::default(),
+            mission: MissionConfig::default(),
         }
     }
 }
@@ -215,6 +231,35 @@ impl VesselConfig {
         positive("rates.control_hz", self.rates.control_hz)?;
         positive("rates.state_hz", self.rates.state_hz)?;
         positive("rates.health_hz", self.rates.health_hz)?;
+        let w = &self.tracking;
+        positive("tracking.position_weight", w.position_weight)?;
+        positive("tracking.heading_weight", w.heading_weight)?;
+        positive("tracking.velocity_weight", w.velocity_weight)?;
+        positive("tracking.yaw_rate_weight", w.yaw_rate_weight)?;
+        positive("tracking.force_weight", w.force_weight)?;
+        positive("tracking.moment_weight", w.moment_weight)?;
+        let a = &self.allocation;
+        positive("allocation.thrust_weight", a.thrust_weight)?;
+        non_negative("allocation.steering_weight", a.steering_weight)?;
+        positive("allocation.slack_weight", a.slack_weight)?;
+        positive("allocation.max_iterations", f64::from(a.max_iterations))?;
+        positive("allocation.step_tolerance", a.step_tolerance)?;
+        let g = &self.guidance;
+        positive("guidance.max_speed_mps", g.max_speed_mps)?;
+        positive("guidance.max_accel_mps2", g.max_accel_mps2)?;
+        positive("guidance.max_yaw_rate_radps", g.max_yaw_rate_radps)?;
+        positive("guidance.max_yaw_accel_radps2", g.max_yaw_accel_radps2)?;
+        let m = &self.mission;
+        non_negative("mission.governor_full_rate_m", m.governor_full_rate_m)?;
+        if !(m.governor_stop_m.is_finite() && m.governor_stop_m > m.governor_full_rate_m) {
+            return Err(ConfigError::Invalid {
+                field: "mission.governor_stop_m",
+                value: m.governor_stop_m,
+                why: "must be more than mission.governor_full_rate_m",
+            });
+        }
+        non_negative("mission.heading_error_m_per_rad", m.heading_error_m_per_rad)?;
+        positive("mission.stall_abort_s", m.stall_abort_s)?;
         Ok(VesselSettings(self))
     }
 }
@@ -234,6 +279,8 @@ mod tests {
             "[safety]\nheartbeat_timeout_s = 0.0",
             "[safety]\nheartbeat_timeout_s = nan",
             "[remote]\ntimeout_s = -1.0",
+            "[guidance]\nmax_speed_mps = 0.0\nmax_accel_mps2 = 0.2\nmax_yaw_rate_radps = 0.3\nmax_yaw_accel_radps2 = 0.1",
+            "[mission]\ngovernor_full_rate_m = 3.0\ngovernor_stop_m = 2.0\nheading_error_m_per_rad = 4.0\nstall_abort_s = 60.0",
             "[rates]\ncontrol_hz = 20.0\nstate_hz = 10.0\nhealth_hz = 1.0\nturbo = true",
             "warp = 2",
         ] {

@@ -17,10 +17,11 @@ use shared::bus::ZenohArgs;
 use shared::codec::wall_clock_ns;
 use shared::geodesy::{Geodetic, LocalNed, Ned};
 use shared::keys::VesselId;
-use shared::messages::{CommandReply, GeodeticPosition, StateSource, VesselState};
+use shared::messages::{CommandReply, GeodeticPosition, PlannedPath, StateSource, VesselState};
+use shared::mission::{Geofence, MissionStatus};
 
 use super::node::{Inbound, VesselNode, endpoint_for_vessel};
-use crate::autonomy::VesselStack;
+use crate::autonomy::{Site, VesselStack};
 use crate::config::VesselSettings;
 use crate::kinematics::wrap_angle;
 use crate::sim::world::{SimVessel, World, WorldSpec};
@@ -120,7 +121,29 @@ struct Schedule {
     control_every: u64,
     state_every: u64,
     health_every: u64,
+    path_every: u64,
 }
+
+/// What, changed, makes the mission status go out at once rather than at the next period.
+#[derive(Debug, Clone, PartialEq)]
+struct MissionSummary {
+    revision: u64,
+    arrived: bool,
+    active_waypoint: Option<u32>,
+}
+
+impl MissionSummary {
+    fn of(m: &MissionStatus, revision: u64) -> Self {
+        Self {
+            revision,
+            arrived: m.arrived,
+            active_waypoint: m.active_waypoint,
+        }
+    }
+}
+
+/// The planned path is re-sent this often for stations that joined late, simulated s.
+const PATH_REPEAT_S: f64 = 5.0;
 
 impl Schedule {
     fn new(settings: &VesselSettings) -> Self {
@@ -130,6 +153,7 @@ impl Schedule {
             control_every: every(r.control_hz),
             state_every: every(r.state_hz),
             health_every: every(r.health_hz),
+            path_every: every(1.0 / PATH_REPEAT_S),
         }
     }
 }
@@ -152,10 +176,16 @@ pub async fn run_fleet(
         .collect();
     // Sessions open concurrently, each in its own task: each may wait out Zenoh's scouting
     // delay, and that wait blocks the task it runs in.
+    let site = Site {
+        datum: datum_msg,
+        geofence: Geofence(spec.file().geofence.clone()),
+        simulated: true,
+    };
     let mut opening = Vec::with_capacity(options.vessels);
     for i in 0..options.vessels {
         let id = VesselId::simulated(i);
-        let stack = VesselStack::new(id.clone(), options.settings.clone());
+        let stack = VesselStack::new(id.clone(), options.settings.clone(), site.clone())
+            .with_context(|| format!("building {id}'s onboard stack"))?;
         let zc = vessel_zenoh_config(&options.zenoh, i)?;
         opening.push(tokio::spawn(async move {
             VesselNode::open(stack, zc)
@@ -178,6 +208,8 @@ pub async fn run_fleet(
         .map(|d| (d / PHYSICS_DT_S).round() as u64)
         .unwrap_or(u64::MAX);
     let mut last_flags: Vec<(bool, bool)> = vec![(false, false); nodes.len()];
+    let mut last_mission: Vec<Option<MissionSummary>> = vec![None; nodes.len()];
+    let mut last_path_revision: Vec<Option<u64>> = vec![None; nodes.len()];
     let mut report = FleetReport {
         sim_time_s: 0.0,
         wall_time_s: 0.0,
@@ -227,9 +259,15 @@ pub async fn run_fleet(
                 }
             }
             node.stack.tick_safety(now_link);
+            let time_s = world.time_s();
+            let current = world.environment().current_ned();
             let sim = world.vessel_mut(i).context("vessel index")?;
             if step.is_multiple_of(schedule.control_every) {
-                let out = node.stack.control_step(now_link, &sim.thruster_readings());
+                // Until the estimator lands (issue 4), the navigation solution is the truth.
+                let nav = Some(sim.planar_motion(current));
+                let out = node
+                    .stack
+                    .control_step(now_link, time_s, nav, &sim.thruster_readings());
                 sim.command(out.demands, out.powered);
             } else if !node.stack.output().powered {
                 // Killed between control steps: the contactor opens now, not at the next step.
@@ -237,11 +275,29 @@ pub async fn run_fleet(
                 sim.command(out.demands, false);
             }
 
-            let health = node.stack.health(now_link, datum_msg, true);
+            let health = node.stack.health(now_link);
             let flags = (health.armed, health.killed);
-            if flags != last_flags[i] || step.is_multiple_of(schedule.health_every) {
+            let periodic = step.is_multiple_of(schedule.health_every);
+            if flags != last_flags[i] || periodic {
                 last_flags[i] = flags;
                 report.bytes += node.health.put(stamp_ns, health).await? as u64;
+                report.messages += 1;
+            }
+            let mission = node.stack.mission_status();
+            let summary = MissionSummary::of(&mission, node.stack.mission().revision());
+            if last_mission[i].as_ref() != Some(&summary) || periodic {
+                last_mission[i] = Some(summary);
+                report.bytes += node.mission.put(stamp_ns, mission).await? as u64;
+                report.messages += 1;
+            }
+            let revision = node.stack.mission().revision();
+            if last_path_revision[i] != Some(revision) || step.is_multiple_of(schedule.path_every) {
+                last_path_revision[i] = Some(revision);
+                let path = PlannedPath {
+                    planner: "waypoints".into(),
+                    waypoints: node.stack.mission().planned_path(),
+                };
+                report.bytes += node.path.put(stamp_ns, path).await? as u64;
                 report.messages += 1;
             }
         }

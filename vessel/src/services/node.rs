@@ -10,7 +10,8 @@ use anyhow::{Context, anyhow};
 use shared::bus::{Qos, TypedPublisher, encoding};
 use shared::codec::{Envelope, Sequencer, decode, encode, wall_clock_ns};
 use shared::keys::{self, ParsedKey, Topic};
-use shared::messages::{Command, CommandReply, Health, Heartbeat, VesselState};
+use shared::messages::{Command, CommandReply, Health, Heartbeat, PlannedPath, VesselState};
+use shared::mission::MissionStatus;
 use tokio::sync::{mpsc, oneshot};
 
 use crate::autonomy::VesselStack;
@@ -61,6 +62,10 @@ pub struct VesselNode {
     pub state: TypedPublisher<VesselState>,
     /// `fleet/{id}/health`.
     pub health: TypedPublisher<Health>,
+    /// `fleet/{id}/mission`.
+    pub mission: TypedPublisher<MissionStatus>,
+    /// `fleet/{id}/path`.
+    pub path: TypedPublisher<PlannedPath>,
     /// What could not be decoded.
     pub errors: Arc<InboundErrors>,
     session: zenoh::Session,
@@ -116,6 +121,12 @@ impl VesselNode {
         let health =
             TypedPublisher::declare(&session, keys::telemetry(&id, Topic::Health), Qos::HEALTH)
                 .await?;
+        let mission =
+            TypedPublisher::declare(&session, keys::telemetry(&id, Topic::Mission), Qos::HEALTH)
+                .await?;
+        let path =
+            TypedPublisher::declare(&session, keys::telemetry(&id, Topic::Path), Qos::TELEMETRY)
+                .await?;
         let alive = session
             .liveliness()
             .declare_token(keys::alive(&id))
@@ -128,6 +139,8 @@ impl VesselNode {
             inbox,
             state,
             health,
+            mission,
+            path,
             errors,
             session,
             _alive: alive,

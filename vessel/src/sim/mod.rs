@@ -1,8 +1,10 @@
 //! The simulator: WAM-V hydrodynamics ([`hull`]), steerable thrusters ([`thruster`]), wind and
-//! current ([`environment`]) and worlds ([`world`]). Pure and deterministic: time is passed in
+//! current ([`environment`]) and worlds ([`world`]); [`headless`] runs one vessel's whole stack
+//! in a world without a bus. Pure and deterministic: time is passed in
 //! and randomness comes from the world's seeded generator.
 
 pub mod environment;
+pub mod headless;
 pub mod hull;
 pub mod thruster;
 pub mod world;

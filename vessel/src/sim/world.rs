@@ -323,6 +323,21 @@ impl SimVessel {
         }
     }
 
+    /// True planar motion q = (north, east, yaw) and q̇ in NED, the tracking law's view.
+    pub fn planar_motion(&self, current_ned: (f64, f64)) -> crate::control::PlanarMotion {
+        let pose = self.pose();
+        let nu = self.velocity(current_ned);
+        let (s, c) = pose.yaw_rad.sin_cos();
+        crate::control::PlanarMotion {
+            q: Vector3::new(pose.north_m, pose.east_m, pose.yaw_rad),
+            q_dot: Vector3::new(
+                c * nu.surge_mps - s * nu.sway_mps,
+                s * nu.surge_mps + c * nu.sway_mps,
+                nu.yaw_rate_radps,
+            ),
+        }
+    }
+
     fn step(&mut self, env: &Environment, dt_s: f64) {
         let nu_r = self.nu_r();
         let mut tau = Vector3::zeros();

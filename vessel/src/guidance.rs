@@ -1,0 +1,505 @@
+//! Guidance, first part: a path of waypoints turned into the reference trajectory q_d(t),
+//! q̇_d(t), q̈_d(t) that the tracking law of eq. 7 follows (paper §2.4 asks for exactly these
+//! three). Later issues add the D*-family planner that produces the path.
+//!
+//! The WAM-V has both thrusters at the stern, so it can make only a small sway force: it is
+//! driven like a ship, bow first. A leg is therefore a turn on the spot towards the next
+//! waypoint followed by a straight run along the leg, and a waypoint with a heading ends with a
+//! turn to that heading. Legs shorter than [`TURN_FOR_LEGS_OVER_M`] are crabbed at the present
+//! heading instead of turning twice for a metre.
+//!
+//! Every turn and run is a rest-to-rest move whose acceleration is a sin² pulse,
+//! a(t) = A sin²(πt/T): acceleration, velocity and position are all continuous (the reference is
+//! C², its jerk bounded by πA/T), the peak acceleration is exactly the limit A, and the peak
+//! speed is the limit V (or √(LA/2) for a move too short to reach it). So the trajectory is
+//! smooth and within the speed, acceleration, yaw-rate and yaw-acceleration limits everywhere,
+//! which a property test checks by sampling.
+
+use nalgebra::Vector3;
+use serde::{Deserialize, Serialize};
+use shared::messages::NorthEast;
+use shared::mission::LocalWaypoint;
+
+use crate::kinematics::wrap_angle;
+
+/// Legs shorter than this are driven at the present heading, without turning to face them.
+pub const TURN_FOR_LEGS_OVER_M: f64 = 2.0;
+
+/// Limits of the reference trajectory.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TrajectoryLimits {
+    /// Top speed along a leg, m/s.
+    pub max_speed_mps: f64,
+    /// Largest acceleration along a leg, m/s².
+    pub max_accel_mps2: f64,
+    /// Top yaw rate in a turn, rad/s.
+    pub max_yaw_rate_radps: f64,
+    /// Largest yaw acceleration, rad/s².
+    pub max_yaw_accel_radps2: f64,
+}
+
+impl Default for TrajectoryLimits {
+    /// Well inside what the thrusters give the WAM-V model: 2 × 250 N against 51 + 72 u
+    /// N of drag tops out near 2.3 m/s; 0.2 m/s² takes 40 N of 500; turning at 0.3 rad/s
+    /// costs 120 N m of the ~500 N m the thrusters' 1 m lever arms give.
+    fn default() -> Self {
+        Self {
+            max_speed_mps: 1.5,
+            max_accel_mps2: 0.2,
+            max_yaw_rate_radps: 0.3,
+            max_yaw_accel_radps2: 0.15,
+        }
+    }
+}
+
+/// The shortest acceleration pulse, s: a short move (a small heading correction) accelerates
+/// more gently instead of faster, so that jerk stays below πA/T_min whatever the move.
+pub const MIN_RAMP_S: f64 = 1.0;
+
+/// A rest-to-rest move over `length` with sin² acceleration pulses.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RestToRest {
+    length: f64,
+    peak_speed: f64,
+    peak_accel: f64,
+    ramp_s: f64,
+    cruise_s: f64,
+}
+
+impl RestToRest {
+    /// The fastest such move of `length` ≥ 0 with speed ≤ `max_speed` and acceleration ≤
+    /// `max_accel` (both positive).
+    pub fn new(length: f64, max_speed: f64, max_accel: f64) -> Self {
+        let length = length.max(0.0);
+        if length == 0.0 {
+            return Self {
+                length,
+                peak_speed: 0.0,
+                peak_accel: max_accel,
+                ramp_s: 0.0,
+                cruise_s: 0.0,
+            };
+        }
+        // One ramp to speed v takes T = 2v/A and covers v²/A = AT²/4.
+        let peak_speed = max_speed.min((length * max_accel / 2.0).sqrt());
+        let ramp_s = 2.0 * peak_speed / max_accel;
+        if ramp_s < MIN_RAMP_S {
+            // Ramps of T_min instead, each covering vT/2: at the top speed if the move is long
+            // enough (A' = 2V/T_min), else peaking at L/T_min with no cruise (A' = 2L/T_min²).
+            // Either way A' < A, since the nominal ramp 2v/A was shorter than T_min.
+            let peak_speed = max_speed.min(length / MIN_RAMP_S);
+            return Self {
+                length,
+                peak_speed,
+                peak_accel: 2.0 * peak_speed / MIN_RAMP_S,
+                ramp_s: MIN_RAMP_S,
+                cruise_s: ((length - peak_speed * MIN_RAMP_S) / peak_speed).max(0.0),
+            };
+        }
+        let ramp_m = peak_speed * peak_speed / max_accel;
+        Self {
+            length,
+            peak_speed,
+            peak_accel: max_accel,
+            ramp_s,
+            cruise_s: ((length - 2.0 * ramp_m) / peak_speed).max(0.0),
+        }
+    }
+
+    /// How long the move takes.
+    pub fn duration_s(&self) -> f64 {
+        2.0 * self.ramp_s + self.cruise_s
+    }
+
+    /// The distance covered.
+    pub fn length(&self) -> f64 {
+        self.length
+    }
+
+    /// (s, ṡ, s̈) of the first ramp at `t` in [0, T].
+    fn ramp(&self, t: f64) -> (f64, f64, f64) {
+        let (a, big_t) = (self.peak_accel, self.ramp_s);
+        let w = 2.0 * std::f64::consts::PI / big_t;
+        let (sin, cos) = (w * t).sin_cos();
+        (
+            a / 2.0 * (t * t / 2.0 + (cos - 1.0) / (w * w)),
+            a / 2.0 * (t - sin / w),
+            a / 2.0 * (1.0 - cos),
+        )
+    }
+
+    /// (s, ṡ, s̈) at `t`, clamped to the ends of the move.
+    pub fn sample(&self, t: f64) -> (f64, f64, f64) {
+        if self.duration_s() <= 0.0 || t <= 0.0 {
+            return (0.0, 0.0, 0.0);
+        }
+        let end = self.duration_s();
+        if t >= end {
+            return (self.length, 0.0, 0.0);
+        }
+        if t < self.ramp_s {
+            return self.ramp(t);
+        }
+        if t <= self.ramp_s + self.cruise_s {
+            let ramp_m = self.peak_speed * self.peak_speed / self.peak_accel;
+            return (
+                ramp_m + self.peak_speed * (t - self.ramp_s),
+                self.peak_speed,
+                0.0,
+            );
+        }
+        let (s, v, a) = self.ramp(end - t);
+        (self.length - s, v, -a)
+    }
+}
+
+/// A point of the reference: q = (north m, east m, yaw rad) and its first two time derivatives
+/// in the NED frame.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Reference {
+    /// q_d.
+    pub q: Vector3<f64>,
+    /// q̇_d.
+    pub q_dot: Vector3<f64>,
+    /// q̈_d.
+    pub q_ddot: Vector3<f64>,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Motion {
+    /// Rotate on the spot at `at` from `from_yaw` by `sign · profile.length()`.
+    Turn {
+        at: NorthEast,
+        from_yaw: f64,
+        sign: f64,
+    },
+    /// Run in a straight line from `from` along the unit vector `dir` holding `yaw`.
+    Line {
+        from: NorthEast,
+        dir: (f64, f64),
+        yaw: f64,
+    },
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Segment {
+    start_s: f64,
+    motion: Motion,
+    profile: RestToRest,
+    /// The waypoint this segment leads to.
+    waypoint: usize,
+}
+
+impl Segment {
+    fn sample(&self, t: f64) -> Reference {
+        let (s, v, a) = self.profile.sample(t - self.start_s);
+        match self.motion {
+            Motion::Turn { at, from_yaw, sign } => Reference {
+                q: Vector3::new(at.north_m, at.east_m, from_yaw + sign * s),
+                q_dot: Vector3::new(0.0, 0.0, sign * v),
+                q_ddot: Vector3::new(0.0, 0.0, sign * a),
+            },
+            Motion::Line { from, dir, yaw } => Reference {
+                q: Vector3::new(from.north_m + dir.0 * s, from.east_m + dir.1 * s, yaw),
+                q_dot: Vector3::new(dir.0 * v, dir.1 * v, 0.0),
+                q_ddot: Vector3::new(dir.0 * a, dir.1 * a, 0.0),
+            },
+        }
+    }
+
+    fn end_s(&self) -> f64 {
+        self.start_s + self.profile.duration_s()
+    }
+}
+
+/// A start pose (north m, east m, yaw rad).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Pose2 {
+    /// m north.
+    pub north_m: f64,
+    /// m east.
+    pub east_m: f64,
+    /// Heading, rad.
+    pub yaw_rad: f64,
+}
+
+impl Pose2 {
+    /// The horizontal position.
+    pub fn north_east(&self) -> NorthEast {
+        NorthEast {
+            north_m: self.north_m,
+            east_m: self.east_m,
+        }
+    }
+}
+
+/// A reference trajectory through waypoints, from rest to rest, in its own time (0 at the start).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Trajectory {
+    start: Pose2,
+    segments: Vec<Segment>,
+    /// Where each waypoint is reached, s.
+    arrivals_s: Vec<f64>,
+    end: Pose2,
+}
+
+impl Trajectory {
+    /// Hold `pose`: a trajectory of no motion.
+    pub fn hold(pose: Pose2) -> Self {
+        Self {
+            start: pose,
+            segments: Vec::new(),
+            arrivals_s: vec![0.0],
+            end: pose,
+        }
+    }
+
+    /// From `start` at rest through `waypoints`, stopping at each, within `limits`.
+    pub fn through(start: Pose2, waypoints: &[LocalWaypoint], limits: &TrajectoryLimits) -> Self {
+        let mut segments = Vec::new();
+        let mut arrivals_s = Vec::with_capacity(waypoints.len());
+        let mut t = 0.0;
+        let (mut at, mut yaw) = (start.north_east(), start.yaw_rad);
+        fn push(
+            segments: &mut Vec<Segment>,
+            t: &mut f64,
+            motion: Motion,
+            profile: RestToRest,
+            waypoint: usize,
+        ) {
+            if profile.duration_s() > 0.0 {
+                segments.push(Segment {
+                    start_s: *t,
+                    motion,
+                    profile,
+                    waypoint,
+                });
+                *t += profile.duration_s();
+            }
+        }
+        let turn = |at, from_yaw: f64, to_yaw: f64| {
+            let delta = wrap_angle(to_yaw - from_yaw);
+            (
+                Motion::Turn {
+                    at,
+                    from_yaw,
+                    sign: delta.signum(),
+                },
+                RestToRest::new(
+                    delta.abs(),
+                    limits.max_yaw_rate_radps,
+                    limits.max_yaw_accel_radps2,
+                ),
+                from_yaw + delta,
+            )
+        };
+        for (i, w) in waypoints.iter().enumerate() {
+            let (dn, de) = (w.north_m - at.north_m, w.east_m - at.east_m);
+            let length = dn.hypot(de);
+            if length > 1e-9 {
+                if length > TURN_FOR_LEGS_OVER_M {
+                    let (motion, profile, new_yaw) = turn(at, yaw, de.atan2(dn));
+                    push(&mut segments, &mut t, motion, profile, i);
+                    yaw = new_yaw;
+                }
+                let profile = RestToRest::new(length, limits.max_speed_mps, limits.max_accel_mps2);
+                let motion = Motion::Line {
+                    from: at,
+                    dir: (dn / length, de / length),
+                    yaw,
+                };
+                push(&mut segments, &mut t, motion, profile, i);
+                at = w.north_east();
+            }
+            if let Some(final_yaw) = w.yaw_rad {
+                let (motion, profile, new_yaw) = turn(at, yaw, final_yaw);
+                push(&mut segments, &mut t, motion, profile, i);
+                yaw = new_yaw;
+            }
+            arrivals_s.push(t);
+        }
+        if arrivals_s.is_empty() {
+            arrivals_s.push(0.0);
+        }
+        Self {
+            start,
+            segments,
+            arrivals_s,
+            end: Pose2 {
+                north_m: at.north_m,
+                east_m: at.east_m,
+                yaw_rad: yaw,
+            },
+        }
+    }
+
+    /// Total duration, s.
+    pub fn duration_s(&self) -> f64 {
+        self.segments.last().map_or(0.0, Segment::end_s)
+    }
+
+    /// The pose held at the end.
+    pub fn end(&self) -> Pose2 {
+        self.end
+    }
+
+    /// The waypoint being approached at `t` (the last one once arrived).
+    pub fn waypoint_at(&self, t: f64) -> usize {
+        self.arrivals_s
+            .iter()
+            .position(|&a| t < a)
+            .unwrap_or(self.arrivals_s.len() - 1)
+    }
+
+    /// The reference at `t` (the start before 0, the end pose at rest after the end).
+    pub fn sample(&self, t: f64) -> Reference {
+        let at_rest = |p: Pose2| Reference {
+            q: Vector3::new(p.north_m, p.east_m, p.yaw_rad),
+            ..Reference::default()
+        };
+        if t >= self.duration_s() {
+            return at_rest(self.end);
+        }
+        // Few segments per mission: a linear scan from the end is cheap and simple.
+        match self.segments.iter().rev().find(|s| s.start_s <= t) {
+            Some(s) => s.sample(t),
+            None => at_rest(self.start),
+        }
+    }
+
+    /// The path as a polyline: the start and each point where the trajectory stops moving.
+    pub fn polyline(&self) -> Vec<NorthEast> {
+        let mut out = vec![self.start.north_east()];
+        for s in &self.segments {
+            if let Motion::Line { from, dir, .. } = s.motion {
+                let l = s.profile.length();
+                out.push(NorthEast {
+                    north_m: from.north_m + dir.0 * l,
+                    east_m: from.east_m + dir.1 * l,
+                });
+            }
+        }
+        out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    fn wp(north_m: f64, east_m: f64, yaw_rad: Option<f64>) -> LocalWaypoint {
+        LocalWaypoint {
+            north_m,
+            east_m,
+            yaw_rad,
+        }
+    }
+
+    #[test]
+    fn a_long_move_cruises_at_the_limit_and_a_short_one_peaks_below_it() {
+        let long = RestToRest::new(100.0, 1.5, 0.2);
+        // Ramps of 2V/A = 15 s covering V²/A = 11.25 m each; 77.5 m of cruise at 1.5 m/s.
+        assert!((long.duration_s() - (30.0 + 77.5 / 1.5)).abs() < 1e-12);
+        assert_eq!(long.sample(40.0).1, 1.5);
+        let (s, v, a) = long.sample(7.5);
+        assert!((a - 0.2).abs() < 1e-12, "peak acceleration mid-ramp");
+        assert!((v - 0.75).abs() < 1e-12);
+        // s(T/2) = A/2 (T²/8 − T²/(2π²)).
+        let pi2 = std::f64::consts::PI.powi(2);
+        assert!((s - 0.1 * (225.0 / 8.0 - 225.0 / (2.0 * pi2))).abs() < 1e-12);
+        assert_eq!(long.sample(1e9), (100.0, 0.0, 0.0));
+        let short = RestToRest::new(2.0, 1.5, 0.2);
+        assert!(
+            (short.sample(short.duration_s() / 2.0).1 - (2.0f64 * 0.2 / 2.0).sqrt()).abs() < 1e-12
+        );
+        assert_eq!(RestToRest::new(0.0, 1.5, 0.2).duration_s(), 0.0);
+        // Moves whose nominal ramp is shorter than T_min: slower pulses, never harder ones.
+        for (l, v, a) in [(0.01, 0.3, 0.15), (50.0, 0.1, 1.0), (0.5, 0.1, 1.0)] {
+            let m = RestToRest::new(l, v, a);
+            assert!(
+                m.peak_accel <= a && m.peak_speed <= v && m.ramp_s == MIN_RAMP_S,
+                "{m:?}"
+            );
+            assert!(
+                (m.sample(m.duration_s() - 1e-9).0 - l).abs() < 1e-6,
+                "{m:?}"
+            );
+            let mid = m.sample(m.duration_s() / 2.0);
+            assert!(mid.1 <= v * (1.0 + 1e-12));
+        }
+    }
+
+    #[test]
+    fn turns_then_runs_then_takes_the_final_heading() {
+        let start = Pose2 {
+            north_m: 0.0,
+            east_m: 0.0,
+            yaw_rad: 0.0,
+        };
+        let t = Trajectory::through(
+            start,
+            &[
+                wp(0.0, 20.0, None),
+                wp(20.0, 20.0, Some(std::f64::consts::PI)),
+            ],
+            &TrajectoryLimits::default(),
+        );
+        // Turn to east, run east, turn north, run north, turn to south.
+        assert_eq!(t.segments.len(), 5);
+        let end = t.sample(t.duration_s() + 1.0);
+        assert!((end.q - Vector3::new(20.0, 20.0, std::f64::consts::PI)).norm() < 1e-9);
+        assert_eq!(end.q_dot, Vector3::zeros());
+        assert_eq!(t.waypoint_at(0.0), 0);
+        assert_eq!(t.waypoint_at(t.duration_s() - 0.1), 1);
+        assert_eq!(t.polyline().len(), 3);
+        assert!(
+            (t.sample(t.arrivals_s[0]).q.xy() - nalgebra::Vector2::new(0.0, 20.0)).norm() < 1e-9
+        );
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(64))]
+        #[test]
+        fn any_path_gives_a_continuous_reference_within_the_limits(
+            start_yaw in -3.0f64..3.0,
+            points in prop::collection::vec((-60.0f64..60.0, -60.0f64..60.0, prop::option::of(-3.0f64..3.0)), 1..5),
+        ) {
+            let limits = TrajectoryLimits::default();
+            let start = Pose2 { north_m: 0.0, east_m: 0.0, yaw_rad: start_yaw };
+            let wps: Vec<_> = points.iter().map(|&(n, e, y)| wp(n, e, y)).collect();
+            let t = Trajectory::through(start, &wps, &limits);
+            let dt = 0.01;
+            let mut prev = t.sample(0.0);
+            let mut time = dt;
+            while time <= t.duration_s() + 1.0 {
+                let r = t.sample(time);
+                let speed = r.q_dot.xy().norm();
+                let accel = r.q_ddot.xy().norm();
+                prop_assert!(speed <= limits.max_speed_mps * (1.0 + 1e-9), "speed {speed}");
+                prop_assert!(accel <= limits.max_accel_mps2 * (1.0 + 1e-9), "accel {accel}");
+                prop_assert!(r.q_dot.z.abs() <= limits.max_yaw_rate_radps * (1.0 + 1e-9));
+                prop_assert!(r.q_ddot.z.abs() <= limits.max_yaw_accel_radps2 * (1.0 + 1e-9));
+                // Continuity of q, q̇, q̈ and consistency of the derivatives (trapezoid rule).
+                let dq = r.q - prev.q;
+                prop_assert!((dq - (r.q_dot + prev.q_dot) * dt / 2.0).norm() < 1e-5, "q̇ is not dq/dt at {time}");
+                prop_assert!(((r.q_dot - prev.q_dot) - (r.q_ddot + prev.q_ddot) * dt / 2.0).norm() < 1e-5, "q̈ is not dq̇/dt at {time}");
+                // Jerk at most πA/T_min per axis.
+                let jerk = (r.q_ddot - prev.q_ddot) / dt;
+                let pi = std::f64::consts::PI;
+                prop_assert!(jerk.xy().norm() <= pi * limits.max_accel_mps2 / MIN_RAMP_S * 1.01, "jerk {jerk} at {time}");
+                prop_assert!(jerk.z.abs() <= pi * limits.max_yaw_accel_radps2 / MIN_RAMP_S * 1.01, "yaw jerk {jerk} at {time}");
+                prev = r;
+                time += dt;
+            }
+            let last = wps[wps.len() - 1];
+            let end = t.sample(t.duration_s());
+            prop_assert!((end.q.xy() - nalgebra::Vector2::new(last.north_m, last.east_m)).norm() < 1e-9);
+            if let Some(y) = last.yaw_rad {
+                prop_assert!(wrap_angle(end.q.z - y).abs() < 1e-9);
+            }
+            prop_assert_eq!(end.q_dot, Vector3::zeros());
+        }
+    }
+}

@@ -1,0 +1,479 @@
+//! Missions: what the vessel does in autonomous mode (RobotX mode 2). A pure core, time and
+//! navigation passed in: it turns an operator's [`MissionSpec`] into a reference trajectory
+//! ([`crate::guidance`]) and hands the tracking law one reference point per control step.
+//!
+//! - **Waypoints**: visit them in order, then hold the last one (station keeping).
+//! - **Station keep**: go to a pose (or stay where the vessel is) and hold it.
+//! - **Return home**: go back to where the vessel was first armed and hold there.
+//! - **Abort**: hold where the vessel is now.
+//!
+//! A mission is refused, and nothing changes, if a waypoint is not finite, out of range, outside
+//! the geofence, or on a straight leg that leaves it. While running, the mission aborts to
+//! station keeping where the vessel is if the vessel leaves the geofence (wind or current pushed
+//! it out) or makes no progress for [`MissionConfig::stall_abort_s`]; the reason is reported.
+//!
+//! The reference runs on its own clock τ, which a progress governor advances at a rate
+//! ρ ∈ [0, 1] of vessel time: ρ = 1 while the vessel is within
+//! [`MissionConfig::governor_full_rate_m`] of the reference, falling to 0 at
+//! [`MissionConfig::governor_stop_m`] (heading error counts at
+//! [`MissionConfig::heading_error_m_per_rad`]). A vessel held back by a head wind is waited
+//! for instead of being chased by a reference that runs away; the reference's derivatives are
+//! scaled by ρ and ρ² to match.
+
+use serde::{Deserialize, Serialize};
+use shared::geodesy::LocalNed;
+use shared::messages::NorthEast;
+use shared::mission::{
+    Geofence, LocalWaypoint, MissionError, MissionKind, MissionSpec, MissionStatus,
+    resolve_waypoints,
+};
+
+use crate::control::PlanarMotion;
+use crate::guidance::{Pose2, Reference, Trajectory, TrajectoryLimits};
+use crate::kinematics::wrap_angle;
+
+/// Mission tuning.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MissionConfig {
+    /// The reference runs at full rate while the tracking error is below this, m.
+    pub governor_full_rate_m: f64,
+    /// The reference waits for the vessel when the tracking error reaches this, m.
+    pub governor_stop_m: f64,
+    /// Metres of tracking error one radian of heading error counts as.
+    pub heading_error_m_per_rad: f64,
+    /// Abort to station keeping after this long without progress along the trajectory, s.
+    pub stall_abort_s: f64,
+}
+
+impl Default for MissionConfig {
+    fn default() -> Self {
+        Self {
+            governor_full_rate_m: 1.5,
+            governor_stop_m: 4.0,
+            heading_error_m_per_rad: 4.0,
+            stall_abort_s: 60.0,
+        }
+    }
+}
+
+/// Why a mission was refused; nothing changed.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum MissionRefusal {
+    /// The mission itself is invalid.
+    #[error(transparent)]
+    Invalid(#[from] MissionError),
+    /// Return home before home is known.
+    #[error("no home position yet: it is set when the vessel is first armed with a position fix")]
+    NoHome,
+    /// No position fix to plan from.
+    #[error("no navigation solution: cannot plan from an unknown position")]
+    NoNavigation,
+}
+
+#[derive(Debug, Clone)]
+struct Active {
+    kind: MissionKind,
+    waypoints: Vec<LocalWaypoint>,
+    trajectory: Trajectory,
+    tau_s: f64,
+    last_time_s: Option<f64>,
+    stalled_s: f64,
+    /// (position error m, heading error rad) at the last step.
+    tracking: Option<(f64, f64)>,
+}
+
+/// The mission state machine.
+#[derive(Debug, Clone)]
+pub struct Mission {
+    fence: Geofence,
+    frame: LocalNed,
+    limits: TrajectoryLimits,
+    config: MissionConfig,
+    home: Option<NorthEast>,
+    active: Option<Active>,
+    aborted: Option<String>,
+    revision: u64,
+}
+
+impl Mission {
+    /// No mission, in the frame of `frame`, bounded by `fence`.
+    pub fn new(
+        fence: Geofence,
+        frame: LocalNed,
+        limits: TrajectoryLimits,
+        config: MissionConfig,
+    ) -> Self {
+        Self {
+            fence,
+            frame,
+            limits,
+            config,
+            home: None,
+            active: None,
+            aborted: None,
+            revision: 0,
+        }
+    }
+
+    /// Set the return-home point if it is not set yet.
+    pub fn set_home_once(&mut self, at: NorthEast) {
+        if self.home.is_none() {
+            self.home = Some(at);
+            self.revision += 1;
+        }
+    }
+
+    /// The return-home point.
+    pub fn home(&self) -> Option<NorthEast> {
+        self.home
+    }
+
+    /// True while a mission (including holding a pose) is running.
+    pub fn is_active(&self) -> bool {
+        self.active.is_some()
+    }
+
+    /// Bumped on every change of plan, so a publisher can tell when to send the path again.
+    pub fn revision(&self) -> u64 {
+        self.revision
+    }
+
+    /// Start `spec` from the vessel's present pose `here`. On error nothing changes.
+    pub fn start(&mut self, spec: &MissionSpec, here: Pose2) -> Result<(), MissionRefusal> {
+        let (kind, waypoints) = match spec {
+            MissionSpec::Waypoints { waypoints } => (
+                MissionKind::Waypoints,
+                resolve_waypoints(waypoints, &self.frame)?,
+            ),
+            MissionSpec::StationKeep {
+                position: Some(position),
+            } => (
+                MissionKind::StationKeep,
+                vec![position.to_local(0, &self.frame)?],
+            ),
+            MissionSpec::StationKeep { position: None } | MissionSpec::Abort => {
+                self.hold_here(here, None);
+                return Ok(());
+            }
+            MissionSpec::ReturnHome => {
+                let home = self.home.ok_or(MissionRefusal::NoHome)?;
+                (
+                    MissionKind::ReturnHome,
+                    vec![LocalWaypoint {
+                        north_m: home.north_m,
+                        east_m: home.east_m,
+                        yaw_rad: None,
+                    }],
+                )
+            }
+        };
+        self.fence.check_route(here.north_east(), &waypoints)?;
+        let trajectory = Trajectory::through(here, &waypoints, &self.limits);
+        self.begin(kind, waypoints, trajectory, None);
+        Ok(())
+    }
+
+    /// End the mission (the vessel idles), recording why.
+    pub fn stop(&mut self, why: impl Into<String>) {
+        if self.active.is_some() {
+            self.active = None;
+            self.aborted = Some(why.into());
+            self.revision += 1;
+        }
+    }
+
+    fn hold_here(&mut self, here: Pose2, why: Option<String>) {
+        let hold = LocalWaypoint {
+            north_m: here.north_m,
+            east_m: here.east_m,
+            yaw_rad: Some(here.yaw_rad),
+        };
+        self.begin(
+            MissionKind::StationKeep,
+            vec![hold],
+            Trajectory::hold(here),
+            why,
+        );
+    }
+
+    fn begin(
+        &mut self,
+        kind: MissionKind,
+        waypoints: Vec<LocalWaypoint>,
+        trajectory: Trajectory,
+        aborted: Option<String>,
+    ) {
+        self.active = Some(Active {
+            kind,
+            waypoints,
+            trajectory,
+            tau_s: 0.0,
+            last_time_s: None,
+            stalled_s: 0.0,
+            tracking: None,
+        });
+        self.aborted = aborted;
+        self.revision += 1;
+    }
+
+    /// The reference for the control step at vessel time `time_s`, given where the vessel is;
+    /// `None` when there is no mission.
+    pub fn reference(&mut self, time_s: f64, nav: &PlanarMotion) -> Option<Reference> {
+        let here = Pose2 {
+            north_m: nav.q.x,
+            east_m: nav.q.y,
+            yaw_rad: nav.q.z,
+        };
+        let config = self.config;
+        let moving = {
+            let a = self.active.as_ref()?;
+            a.tau_s < a.trajectory.duration_s()
+        };
+        if moving && !self.fence.contains(here.north_east()) {
+            self.hold_here(
+                here,
+                Some(format!(
+                    "left the geofence at north {:.1} m, east {:.1} m: holding there",
+                    here.north_m, here.east_m
+                )),
+            );
+        }
+        let a = self.active.as_mut()?;
+        let dt = a
+            .last_time_s
+            .map_or(0.0, |last| (time_s - last).clamp(0.0, 1.0));
+        a.last_time_s = Some(time_s);
+        let duration = a.trajectory.duration_s();
+        let now = a.trajectory.sample(a.tau_s);
+        let error_m = (nav.q.xy() - now.q.xy()).norm()
+            + config.heading_error_m_per_rad * wrap_angle(nav.q.z - now.q.z).abs();
+        let rate = ((config.governor_stop_m - error_m)
+            / (config.governor_stop_m - config.governor_full_rate_m))
+            .clamp(0.0, 1.0);
+        a.tau_s = (a.tau_s + rate * dt).min(duration);
+        let stalled = a.tau_s < duration && rate < 0.05;
+        a.stalled_s = if stalled { a.stalled_s + dt } else { 0.0 };
+        if a.stalled_s > config.stall_abort_s {
+            let why = format!(
+                "no progress for {:.0} s (tracking error {error_m:.1} m): holding where it is",
+                config.stall_abort_s
+            );
+            self.hold_here(here, Some(why));
+            return self.reference(time_s, nav);
+        }
+        let mut r = a.trajectory.sample(a.tau_s);
+        r.q_dot *= rate;
+        r.q_ddot *= rate * rate;
+        a.tracking = Some((
+            (nav.q.xy() - r.q.xy()).norm(),
+            wrap_angle(nav.q.z - r.q.z).abs(),
+        ));
+        Some(r)
+    }
+
+    /// The planned path: where the vessel started this plan, then each place it stops.
+    pub fn planned_path(&self) -> Vec<NorthEast> {
+        self.active
+            .as_ref()
+            .map(|a| a.trajectory.polyline())
+            .unwrap_or_default()
+    }
+
+    /// The `mission` message.
+    pub fn status(&self) -> MissionStatus {
+        let base = MissionStatus {
+            kind: MissionKind::Idle,
+            arrived: false,
+            active_waypoint: None,
+            waypoints: Vec::new(),
+            tracking_error_m: None,
+            heading_error_rad: None,
+            progress: 0.0,
+            home: self.home,
+            geofence: self.fence.clone(),
+            aborted: self.aborted.clone(),
+        };
+        let Some(a) = &self.active else {
+            return base;
+        };
+        let duration = a.trajectory.duration_s();
+        let arrived = a.tau_s >= duration;
+        MissionStatus {
+            kind: a.kind,
+            arrived,
+            active_waypoint: (a.kind == MissionKind::Waypoints)
+                .then(|| a.trajectory.waypoint_at(a.tau_s) as u32),
+            waypoints: a.waypoints.clone(),
+            tracking_error_m: a.tracking.map(|t| t.0),
+            heading_error_rad: a.tracking.map(|t| t.1),
+            progress: if duration > 0.0 {
+                (a.tau_s / duration).clamp(0.0, 1.0)
+            } else {
+                1.0
+            },
+            ..base
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::Vector3;
+    use shared::geodesy::Geodetic;
+    use shared::mission::Waypoint;
+
+    fn square_fence() -> Geofence {
+        Geofence(
+            [(-50.0, -50.0), (50.0, -50.0), (50.0, 50.0), (-50.0, 50.0)]
+                .map(|(n, e)| NorthEast {
+                    north_m: n,
+                    east_m: e,
+                })
+                .to_vec(),
+        )
+    }
+
+    fn mission() -> Mission {
+        Mission::new(
+            square_fence(),
+            LocalNed::new(Geodetic::from_degrees(1.2855, 103.8565, 0.0)),
+            TrajectoryLimits::default(),
+            MissionConfig::default(),
+        )
+    }
+
+    fn origin() -> Pose2 {
+        Pose2 {
+            north_m: 0.0,
+            east_m: 0.0,
+            yaw_rad: 0.0,
+        }
+    }
+
+    fn waypoints(points: &[(f64, f64)]) -> MissionSpec {
+        MissionSpec::Waypoints {
+            waypoints: points
+                .iter()
+                .map(|&(n, e)| {
+                    Waypoint::Local(LocalWaypoint {
+                        north_m: n,
+                        east_m: e,
+                        yaw_rad: None,
+                    })
+                })
+                .collect(),
+        }
+    }
+
+    fn at(q: Vector3<f64>) -> PlanarMotion {
+        PlanarMotion {
+            q,
+            q_dot: Vector3::zeros(),
+        }
+    }
+
+    #[test]
+    fn a_mission_crossing_the_fence_is_refused_and_changes_nothing() {
+        let mut m = mission();
+        m.start(&waypoints(&[(10.0, 0.0)]), origin())
+            .expect("inside");
+        let before = (m.status(), m.revision());
+        for bad in [
+            waypoints(&[(10.0, 10.0), (80.0, 0.0)]),
+            waypoints(&[]),
+            waypoints(&[(f64::NAN, 0.0)]),
+        ] {
+            assert!(m.start(&bad, origin()).is_err(), "{bad:?}");
+        }
+        assert_eq!((m.status(), m.revision()), before);
+        assert_eq!(
+            m.start(&MissionSpec::ReturnHome, origin()),
+            Err(MissionRefusal::NoHome)
+        );
+    }
+
+    #[test]
+    fn a_vessel_on_the_reference_follows_it_to_the_end_and_holds() {
+        let mut m = mission();
+        m.start(&waypoints(&[(20.0, 0.0), (20.0, 20.0)]), origin())
+            .expect("valid");
+        let (mut t, mut r) = (
+            0.0,
+            m.reference(0.0, &at(Vector3::zeros())).expect("active"),
+        );
+        while t < 200.0 {
+            t += 0.05;
+            // A perfect vessel: wherever the reference was.
+            r = m.reference(t, &at(r.q)).expect("active");
+        }
+        let s = m.status();
+        assert!(s.arrived && s.active_waypoint == Some(1), "{s:?}");
+        assert!((r.q - Vector3::new(20.0, 20.0, std::f64::consts::FRAC_PI_2)).norm() < 1e-9);
+        assert_eq!(m.planned_path().len(), 3);
+    }
+
+    #[test]
+    fn the_reference_waits_for_a_vessel_that_falls_behind() {
+        let mut m = mission();
+        m.start(&waypoints(&[(40.0, 0.0)]), origin())
+            .expect("valid");
+        // A vessel stuck at the start: the reference advances only until it is 4 m ahead.
+        let stuck = at(Vector3::zeros());
+        let mut r = Reference::default();
+        for i in 0..1200 {
+            r = m.reference(i as f64 * 0.05, &stuck).expect("active");
+        }
+        assert!(r.q.x < 4.0 && r.q.x > 1.5, "reference at {}", r.q.x);
+        // After 60 s without progress the mission aborts to holding where the vessel is.
+        for i in 1200..2400 {
+            r = m.reference(i as f64 * 0.05, &stuck).expect("active");
+        }
+        let s = m.status();
+        assert_eq!(s.kind, MissionKind::StationKeep);
+        assert!(s.aborted.is_some_and(|a| a.contains("no progress")));
+        assert!(r.q.norm() < 1e-9);
+    }
+
+    #[test]
+    fn leaving_the_fence_aborts_to_station_keeping() {
+        let mut m = mission();
+        m.start(&waypoints(&[(45.0, 0.0)]), origin())
+            .expect("valid");
+        m.reference(0.0, &at(Vector3::zeros()));
+        let outside = at(Vector3::new(55.0, 0.0, 0.0));
+        let r = m.reference(0.05, &outside).expect("holds");
+        let s = m.status();
+        assert_eq!(s.kind, MissionKind::StationKeep);
+        assert!(s.aborted.is_some_and(|a| a.contains("geofence")));
+        assert!((r.q - outside.q).norm() < 1e-9);
+    }
+
+    #[test]
+    fn return_home_goes_to_where_the_vessel_was_first_armed() {
+        let mut m = mission();
+        m.set_home_once(NorthEast {
+            north_m: -5.0,
+            east_m: 3.0,
+        });
+        m.set_home_once(NorthEast {
+            north_m: 30.0,
+            east_m: 30.0,
+        });
+        let here = Pose2 {
+            north_m: 20.0,
+            east_m: 20.0,
+            yaw_rad: 1.0,
+        };
+        m.start(&MissionSpec::ReturnHome, here).expect("home known");
+        let s = m.status();
+        assert_eq!(s.kind, MissionKind::ReturnHome);
+        assert_eq!((s.waypoints[0].north_m, s.waypoints[0].east_m), (-5.0, 3.0));
+        m.start(&MissionSpec::Abort, here).expect("abort");
+        assert_eq!(m.status().kind, MissionKind::StationKeep);
+        m.stop("killed");
+        assert_eq!(m.status().kind, MissionKind::Idle);
+        assert_eq!(m.status().aborted.as_deref(), Some("killed"));
+    }
+}

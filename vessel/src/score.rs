@@ -1,0 +1,272 @@
+//! `vessel score`: run a task headless in the simulator ([`crate::sim::headless`]) and score it
+//! the way VRX does. The task (goal poses, weather) is drawn from the seed, so a seed names one
+//! exact run.
+//!
+//! Pose error, VRX's: e = d + k^d · h with d the distance to the goal in metres, h the absolute
+//! heading error in radians and k = 0.75 (heading counts fully when on the spot, less when far).
+//!
+//! - **Station keeping**: the goal is 5-10 m from the start with any heading; the vessel is sent
+//!   a station-keep mission at t = 0 and the score is the mean of e over the run (lower is
+//!   better). Success: no kill, and in the last [`SETTLED_WINDOW_S`] the vessel stayed within
+//!   1 m and 10° of the goal.
+//! - **Wayfinding**: four goal poses 10-40 m from the start; the vessel is sent them as one
+//!   waypoint mission at t = 0, and the score is the mean over the goals of the smallest e
+//!   reached. Success: no kill and every goal reached within e < 1 before the time limit.
+
+use std::f64::consts::PI;
+
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::Serialize;
+use shared::messages::{Command, NorthEast};
+use shared::mission::{LocalWaypoint, MissionSpec, Waypoint};
+
+use crate::config::VesselSettings;
+use crate::kinematics::wrap_angle;
+use crate::sim::environment::EnvironmentConfig;
+use crate::sim::headless::HeadlessVessel;
+use crate::sim::world::WorldSpec;
+
+/// VRX's heading discount base.
+pub const POSE_ERROR_K: f64 = 0.75;
+/// Station keeping: how long the run is, s.
+pub const STATION_KEEPING_S: f64 = 180.0;
+/// Station keeping: the window at the end over which success is judged, s.
+pub const SETTLED_WINDOW_S: f64 = 60.0;
+/// Wayfinding: the time limit, s.
+pub const WAYFINDING_LIMIT_S: f64 = 420.0;
+
+/// A scored task.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Task {
+    /// Hold a pose.
+    StationKeeping,
+    /// Visit poses in order.
+    Wayfinding,
+}
+
+impl Task {
+    /// The name in the JSON output.
+    pub fn name(self) -> &'static str {
+        match self {
+            Task::StationKeeping => "station-keeping",
+            Task::Wayfinding => "wayfinding",
+        }
+    }
+}
+
+/// VRX's pose error.
+pub fn pose_error(distance_m: f64, heading_error_rad: f64) -> f64 {
+    distance_m + POSE_ERROR_K.powf(distance_m) * heading_error_rad.abs()
+}
+
+/// The result of a run, printed as one JSON object.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ScoreReport {
+    /// Which task.
+    pub task: &'static str,
+    /// The seed that drew it.
+    pub seed: u64,
+    /// Whether the run met the task's success condition.
+    pub success: bool,
+    /// VRX's score (mean pose error; lower is better).
+    pub score: f64,
+    /// Simulated time run, s.
+    pub duration_s: f64,
+    /// Mean wind speed, m/s.
+    pub wind_speed_mps: f64,
+    /// Wind direction (from), degrees.
+    pub wind_from_deg: f64,
+    /// Current speed, m/s.
+    pub current_mps: f64,
+    /// Times the e-stop killed the vessel (always 0 unless something is badly wrong).
+    pub kills: u32,
+    /// Station keeping: the worst distance in the settled window, m.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub settled_max_distance_m: Option<f64>,
+    /// Station keeping: the worst heading error in the settled window, degrees.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub settled_max_heading_error_deg: Option<f64>,
+    /// Station keeping: RMS distance in the settled window, m.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub settled_rms_distance_m: Option<f64>,
+    /// Wayfinding: the smallest pose error reached at each goal.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub min_pose_errors: Option<Vec<f64>>,
+    /// Wayfinding: when the mission reported the last goal reached, s.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub completion_time_s: Option<f64>,
+    /// Distance sailed, m.
+    pub distance_sailed_m: f64,
+    /// Peak allocation slack (unmet generalised force) over the run, N.
+    pub max_slack_n: f64,
+}
+
+/// The task's weather, drawn from the seed: wind 2-6 m/s from anywhere with 1 m/s gusts, a
+/// current of up to 0.3 m/s in any direction.
+fn weather(rng: &mut ChaCha8Rng) -> EnvironmentConfig {
+    let current = rng.random_range(0.0..0.3);
+    let current_dir = rng.random_range(0.0..2.0 * PI);
+    EnvironmentConfig {
+        current_north_mps: current * current_dir.cos(),
+        current_east_mps: current * current_dir.sin(),
+        wind_speed_mps: rng.random_range(2.0..6.0),
+        wind_from_deg: rng.random_range(0.0..360.0),
+        gust_std_mps: 1.0,
+        gust_direction_std_deg: 10.0,
+        gust_time_constant_s: 8.0,
+    }
+}
+
+fn goal_near(rng: &mut ChaCha8Rng, from: NorthEast, min_m: f64, max_m: f64) -> LocalWaypoint {
+    let r = rng.random_range(min_m..max_m);
+    let b = rng.random_range(0.0..2.0 * PI);
+    LocalWaypoint {
+        north_m: from.north_m + r * b.cos(),
+        east_m: from.east_m + r * b.sin(),
+        yaw_rad: Some(rng.random_range(-PI..PI)),
+    }
+}
+
+/// Run `task` drawn from `seed` in `spec` with `settings`.
+pub fn run(
+    task: Task,
+    seed: u64,
+    spec: WorldSpec,
+    settings: VesselSettings,
+) -> anyhow::Result<ScoreReport> {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5c0_7e5);
+    let env = weather(&mut rng);
+    let spawn = spec.spawn(0);
+    let start = NorthEast {
+        north_m: spawn.north_m,
+        east_m: spawn.east_m,
+    };
+    let goals: Vec<LocalWaypoint> = match task {
+        Task::StationKeeping => vec![goal_near(&mut rng, start, 5.0, 10.0)],
+        Task::Wayfinding => (0..4)
+            .map(|_| goal_near(&mut rng, start, 10.0, 40.0))
+            .collect(),
+    };
+    let mut v = HeadlessVessel::new(spec, env, settings, seed)?;
+    v.command(&Command::Arm)?;
+    let mission = match task {
+        Task::StationKeeping => MissionSpec::StationKeep {
+            position: Some(Waypoint::Local(goals[0])),
+        },
+        Task::Wayfinding => MissionSpec::Waypoints {
+            waypoints: goals.iter().copied().map(Waypoint::Local).collect(),
+        },
+    };
+    v.command(&Command::Mission { mission })?;
+
+    let duration_s = match task {
+        Task::StationKeeping => STATION_KEEPING_S,
+        Task::Wayfinding => WAYFINDING_LIMIT_S,
+    };
+    let errors = |v: &HeadlessVessel, g: &LocalWaypoint| {
+        let q = v.navigation().q;
+        let d = (q.x - g.north_m).hypot(q.y - g.east_m);
+        let h = wrap_angle(q.z - g.yaw_rad.unwrap_or(q.z)).abs();
+        (d, h)
+    };
+    let mut sum_e = 0.0;
+    let mut samples = 0u64;
+    let mut min_e = vec![f64::INFINITY; goals.len()];
+    let (mut settled_max_d, mut settled_max_h, mut settled_sq, mut settled_n) =
+        (0.0f64, 0.0f64, 0.0, 0u64);
+    let mut kills = 0u32;
+    let mut was_killed = false;
+    let mut completion_time_s = None;
+    let mut distance_sailed_m = 0.0;
+    let mut last = v.navigation().q;
+    let mut max_slack_n = 0.0f64;
+    v.run_for(duration_s, |v| {
+        let t = v.time_s();
+        let q = v.navigation().q;
+        distance_sailed_m += (q.xy() - last.xy()).norm();
+        last = q;
+        let killed = matches!(
+            v.stack().safety_state(),
+            crate::safety::SafetyState::Killed(_)
+        );
+        if killed && !was_killed {
+            kills += 1;
+        }
+        was_killed = killed;
+        if let Some(a) = v.stack().last_allocation() {
+            max_slack_n = max_slack_n.max(a.slack[0].hypot(a.slack[1]));
+        }
+        match task {
+            Task::StationKeeping => {
+                let (d, h) = errors(v, &goals[0]);
+                sum_e += pose_error(d, h);
+                samples += 1;
+                if t > duration_s - SETTLED_WINDOW_S {
+                    settled_max_d = settled_max_d.max(d);
+                    settled_max_h = settled_max_h.max(h);
+                    settled_sq += d * d;
+                    settled_n += 1;
+                }
+            }
+            Task::Wayfinding => {
+                for (m, g) in min_e.iter_mut().zip(&goals) {
+                    let (d, h) = errors(v, g);
+                    *m = m.min(pose_error(d, h));
+                }
+                let status = v.stack().mission_status();
+                if completion_time_s.is_none() && status.arrived {
+                    completion_time_s = Some(t);
+                }
+            }
+        }
+    });
+
+    let base = ScoreReport {
+        task: task.name(),
+        seed,
+        success: false,
+        score: f64::NAN,
+        duration_s,
+        wind_speed_mps: env.wind_speed_mps,
+        wind_from_deg: env.wind_from_deg,
+        current_mps: env.current_north_mps.hypot(env.current_east_mps),
+        kills,
+        settled_max_distance_m: None,
+        settled_max_heading_error_deg: None,
+        settled_rms_distance_m: None,
+        min_pose_errors: None,
+        completion_time_s: None,
+        distance_sailed_m,
+        max_slack_n,
+    };
+    Ok(match task {
+        Task::StationKeeping => ScoreReport {
+            success: kills == 0 && settled_max_d <= 1.0 && settled_max_h <= 10f64.to_radians(),
+            score: sum_e / samples.max(1) as f64,
+            settled_max_distance_m: Some(settled_max_d),
+            settled_max_heading_error_deg: Some(settled_max_h.to_degrees()),
+            settled_rms_distance_m: Some((settled_sq / settled_n.max(1) as f64).sqrt()),
+            ..base
+        },
+        Task::Wayfinding => ScoreReport {
+            success: kills == 0 && completion_time_s.is_some() && min_e.iter().all(|&e| e < 1.0),
+            score: min_e.iter().sum::<f64>() / min_e.len() as f64,
+            min_pose_errors: Some(min_e),
+            completion_time_s,
+            ..base
+        },
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn pose_error_is_vrx_s() {
+        assert_eq!(pose_error(0.0, 0.3), 0.3);
+        assert!((pose_error(2.0, 1.0) - (2.0 + 0.5625)).abs() < 1e-12);
+        assert_eq!(pose_error(1.0, -0.2), pose_error(1.0, 0.2));
+    }
+}
