@@ -19,8 +19,10 @@ use futures::{SinkExt, StreamExt};
 use serde::Deserialize;
 use serde_json::json;
 use shared::codec::wall_clock_ns;
+use shared::geodesy::{Geodetic, LocalNed};
 use shared::keys::VesselId;
-use shared::messages::{Command, GeodeticPosition, ThrusterSetpoint};
+use shared::messages::{Command, GeodeticPosition, NorthEast, ThrusterSetpoint};
+use shared::mission::{MissionSpec, resolve_waypoints};
 
 use crate::station::{CommandOutcome, Station};
 
@@ -101,6 +103,7 @@ pub fn app(state: AppState) -> Router {
         .route("/api/vessels/{id}/arm", post(arm))
         .route("/api/vessels/{id}/estop", post(estop))
         .route("/api/vessels/{id}/remote", post(remote))
+        .route("/api/vessels/{id}/mission", post(mission))
         .route("/api/estop", post(estop_all))
         .route("/ws", get(ws))
         .with_state(state)
@@ -281,6 +284,68 @@ async fn remote(
         .await
         .map_err(ApiError::Internal)?;
     outcome(vid, "remote", Some(o))
+}
+
+/// Check a mission against what the station knows of the vessel: its datum (to resolve
+/// geodetic waypoints), its position and its geofence (from its last mission status). The
+/// vessel checks again; this gives the operator a 400 with a reason without a round trip.
+fn check_mission(state: &AppState, id: &VesselId, spec: &MissionSpec) -> Result<(), ApiError> {
+    let reg = state.station.registry();
+    let Some(record) = reg.get(id) else {
+        return Err(ApiError::UnknownVessel(id.to_string()));
+    };
+    let Some(health) = &record.health else {
+        // Nothing known of its frame yet: the vessel decides alone.
+        return Ok(());
+    };
+    let frame = LocalNed::new(Geodetic::from(health.body.datum));
+    let waypoints = match spec {
+        MissionSpec::Waypoints { waypoints } => resolve_waypoints(waypoints, &frame),
+        MissionSpec::StationKeep {
+            position: Some(position),
+        } => position.to_local(0, &frame).map(|w| vec![w]),
+        MissionSpec::StationKeep { position: None }
+        | MissionSpec::ReturnHome
+        | MissionSpec::Abort => return Ok(()),
+    }
+    .map_err(|e| ApiError::BadRequest(e.to_string()))?;
+    if let (Some(mission), Some(vessel_state)) = (&record.mission, &record.state) {
+        let here = NorthEast {
+            north_m: vessel_state.body.north_m,
+            east_m: vessel_state.body.east_m,
+        };
+        mission
+            .body
+            .geofence
+            .check_route(here, &waypoints)
+            .map_err(|e| ApiError::BadRequest(e.to_string()))?;
+    }
+    Ok(())
+}
+
+async fn mission(
+    State(state): State<AppState>,
+    Path(id): Path<String>,
+    headers: HeaderMap,
+    body: Bytes,
+) -> Result<Response, ApiError> {
+    authorize(&state, &headers)?;
+    let vid = known_vessel(&state, &id)?;
+    let spec: MissionSpec = serde_json::from_slice(&body).map_err(|e| {
+        ApiError::BadRequest(format!(
+            "expected {{\"type\":\"waypoints\",\"waypoints\":[{{\"north_m\",\"east_m\"}} or \
+             {{\"lat_deg\",\"lon_deg\"}}, each with an optional \"yaw_rad\"]}}, \
+             {{\"type\":\"station_keep\"[,\"position\":{{...}}]}}, {{\"type\":\"return_home\"}} \
+             or {{\"type\":\"abort\"}}: {e}"
+        ))
+    })?;
+    check_mission(&state, &vid, &spec)?;
+    let o = state
+        .station
+        .command(&vid, Command::Mission { mission: spec })
+        .await
+        .map_err(ApiError::Internal)?;
+    outcome(vid, "mission", Some(o))
 }
 
 async fn ws(State(state): State<AppState>, upgrade: WebSocketUpgrade) -> Response {

@@ -287,3 +287,85 @@ async fn a_vessel_that_never_answers_is_a_504() {
     ghost.close().await.expect("close");
     teardown(s).await;
 }
+
+/// wamv-1's summary once `pred` holds (up to 5 s).
+async fn summary_when(state: &AppState, pred: impl Fn(&Value) -> bool) -> Value {
+    let start = Instant::now();
+    loop {
+        let (_, v) = call(state, "GET", "/api/vessels/wamv-1", None, None).await;
+        if pred(&v) || start.elapsed() > Duration::from_secs(5) {
+            return v;
+        }
+        tokio::time::sleep(Duration::from_millis(25)).await;
+    }
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn missions_are_checked_at_the_station_and_run_by_the_vessel() {
+    let s = setup().await;
+    let st = &s.state;
+    let v = summary_when(st, |v| v["mission"] == "idle" && v["north_m"].is_number()).await;
+    assert_eq!(v["mission"], "idle", "{v}");
+    let (n, e) = (
+        v["north_m"].as_f64().expect("north"),
+        v["east_m"].as_f64().expect("east"),
+    );
+    let ahead =
+        json!({"type": "waypoints", "waypoints": [{"north_m": n + 10.0, "east_m": e}]}).to_string();
+
+    // Not armed: the vessel refuses (409) with its reason.
+    let path = "/api/vessels/wamv-1/mission";
+    let (status, body) = call(st, "POST", path, Some(TOKEN), Some(&ahead)).await;
+    assert_eq!(status, StatusCode::CONFLICT, "{body}");
+    assert!(
+        body["reason"]
+            .as_str()
+            .is_some_and(|r| r.contains("not armed")),
+        "{body}"
+    );
+    let (status, _) = call(st, "POST", "/api/vessels/wamv-1/arm", Some(TOKEN), None).await;
+    assert_eq!(status, StatusCode::OK);
+    assert!(armed(st, true).await);
+
+    // Without the token: 401.
+    let (status, _) = call(st, "POST", path, None, Some(&ahead)).await;
+    assert_eq!(status, StatusCode::UNAUTHORIZED);
+    // Bad missions are 400 with a reason, and nothing is sent.
+    for (bad, says) in [
+        ("{".to_owned(), "expected"),
+        (r#"{"type":"fly"}"#.to_owned(), "expected"),
+        (r#"{"type":"waypoints","waypoints":[]}"#.to_owned(), "at least one"),
+        (r#"{"type":"waypoints","waypoints":[{"north_m":1e999,"east_m":0}]}"#.to_owned(), "expected"),
+        (r#"{"type":"waypoints","waypoints":[{"north_m":NaN,"east_m":0}]}"#.to_owned(), "expected"),
+        (r#"{"type":"waypoints","waypoints":[{"lat_deg":95,"lon_deg":103.8}]}"#.to_owned(), "lat_deg"),
+        (
+            json!({"type": "waypoints", "waypoints": [{"north_m": n + 10.0, "east_m": e}, {"north_m": 400.0, "east_m": 0.0}]}).to_string(),
+            "outside the geofence",
+        ),
+        (
+            json!({"type": "station_keep", "position": {"north_m": 0.0, "east_m": 900.0}}).to_string(),
+            "outside the geofence",
+        ),
+    ] {
+        let (status, body) = call(st, "POST", path, Some(TOKEN), Some(&bad)).await;
+        assert_eq!(status, StatusCode::BAD_REQUEST, "{bad}: {body}");
+        assert!(body["error"].as_str().is_some_and(|m| m.contains(says)), "{bad}: {body}");
+    }
+    let v = summary_when(st, |_| false).await;
+    assert_eq!(
+        v["mission"], "idle",
+        "a refused mission changed something: {v}"
+    );
+
+    // A good one runs; abort holds where the vessel is.
+    let (status, body) = call(st, "POST", path, Some(TOKEN), Some(&ahead)).await;
+    assert_eq!(status, StatusCode::OK, "{body}");
+    let v = summary_when(st, |v| v["mission"] == "waypoints").await;
+    assert_eq!(v["mission"], "waypoints", "{v}");
+    assert_eq!(v["mode"], "autonomous", "{v}");
+    let (status, body) = call(st, "POST", path, Some(TOKEN), Some(r#"{"type":"abort"}"#)).await;
+    assert_eq!(status, StatusCode::OK, "{body}");
+    let v = summary_when(st, |v| v["mission"] == "station_keep").await;
+    assert_eq!(v["mission"], "station_keep", "{v}");
+    teardown(s).await;
+}

@@ -24,8 +24,13 @@ fn rough_weather() -> EnvironmentConfig {
 }
 
 fn vessel(env: EnvironmentConfig) -> HeadlessVessel {
-    let mut v = HeadlessVessel::new(WorldSpec::default_world(), env, VesselSettings::default(), 3)
-        .expect("default stack");
+    let mut v = HeadlessVessel::new(
+        WorldSpec::default_world(),
+        env,
+        VesselSettings::default(),
+        3,
+    )
+    .expect("default stack");
     v.command(&Command::Arm).expect("arms");
     v
 }
@@ -60,7 +65,11 @@ fn station_keeping_mission_holds_in_current_and_wind() {
         worst_rad.to_degrees()
     );
     assert!(worst_m < 1.0, "{worst_m} m");
-    assert!(worst_rad < 10f64.to_radians(), "{}°", worst_rad.to_degrees());
+    assert!(
+        worst_rad < 10f64.to_radians(),
+        "{}°",
+        worst_rad.to_degrees()
+    );
     assert_eq!(v.stack().mission_status().kind, MissionKind::StationKeep);
 }
 
@@ -68,8 +77,7 @@ fn station_keeping_mission_holds_in_current_and_wind() {
 fn waypoint_mission_visits_every_waypoint_in_current_and_wind() {
     let mut v = vessel(rough_weather());
     let q0 = v.navigation().q;
-    let targets = [(25.0, 0.0), (25.0, 20.0), (0.0, 20.0)]
-        .map(|(n, e)| (q0.x + n, q0.y + e));
+    let targets = [(25.0, 0.0), (25.0, 20.0), (0.0, 20.0)].map(|(n, e)| (q0.x + n, q0.y + e));
     v.command(&Command::Mission {
         mission: MissionSpec::Waypoints {
             waypoints: targets.iter().map(|&(n, e)| local(n, e, None)).collect(),

@@ -6,7 +6,8 @@
 //! applied, commands decided and answered), tick the e-stop monitor on the link clock (so a
 //! loss of signal opens the contactor within a step), run the control step when due, step the
 //! world, and publish telemetry when due. `health` also goes out at once whenever a vessel's
-//! armed or killed state changes.
+//! armed, killed or drive-mode state changes, `mission` whenever the plan or progress to the
+//! next waypoint changes, and `path` whenever the plan changes (and every 5 s for late joiners).
 
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -17,7 +18,9 @@ use shared::bus::ZenohArgs;
 use shared::codec::wall_clock_ns;
 use shared::geodesy::{Geodetic, LocalNed, Ned};
 use shared::keys::VesselId;
-use shared::messages::{CommandReply, GeodeticPosition, PlannedPath, StateSource, VesselState};
+use shared::messages::{
+    CommandReply, DriveMode, GeodeticPosition, PlannedPath, StateSource, VesselState,
+};
 use shared::mission::{Geofence, MissionStatus};
 
 use super::node::{Inbound, VesselNode, endpoint_for_vessel};
@@ -207,7 +210,7 @@ pub async fn run_fleet(
         .duration_s
         .map(|d| (d / PHYSICS_DT_S).round() as u64)
         .unwrap_or(u64::MAX);
-    let mut last_flags: Vec<(bool, bool)> = vec![(false, false); nodes.len()];
+    let mut last_flags: Vec<Option<(bool, bool, DriveMode)>> = vec![None; nodes.len()];
     let mut last_mission: Vec<Option<MissionSummary>> = vec![None; nodes.len()];
     let mut last_path_revision: Vec<Option<u64>> = vec![None; nodes.len()];
     let mut report = FleetReport {
@@ -276,7 +279,7 @@ pub async fn run_fleet(
             }
 
             let health = node.stack.health(now_link);
-            let flags = (health.armed, health.killed);
+            let flags = Some((health.armed, health.killed, health.mode));
             let periodic = step.is_multiple_of(schedule.health_every);
             if flags != last_flags[i] || periodic {
                 last_flags[i] = flags;
