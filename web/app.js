@@ -39,12 +39,13 @@ class LocalNed {
 const COLOURS = ['#3fa7ff', '#f0b429', '#2fbf71', '#e879f9', '#fb7185', '#22d3ee', '#a3e635', '#fdba74'];
 const TRAIL_POINTS = 600;
 const STALE_S = 2.0;
-const vessels = new Map();   // id -> { summary, state, trail: [[n,e]], colour }
+const vessels = new Map();   // id -> { summary, state, health, mission, path, frame, trail: [[n,e]], colour }
 let origin = null;           // LocalNed
 let view = { north: 0, east: 0, pxPerM: 4 };
 let fitted = false;
 let selected = null;
 let wsOpen = false;
+let planning = null;         // { vessel, points: [[n, e]] } while an operator plans a mission (map frame)
 
 const $ = (sel) => document.querySelector(sel);
 const canvas = $('#map');
@@ -78,12 +79,32 @@ function onTelemetry(frame) {
     }
   } else if (frame.topic === 'health') {
     v.health = frame.msg.body;
+    const d = v.health.datum;
+    if (!v.frame || v.frame.latDeg !== d.lat_deg || v.frame.lonDeg !== d.lon_deg) {
+      v.frame = new LocalNed(d.lat_deg, d.lon_deg);
+      v.frame.latDeg = d.lat_deg; v.frame.lonDeg = d.lon_deg;
+    }
+  } else if (frame.topic === 'mission') {
+    v.mission = frame.msg.body;
+  } else if (frame.topic === 'path') {
+    v.path = frame.msg.body;
   }
+}
+
+// A point in the vessel's own NED frame (its datum) on the station's map.
+function vesselToMap(v, north, east) {
+  if (!origin || !v.frame) return null;
+  if (v.frame.latDeg === origin.latDeg && v.frame.lonDeg === origin.lonDeg) return [north, east];
+  const [lat, lon] = v.frame.toGeodetic(north, east);
+  return origin.toNed(lat, lon);
 }
 
 function onFleet(frame) {
   $('#station').textContent = `station ${frame.station}`;
-  if (frame.origin && !origin) origin = new LocalNed(frame.origin.lat_deg, frame.origin.lon_deg);
+  if (frame.origin && !origin) {
+    origin = new LocalNed(frame.origin.lat_deg, frame.origin.lon_deg);
+    origin.latDeg = frame.origin.lat_deg; origin.lonDeg = frame.origin.lon_deg;
+  }
   const seen = new Set();
   for (const s of frame.vessels) {
     seen.add(s.id);
@@ -126,17 +147,30 @@ function renderPanels() {
           <dt>latency p50 / p99</dt><dd class="latency"></dd>
           <dt>loss</dt><dd class="loss"></dd>
           <dt>state</dt><dd class="source"></dd>
+          <dt>mission</dt><dd class="mission"></dd>
         </dl>
         <div class="actions">
           <button class="arm" data-action="arm" data-vessel="${id}">Arm</button>
           <button class="estop" data-action="estop" data-vessel="${id}">E-STOP</button>
           <button data-action="follow" data-vessel="${id}">Follow</button>
+        </div>
+        <div class="actions mission-actions">
+          <button data-action="plan" data-vessel="${id}" title="click the map to add waypoints">Plan</button>
+          <button data-action="send-mission" data-vessel="${id}" disabled>Send</button>
+          <button data-action="hold" data-vessel="${id}" title="station keep where it is">Hold</button>
+          <button data-action="home" data-vessel="${id}">Home</button>
+          <button data-action="abort" data-vessel="${id}">Abort</button>
         </div>`;
       el.addEventListener('click', (ev) => {
         const action = ev.target.dataset && ev.target.dataset.action;
         if (action === 'arm') command(`/api/vessels/${id}/arm`, true, `arm ${id}`);
         else if (action === 'estop') command(`/api/vessels/${id}/estop`, false, `e-stop ${id}`);
         else if (action === 'follow') { selected = selected === id ? null : id; renderPanels(); }
+        else if (action === 'plan') togglePlanning(id);
+        else if (action === 'send-mission') sendPlan(id);
+        else if (action === 'hold') sendMission(id, { type: 'station_keep' }, `hold ${id}`);
+        else if (action === 'home') sendMission(id, { type: 'return_home' }, `return home ${id}`);
+        else if (action === 'abort') sendMission(id, { type: 'abort' }, `abort ${id}`);
       });
       pane.appendChild(el);
     }
@@ -158,7 +192,42 @@ function renderPanels() {
     el.querySelector('.source').innerHTML = stale
       ? `<span class="alarm">STALE ${fmt(s.state_age_s, 1, ' s')}</span>`
       : (s.state_source || '—').replace('_', ' ');
+    el.querySelector('.mission').innerHTML = missionText(s, v.mission);
+    const planningThis = planning && planning.vessel === id;
+    el.classList.toggle('planning', !!planningThis);
+    el.querySelector('[data-action="plan"]').textContent = planningThis ? `Planning (${planning.points.length})` : 'Plan';
+    el.querySelector('[data-action="send-mission"]').disabled = !(planningThis && planning.points.length);
   }
+}
+function missionText(s, m) {
+  if (!s.mission) return '—';
+  let t = s.mission.replace('_', ' ');
+  if (s.mission === 'waypoints' && s.active_waypoint !== null) t += ` · ${s.active_waypoint + 1}/${s.mission_waypoints}`;
+  if (s.mission_arrived) t += ' · arrived';
+  if (m && m.tracking_error_m !== null && s.mission !== 'idle') t += ` · error ${m.tracking_error_m.toFixed(1)} m`;
+  if (s.mission_aborted) t += `<br><span class="alarm">${s.mission_aborted.replace(/[<>&]/g, '')}</span>`;
+  return t;
+}
+
+// ---- mission planning ----
+function togglePlanning(id) {
+  planning = planning && planning.vessel === id ? null : { vessel: id, points: [] };
+  renderPanels();
+  if (planning) toast(`planning ${id}: click the map to add waypoints, Backspace removes the last, Esc cancels`);
+}
+function sendPlan(id) {
+  if (!planning || planning.vessel !== id || !planning.points.length || !origin) return;
+  // Geodetic waypoints: the vessel resolves them in its own frame, whatever its datum.
+  const waypoints = planning.points.map(([n, e]) => {
+    const [lat, lon] = origin.toGeodetic(n, e);
+    return { lat_deg: lat, lon_deg: lon };
+  });
+  sendMission(id, { type: 'waypoints', waypoints }, `mission ${id}`).then((ok) => {
+    if (ok) { planning = null; renderPanels(); }
+  });
+}
+function sendMission(id, body, what) {
+  return command(`/api/vessels/${id}/mission`, true, what, body);
 }
 
 // ---- commands ----
@@ -180,8 +249,10 @@ async function command(path, needsToken, what, body) {
     const j = await r.json().catch(() => ({}));
     if (r.ok) toast(`${what}: ${j.status || 'ok'}`);
     else toast(`${what}: ${j.reason || j.error || r.status}`, true);
+    return r.ok;
   } catch (e) {
     toast(`${what}: ${e}`, true);
+    return false;
   }
 }
 function estopAll() { command('/api/estop', false, 'e-stop all'); }
@@ -190,6 +261,8 @@ document.addEventListener('keydown', (ev) => {
   if (ev.target === tokenInput) return;
   if (ev.code === 'Space') { ev.preventDefault(); estopAll(); }
   if (ev.key === 'f' || ev.key === 'F') { selected = null; fitFleet(); }
+  if (planning && ev.key === 'Backspace') { ev.preventDefault(); planning.points.pop(); renderPanels(); }
+  if (planning && ev.key === 'Escape') { planning = null; renderPanels(); }
 });
 
 // ---- map ----
@@ -216,11 +289,20 @@ function fitFleet() {
   view.pxPerM = Math.min(r.width, r.height) / (span * 1.6);
 }
 let drag = null;
-canvas.addEventListener('mousedown', (ev) => { drag = { x: ev.clientX, y: ev.clientY, n: view.north, e: view.east }; canvas.style.cursor = 'grabbing'; });
-window.addEventListener('mouseup', () => { drag = null; canvas.style.cursor = 'grab'; });
+canvas.addEventListener('mousedown', (ev) => { drag = { x: ev.clientX, y: ev.clientY, n: view.north, e: view.east, moved: false }; canvas.style.cursor = 'grabbing'; });
+window.addEventListener('mouseup', (ev) => {
+  // A click (no drag) on the map while planning adds a waypoint there.
+  if (drag && !drag.moved && planning && ev.target === canvas && ev.button === 0) {
+    const r = canvas.getBoundingClientRect();
+    planning.points.push(toLocal(ev.clientX - r.left, ev.clientY - r.top));
+    renderPanels();
+  }
+  drag = null; canvas.style.cursor = 'grab';
+});
 canvas.addEventListener('mousemove', (ev) => {
   const r = canvas.getBoundingClientRect();
-  if (drag) {
+  if (drag && Math.hypot(ev.clientX - drag.x, ev.clientY - drag.y) > 4) drag.moved = true;
+  if (drag && drag.moved) {
     selected = null;
     view.north = drag.n + (ev.clientY - drag.y) / view.pxPerM;
     view.east = drag.e - (ev.clientX - drag.x) / view.pxPerM;
@@ -292,12 +374,63 @@ function drawVessel(id, v) {
   ctx.fillText(id + (s && s.killed ? ' ✖' : ''), x + 14 * dpr, y - 10 * dpr);
 }
 
+function drawPolyline(points, close) {
+  ctx.beginPath();
+  points.forEach(([n, e], i) => { const [x, y] = toScreen(n, e); i ? ctx.lineTo(x, y) : ctx.moveTo(x, y); });
+  if (close) ctx.closePath();
+  ctx.stroke();
+}
+
+// Geofence, planned path and mission waypoints of one vessel, in its own frame.
+function drawMission(v) {
+  const dpr = devicePixelRatio;
+  const m = v.mission;
+  const toMap = (p) => vesselToMap(v, p.north_m, p.east_m);
+  if (m && m.geofence && m.geofence.length > 2) {
+    const fence = m.geofence.map(toMap).filter(Boolean);
+    ctx.strokeStyle = 'rgba(240,180,41,0.7)'; ctx.lineWidth = 1.5 * dpr; ctx.setLineDash([8 * dpr, 6 * dpr]);
+    drawPolyline(fence, true); ctx.setLineDash([]);
+  }
+  if (v.path && v.path.waypoints.length > 1 && m && m.kind !== 'idle') {
+    ctx.strokeStyle = v.colour; ctx.lineWidth = 2 * dpr; ctx.setLineDash([4 * dpr, 4 * dpr]);
+    drawPolyline(v.path.waypoints.map(toMap).filter(Boolean), false); ctx.setLineDash([]);
+  }
+  if (m && m.kind !== 'idle') {
+    m.waypoints.forEach((w, i) => {
+      const p = toMap(w); if (!p) return;
+      const [x, y] = toScreen(p[0], p[1]);
+      const active = m.active_waypoint === i && !m.arrived;
+      ctx.strokeStyle = v.colour; ctx.fillStyle = active ? v.colour : 'rgba(15,23,32,0.8)'; ctx.lineWidth = 2 * dpr;
+      ctx.beginPath(); ctx.arc(x, y, 7 * dpr, 0, 2 * Math.PI); ctx.fill(); ctx.stroke();
+      ctx.fillStyle = active ? '#0f1720' : '#dce6ef'; ctx.font = `${10 * dpr}px system-ui`; ctx.textAlign = 'center';
+      ctx.fillText(m.kind === 'waypoints' ? String(i + 1) : (m.kind === 'return_home' ? 'H' : 'S'), x, y + 3.5 * dpr);
+    });
+  }
+}
+
+function drawPlan() {
+  if (!planning) return;
+  const dpr = devicePixelRatio;
+  const v = vessels.get(planning.vessel);
+  const pts = (v && v.north !== undefined ? [[v.north, v.east]] : []).concat(planning.points);
+  ctx.strokeStyle = '#ffffff'; ctx.lineWidth = 1.5 * dpr; ctx.setLineDash([2 * dpr, 4 * dpr]);
+  drawPolyline(pts, false); ctx.setLineDash([]);
+  planning.points.forEach(([n, e], i) => {
+    const [x, y] = toScreen(n, e);
+    ctx.fillStyle = '#ffffff'; ctx.beginPath(); ctx.arc(x, y, 6 * dpr, 0, 2 * Math.PI); ctx.fill();
+    ctx.fillStyle = '#0f1720'; ctx.font = `${10 * dpr}px system-ui`; ctx.textAlign = 'center';
+    ctx.fillText(String(i + 1), x, y + 3.5 * dpr);
+  });
+}
+
 function frame() {
   if (selected && vessels.get(selected) && vessels.get(selected).north !== undefined) {
     view.north = vessels.get(selected).north; view.east = vessels.get(selected).east;
   }
   ctx.clearRect(0, 0, canvas.width, canvas.height);
   drawGrid();
+  for (const v of vessels.values()) drawMission(v);
+  drawPlan();
   for (const [id, v] of vessels) if (v.north !== undefined) drawVessel(id, v);
   requestAnimationFrame(frame);
 }

@@ -210,6 +210,10 @@ pub struct VesselSummary {
     pub mission_arrived: bool,
     /// The waypoint being approached.
     pub active_waypoint: Option<u32>,
+    /// How many waypoints the mission has.
+    pub mission_waypoints: Option<usize>,
+    /// Why the last mission was aborted.
+    pub mission_aborted: Option<String>,
 }
 
 /// The whole fleet.
@@ -419,6 +423,8 @@ impl FleetRegistry {
             mission: r.mission.as_ref().map(|m| m.body.kind),
             mission_arrived: r.mission.as_ref().is_some_and(|m| m.body.arrived),
             active_waypoint: r.mission.as_ref().and_then(|m| m.body.active_waypoint),
+            mission_waypoints: r.mission.as_ref().map(|m| m.body.waypoints.len()),
+            mission_aborted: r.mission.as_ref().and_then(|m| m.body.aborted.clone()),
         }
     }
 

@@ -1,11 +1,13 @@
 //! The dashboard in a real browser: headless Chromium through ChromeDriver loads the page
-//! served by a running station with a simulated fleet, sees the vessels appear, and presses
-//! e-stop, one vessel's and then the all-vessels button.
+//! served by a running station with a simulated fleet, sees the vessels appear, plans a
+//! mission by clicking the map (refused while disarmed, with the vessel's reason shown; sent
+//! once armed), and presses e-stop, one vessel's and then the all-vessels button.
 
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
+use fantoccini::actions::{InputSource, MOUSE_BUTTON_LEFT, MouseActions, PointerAction};
 use fantoccini::{ClientBuilder, Locator};
 use fleet_tests::{Api, Child, free_ports, require_tool, wait_for};
 use ground_station::cli::start;
@@ -78,6 +80,86 @@ async fn dashboard_shows_the_fleet_and_its_estop_buttons_work() -> anyhow::Resul
                 .await?;
             assert!(panel.text().await?.contains(id));
         }
+
+        // Plan two waypoints north of the fleet by clicking the map.
+        let button =
+            |action: &str| format!("button[data-action=\"{action}\"][data-vessel=\"wamv-1\"]");
+        browser
+            .find(Locator::Id("token"))
+            .await?
+            .send_keys("dash-token")
+            .await?;
+        browser
+            .find(Locator::Css(&button("plan")))
+            .await?
+            .click()
+            .await?;
+        let map = browser.find(Locator::Id("map")).await?;
+        for dy in [-80.0, -160.0] {
+            let click = MouseActions::new("mouse".into())
+                .then(PointerAction::MoveToElement {
+                    element: map.clone(),
+                    duration: None,
+                    x: 0.0,
+                    y: dy,
+                })
+                .then(PointerAction::Down {
+                    button: MOUSE_BUTTON_LEFT,
+                })
+                .then(PointerAction::Up {
+                    button: MOUSE_BUTTON_LEFT,
+                });
+            browser.perform_actions(click).await?;
+        }
+        let plan = browser.find(Locator::Css(&button("plan"))).await?;
+        assert_eq!(plan.text().await?, "Planning (2)");
+        // Disarmed: the vessel refuses, and the operator sees why.
+        browser
+            .find(Locator::Css(&button("send-mission")))
+            .await?
+            .click()
+            .await?;
+        let toast = browser
+            .wait()
+            .at_most(Duration::from_secs(10))
+            .for_element(Locator::Css("#toast.show.error"))
+            .await?;
+        let text = toast.text().await?;
+        assert!(text.contains("not armed"), "toast: {text}");
+        browser
+            .find(Locator::Css(&button("arm")))
+            .await?
+            .click()
+            .await?;
+        wait_for(Duration::from_secs(10), "wamv-1 armed", || async {
+            let v = api.vessel("wamv-1").await?;
+            (v["armed"] == true).then_some(())
+        })
+        .await?;
+        browser
+            .find(Locator::Css(&button("send-mission")))
+            .await?
+            .click()
+            .await?;
+        let v = wait_for(Duration::from_secs(10), "wamv-1 on its mission", || async {
+            let v = api.vessel("wamv-1").await?;
+            (v["mission"] == "waypoints").then_some(v)
+        })
+        .await?;
+        assert_eq!(v["mission_waypoints"], 2, "{v}");
+        assert_eq!(v["mode"], "autonomous", "{v}");
+        // The vessel moves off towards the first waypoint, north.
+        let north0 = v["north_m"].as_f64().unwrap_or(0.0);
+        wait_for(Duration::from_secs(20), "wamv-1 under way", || async {
+            let v = api.vessel("wamv-1").await?;
+            (v["north_m"].as_f64()? > north0 + 1.0).then_some(())
+        })
+        .await?;
+        let shot = browser.screenshot().await?;
+        std::fs::write(
+            std::env::temp_dir().join("fleet-dashboard-mission.png"),
+            shot,
+        )?;
         browser
             .find(Locator::Css(
                 "button[data-action=\"estop\"][data-vessel=\"wamv-1\"]",
