@@ -272,6 +272,19 @@ impl Mission {
         Some(r)
     }
 
+    /// (arrived, active waypoint) without building the whole status: what a publisher checks
+    /// every step to decide whether the status must go out at once.
+    pub fn progress_marks(&self) -> (bool, Option<u32>) {
+        match &self.active {
+            None => (false, None),
+            Some(a) => (
+                a.tau_s >= a.trajectory.duration_s(),
+                (a.kind == MissionKind::Waypoints)
+                    .then(|| a.trajectory.waypoint_at(a.tau_s) as u32),
+            ),
+        }
+    }
+
     /// The planned path: where the vessel started this plan, then each place it stops.
     pub fn planned_path(&self) -> Vec<NorthEast> {
         self.active
@@ -298,12 +311,11 @@ impl Mission {
             return base;
         };
         let duration = a.trajectory.duration_s();
-        let arrived = a.tau_s >= duration;
+        let (arrived, active_waypoint) = self.progress_marks();
         MissionStatus {
             kind: a.kind,
             arrived,
-            active_waypoint: (a.kind == MissionKind::Waypoints)
-                .then(|| a.trajectory.waypoint_at(a.tau_s) as u32),
+            active_waypoint,
             waypoints: a.waypoints.clone(),
             tracking_error_m: a.tracking.map(|t| t.0),
             heading_error_rad: a.tracking.map(|t| t.1),

@@ -21,12 +21,13 @@ use shared::keys::VesselId;
 use shared::messages::{
     CommandReply, DriveMode, GeodeticPosition, PlannedPath, StateSource, VesselState,
 };
-use shared::mission::{Geofence, MissionStatus};
+use shared::mission::Geofence;
 
 use super::node::{Inbound, VesselNode, endpoint_for_vessel};
 use crate::autonomy::{Site, VesselStack};
 use crate::config::VesselSettings;
 use crate::kinematics::wrap_angle;
+use crate::safety::SafetyState;
 use crate::sim::world::{SimVessel, World, WorldSpec};
 
 /// Simulated seconds per wall second.
@@ -136,11 +137,12 @@ struct MissionSummary {
 }
 
 impl MissionSummary {
-    fn of(m: &MissionStatus, revision: u64) -> Self {
+    fn of(m: &crate::mission::Mission) -> Self {
+        let (arrived, active_waypoint) = m.progress_marks();
         Self {
-            revision,
-            arrived: m.arrived,
-            active_waypoint: m.active_waypoint,
+            revision: m.revision(),
+            arrived,
+            active_waypoint,
         }
     }
 }
@@ -210,7 +212,7 @@ pub async fn run_fleet(
         .duration_s
         .map(|d| (d / PHYSICS_DT_S).round() as u64)
         .unwrap_or(u64::MAX);
-    let mut last_flags: Vec<Option<(bool, bool, DriveMode)>> = vec![None; nodes.len()];
+    let mut last_flags: Vec<Option<(SafetyState, DriveMode)>> = vec![None; nodes.len()];
     let mut last_mission: Vec<Option<MissionSummary>> = vec![None; nodes.len()];
     let mut last_path_revision: Vec<Option<u64>> = vec![None; nodes.len()];
     let mut report = FleetReport {
@@ -278,18 +280,18 @@ pub async fn run_fleet(
                 sim.command(out.demands, false);
             }
 
-            let health = node.stack.health(now_link);
-            let flags = Some((health.armed, health.killed, health.mode));
+            let flags = Some((node.stack.safety_state(), node.stack.mode()));
             let periodic = step.is_multiple_of(schedule.health_every);
             if flags != last_flags[i] || periodic {
                 last_flags[i] = flags;
+                let health = node.stack.health(now_link);
                 report.bytes += node.health.put(stamp_ns, health).await? as u64;
                 report.messages += 1;
             }
-            let mission = node.stack.mission_status();
-            let summary = MissionSummary::of(&mission, node.stack.mission().revision());
+            let summary = MissionSummary::of(node.stack.mission());
             if last_mission[i].as_ref() != Some(&summary) || periodic {
                 last_mission[i] = Some(summary);
+                let mission = node.stack.mission_status();
                 report.bytes += node.mission.put(stamp_ns, mission).await? as u64;
                 report.messages += 1;
             }

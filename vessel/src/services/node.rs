@@ -121,9 +121,12 @@ impl VesselNode {
         let health =
             TypedPublisher::declare(&session, keys::telemetry(&id, Topic::Health), Qos::HEALTH)
                 .await?;
-        let mission =
-            TypedPublisher::declare(&session, keys::telemetry(&id, Topic::Mission), Qos::HEALTH)
-                .await?;
+        let mission = TypedPublisher::declare(
+            &session,
+            keys::telemetry(&id, Topic::Mission),
+            Qos::TELEMETRY,
+        )
+        .await?;
         let path =
             TypedPublisher::declare(&session, keys::telemetry(&id, Topic::Path), Qos::TELEMETRY)
                 .await?;
