@@ -174,8 +174,10 @@ pub async fn run(cli: Cli) -> anyhow::Result<()> {
             .context("score task")??;
             if args.json {
                 println!("{}", serde_json::to_string(&report)?);
-            } else {
-                println!("{}", serde_json::to_string_pretty(&report)?);
+            } else if let serde_json::Value::Object(fields) = serde_json::to_value(&report)? {
+                for (name, value) in fields {
+                    println!("{name:>32}  {value}");
+                }
             }
             Ok(())
         }
