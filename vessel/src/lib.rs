@@ -8,6 +8,7 @@ pub mod bench;
 pub mod cli;
 pub mod config;
 pub mod control;
+pub mod estimation;
 pub mod guidance;
 pub mod kinematics;
 pub mod mission;
