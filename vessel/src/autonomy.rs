@@ -22,11 +22,13 @@ use shared::messages::{
 use shared::mission::{Geofence, MissionStatus};
 
 use crate::allocation::{Allocation, AllocationError, ThrustAllocator, ThrusterGeometry};
-use crate::config::VesselSettings;
+use crate::config::{NavigationSource, VesselSettings};
 use crate::control::{PlanarMotion, RiccatiError, TrackingController};
+use crate::estimation::navigator::Navigator;
 use crate::guidance::Pose2;
 use crate::mission::{Mission, MissionRefusal};
 use crate::safety::{ArmRefusal, HeartbeatMonitor, SafetyState};
+use crate::sim::sensors::Readings;
 use crate::thrust::{PropellerModel, ThrusterDemand, ThrusterReading};
 
 /// Why a command was refused; nothing changed.
@@ -86,6 +88,21 @@ pub struct Site {
     pub geofence: Geofence,
     /// True in the simulator.
     pub simulated: bool,
+    /// The Earth's magnetic field m^n here (north, east, down), µT.
+    pub magnetic_field_ned_ut: [f64; 3],
+}
+
+impl Site {
+    /// The site of a simulated world.
+    pub fn simulated(spec: &crate::sim::world::WorldSpec) -> Self {
+        let f = spec.file();
+        Self {
+            datum: f.datum,
+            geofence: Geofence(f.geofence.clone()),
+            simulated: true,
+            magnetic_field_ned_ut: f.magnetic_field_ned_ut,
+        }
+    }
 }
 
 /// What the stack tells the thrusters at a control step.
@@ -116,6 +133,7 @@ pub struct VesselStack {
     controller: TrackingController,
     allocator: ThrustAllocator,
     mission: Mission,
+    navigator: Navigator,
     remote: Option<RemoteSetpoint>,
     nav: Option<PlanarMotion>,
     autonomous_last_step: bool,
@@ -144,6 +162,12 @@ impl VesselStack {
         )?;
         let frame = LocalNed::new(Geodetic::from(site.datum));
         let mission = Mission::new(site.geofence.clone(), frame, c.guidance, c.mission);
+        let navigator = Navigator::new(
+            c.estimator,
+            c.sensors.imu_mount(),
+            nalgebra::Vector3::from(site.magnetic_field_ned_ut),
+            Geodetic::from(site.datum),
+        );
         let idle = ThrusterStatus {
             force_n: 0.0,
             angle_rad: 0.0,
@@ -156,6 +180,7 @@ impl VesselStack {
             controller,
             allocator,
             mission,
+            navigator,
             settings,
             site,
             remote: None,
@@ -188,6 +213,38 @@ impl VesselStack {
     /// The mission.
     pub fn mission(&self) -> &Mission {
         &self.mission
+    }
+
+    /// The navigation filter.
+    pub fn navigator(&self) -> &Navigator {
+        &self.navigator
+    }
+
+    /// Sensor readings arrived: the navigation filter takes them, in time order.
+    pub fn on_readings(&mut self, readings: &Readings) {
+        if let Some(m) = &readings.mag {
+            self.navigator.on_mag(m);
+        }
+        if let Some(i) = &readings.imu {
+            self.navigator.on_imu(i);
+        }
+        if let Some(g) = &readings.gps {
+            self.navigator.on_gps(g);
+        }
+    }
+
+    /// What the controller is configured to steer by.
+    pub fn navigation_source(&self) -> NavigationSource {
+        self.settings.get().navigation
+    }
+
+    /// What the controller steers by now: the estimate, or (in simulation, when configured)
+    /// the truth passed to [`VesselStack::control_step`].
+    pub fn navigation(&self, truth: Option<PlanarMotion>) -> Option<PlanarMotion> {
+        match self.settings.get().navigation {
+            NavigationSource::Estimate => self.navigator.planar_motion(),
+            NavigationSource::Truth => truth,
+        }
     }
 
     /// The allocator's report from the last autonomous control step.
@@ -310,16 +367,18 @@ impl VesselStack {
         }
     }
 
-    /// A control step at link time `link_s` and vessel time `time_s`, with the navigation
-    /// solution (`None` while there is none) and the thrusters' latest readings.
+    /// A control step at link time `link_s` and vessel time `time_s`, with the thrusters'
+    /// latest readings. The controller steers by [`VesselStack::navigation`]: the estimate,
+    /// or `truth` (simulation only) when so configured; with neither, thrust stays at zero.
     pub fn control_step(
         &mut self,
         link_s: f64,
         time_s: f64,
-        nav: Option<PlanarMotion>,
+        truth: Option<PlanarMotion>,
         readings: &[ThrusterReading; 2],
     ) -> ActuatorOutput {
         self.safety.tick(link_s);
+        let nav = self.navigation(truth);
         self.nav = nav;
         let armed = self.safety.thrust_allowed();
         if let (true, Some(n)) = (armed, nav) {
@@ -466,6 +525,7 @@ mod tests {
                 .to_vec(),
             ),
             simulated: true,
+            magnetic_field_ned_ut: [40.0, 0.14, -11.5],
         }
     }
 

@@ -51,6 +51,9 @@ pub struct ScoreArgs {
     /// Print one JSON object on stdout.
     #[arg(long)]
     pub json: bool,
+    /// What the controller steers by (overrides the config): `estimate` or `truth`.
+    #[arg(long)]
+    pub navigation: Option<String>,
 }
 
 /// The flags that describe a simulated fleet, shared by `vessel sim` and `ground-station demo`.
@@ -163,10 +166,21 @@ pub async fn run(cli: Cli) -> anyhow::Result<()> {
                 Some(p) => WorldSpec::load(p)?,
                 None => WorldSpec::default_world(),
             };
-            let settings = match &args.config {
+            let mut settings = match &args.config {
                 Some(p) => VesselConfig::load(p)?,
                 None => VesselSettings::default(),
             };
+            if let Some(n) = &args.navigation {
+                let mut c = settings.get().clone();
+                c.navigation = match n.as_str() {
+                    "estimate" => crate::config::NavigationSource::Estimate,
+                    "truth" => crate::config::NavigationSource::Truth,
+                    other => {
+                        anyhow::bail!("--navigation must be `estimate` or `truth`, not {other:?}")
+                    }
+                };
+                settings = c.validate()?;
+            }
             let report = tokio::task::spawn_blocking(move || {
                 crate::score::run(args.task, args.seed, world, settings)
             })

@@ -9,10 +9,12 @@ use serde::{Deserialize, Serialize};
 
 use crate::allocation::AllocationConfig;
 use crate::control::TrackingConfig;
+use crate::estimation::navigator::EstimatorConfig;
 use crate::guidance::TrajectoryLimits;
 use crate::mission::MissionConfig;
 use crate::safety::SafetyConfig;
 use crate::sim::hull::HullConfig;
+use crate::sim::sensors::SensorsConfig;
 use crate::sim::thruster::{Side, ThrusterConfig};
 
 /// RobotX remote operation.
@@ -73,6 +75,25 @@ pub struct VesselConfig {
     pub guidance: TrajectoryLimits,
     /// Mission tuning.
     pub mission: MissionConfig,
+    /// The sensors: what the simulator gives the vessel, and where the IMU sits.
+    pub sensors: SensorsConfig,
+    /// The navigation filter's tuning.
+    pub estimator: EstimatorConfig,
+    /// What the controller steers by.
+    pub navigation: NavigationSource,
+}
+
+/// What the controller steers by.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum NavigationSource {
+    /// The UKF's estimate (the only choice on a real boat).
+    Estimate,
+    /// The simulator's truth (simulation only). The default for now: steering by the
+    /// estimate drifts through GPS dropouts, because the paper's white-noise-acceleration
+    /// model cannot see the accelerations the controller makes (see `estimation`).
+    #[default]
+    Truth,
 }
 
 impl Default for VesselConfig {
@@ -90,6 +111,9 @@ impl Default for VesselConfig {
             allocation: AllocationConfig::default(),
             guidance: TrajectoryLimits::default(),
             mission: MissionConfig::default(),
+            sensors: SensorsConfig::default(),
+            estimator: EstimatorConfig::default(),
+            navigation: NavigationSource::default(),
         }
     }
 }
@@ -260,6 +284,70 @@ impl VesselConfig {
         }
         non_negative("mission.heading_error_m_per_rad", m.heading_error_m_per_rad)?;
         positive("mission.stall_abort_s", m.stall_abort_s)?;
+        let sn = &self.sensors;
+        positive("sensors.imu.rate_hz", sn.imu.rate_hz)?;
+        positive("sensors.magnetometer.rate_hz", sn.magnetometer.rate_hz)?;
+        positive("sensors.gps.rate_hz", sn.gps.rate_hz)?;
+        for (field, v) in [
+            (
+                "sensors.imu.accel_noise_std_mps2",
+                sn.imu.accel_noise_std_mps2,
+            ),
+            (
+                "sensors.imu.gyro_noise_std_radps",
+                sn.imu.gyro_noise_std_radps,
+            ),
+            (
+                "sensors.imu.gyro_bias_std_radps",
+                sn.imu.gyro_bias_std_radps,
+            ),
+            ("sensors.imu.latency_s", sn.imu.latency_s),
+            (
+                "sensors.magnetometer.noise_std_ut",
+                sn.magnetometer.noise_std_ut,
+            ),
+            ("sensors.magnetometer.latency_s", sn.magnetometer.latency_s),
+            ("sensors.gps.horizontal_std_m", sn.gps.horizontal_std_m),
+            ("sensors.gps.vertical_std_m", sn.gps.vertical_std_m),
+            ("sensors.gps.dropouts_per_s", sn.gps.dropouts_per_s),
+            ("sensors.gps.dropout_mean_s", sn.gps.dropout_mean_s),
+            ("sensors.gps.latency_s", sn.gps.latency_s),
+        ] {
+            non_negative(field, v)?;
+        }
+        if sn.imu.lever_arm_m.iter().any(|v| !v.is_finite()) {
+            return Err(ConfigError::Invalid {
+                field: "sensors.imu.lever_arm_m",
+                value: f64::NAN,
+                why: "must be finite",
+            });
+        }
+        let es = &self.estimator;
+        for (field, v) in [
+            ("estimator.accel_std_mps2", es.accel_std_mps2),
+            ("estimator.gyro_std_radps", es.gyro_std_radps),
+            ("estimator.mag_std_ut", es.mag_std_ut),
+            ("estimator.gps_horizontal_std_m", es.gps_horizontal_std_m),
+            ("estimator.gps_vertical_std_m", es.gps_vertical_std_m),
+            (
+                "estimator.initial_gyro_bias_std_radps",
+                es.initial_gyro_bias_std_radps,
+            ),
+        ] {
+            positive(field, v)?;
+        }
+        for v in es
+            .process
+            .linear_accel_std_mps2
+            .iter()
+            .chain(&es.process.angular_accel_std_radps2)
+        {
+            positive("estimator.process", *v)?;
+        }
+        non_negative(
+            "estimator.process.gyro_bias_walk_radps_per_sqrt_s",
+            es.process.gyro_bias_walk_radps_per_sqrt_s,
+        )?;
         Ok(VesselSettings(self))
     }
 }

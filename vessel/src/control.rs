@@ -168,6 +168,9 @@ impl TrackingConfig {
 
 impl Default for TrackingConfig {
     /// Bryson's rule: 1/(acceptable value)² with 0.5 m, 5°, 0.3 m/s, 5°/s, 150 N and 300 N m.
+    /// These hold station to 0.16 m on the simulator's truth. Steering by the UKF's estimate
+    /// they make the loop fight the estimator's velocity lag; 2 m and 1 m/s were the tightest
+    /// weights tried that stayed consistent then (`vessel/tests/estimation.rs`).
     fn default() -> Self {
         Self {
             position_weight: 1.0 / (0.5 * 0.5),

@@ -100,6 +100,16 @@ pub struct ScoreReport {
     pub distance_sailed_m: f64,
     /// Peak allocation slack (unmet generalised force) over the run, N.
     pub max_slack_n: f64,
+    /// What the controller steered by: `estimate` or `truth`.
+    pub navigation: &'static str,
+    /// RMS horizontal error of the estimate against truth over the run, m.
+    pub estimate_rms_error_m: f64,
+    /// Largest horizontal error of the estimate against truth, m.
+    pub estimate_max_error_m: f64,
+    /// RMS heading error of the estimate, degrees.
+    pub estimate_rms_heading_error_deg: f64,
+    /// Times the estimator reopened its position after rejecting fix after fix.
+    pub estimator_gps_resets: u64,
 }
 
 /// The task's weather, drawn from the seed: wind 2-6 m/s from anywhere with 1 m/s gusts, a
@@ -181,7 +191,29 @@ pub fn run(
     let mut distance_sailed_m = 0.0;
     let mut last = v.navigation().q;
     let mut max_slack_n = 0.0f64;
+    let (mut est_sq, mut est_h_sq, mut est_n) = (0.0, 0.0, 0u64);
+    let mut est_max = 0.0f64;
     v.run_for(duration_s, |v| {
+        if let Some(e) = v.stack().navigator().planar_motion() {
+            let q = v.navigation().q;
+            let d2 = (e.q.x - q.x).powi(2) + (e.q.y - q.y).powi(2);
+            est_sq += d2;
+            est_max = est_max.max(d2.sqrt());
+            if std::env::var_os("SCORE_TRACE").is_some()
+                && v.time_s() > 100.0
+                && (v.time_s() * 100.0).round() as i64 % 100 == 0
+            {
+                eprintln!(
+                    "t {:.0} est err {:.2} gps_out {} p {:?}",
+                    v.time_s(),
+                    d2.sqrt(),
+                    v.sensors().gps_out(v.time_s()),
+                    q.as_slice()
+                );
+            }
+            est_h_sq += wrap_angle(e.q.z - q.z).powi(2);
+            est_n += 1;
+        }
         let t = v.time_s();
         let q = v.navigation().q;
         distance_sailed_m += (q.xy() - last.xy()).norm();
@@ -239,6 +271,14 @@ pub fn run(
         completion_time_s: None,
         distance_sailed_m,
         max_slack_n,
+        navigation: match v.stack().navigation_source() {
+            crate::config::NavigationSource::Estimate => "estimate",
+            crate::config::NavigationSource::Truth => "truth",
+        },
+        estimate_rms_error_m: (est_sq / est_n.max(1) as f64).sqrt(),
+        estimate_max_error_m: est_max,
+        estimate_rms_heading_error_deg: (est_h_sq / est_n.max(1) as f64).sqrt().to_degrees(),
+        estimator_gps_resets: v.stack().navigator().stats().gps_resets,
     };
     Ok(match task {
         Task::StationKeeping => ScoreReport {

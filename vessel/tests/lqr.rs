@@ -9,6 +9,19 @@ fn matrix(v: &serde_json::Value) -> DMatrix<f64> {
     DMatrix::from_fn(rows.len(), rows[0].len(), |i, j| rows[i][j])
 }
 
+/// The weights the reference script uses (Bryson's rule with 0.5 m, 5°, 0.3 m/s, 5°/s,
+/// 150 N, 300 N m): a fixed case for the solver, independent of the shipped defaults.
+fn reference_weights() -> TrackingConfig {
+    TrackingConfig {
+        position_weight: 1.0 / 0.25,
+        heading_weight: 1.0 / 5f64.to_radians().powi(2),
+        velocity_weight: 1.0 / 0.09,
+        yaw_rate_weight: 1.0 / 5f64.to_radians().powi(2),
+        force_weight: 1.0 / (150.0 * 150.0),
+        moment_weight: 1.0 / (300.0 * 300.0),
+    }
+}
+
 #[test]
 fn wamv_lqr_matches_scipy() {
     let reference: serde_json::Value =
@@ -20,7 +33,7 @@ fn wamv_lqr_matches_scipy() {
         matrix(&reference["k"]),
     );
     let hull = vessel::sim::hull::HullConfig::default();
-    let c = TrackingController::new(&hull, &TrackingConfig::default(), 0.05).expect("designs");
+    let c = TrackingController::new(&hull, &reference_weights(), 0.05).expect("designs");
     // Rebuild the same discretisation to compare each stage.
     let mut f = DMatrix::<f64>::zeros(6, 6);
     let mut g = DMatrix::<f64>::zeros(6, 3);
@@ -32,7 +45,7 @@ fn wamv_lqr_matches_scipy() {
     let (phi, gamma) = discretise(&f, &g, 0.05);
     assert!((&phi - &phi_ref).norm() < 1e-12 * phi_ref.norm());
     assert!((&gamma - &gamma_ref).norm() < 1e-12 * gamma_ref.norm());
-    let (q, r) = TrackingConfig::default().weight_matrices();
+    let (q, r) = reference_weights().weight_matrices();
     let x = solve_dare(&phi, &gamma, &q, &r).expect("solves");
     assert!(
         (&x - &x_ref).norm() < 1e-8 * x_ref.norm(),

@@ -105,7 +105,7 @@ pub fn predict_state(x: &NavState, dt_s: f64) -> NavState {
 /// walk (the paper holds b constant; a small walk keeps the filter from becoming certain of a
 /// bias that drifts with temperature).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(deny_unknown_fields, default)]
 pub struct ProcessNoiseConfig {
     /// σ of surge, sway, heave acceleration, m/s².
     pub linear_accel_std_mps2: [f64; 3],
@@ -116,12 +116,15 @@ pub struct ProcessNoiseConfig {
 }
 
 impl Default for ProcessNoiseConfig {
-    /// Of the order of the largest accelerations the WAM-V sees (the paper's rule): 0.5 m/s²
-    /// in surge, 0.3 in sway, heave and wave-driven roll and pitch faster than yaw.
+    /// Of the order of the largest accelerations the WAM-V can make (the paper's rule): full
+    /// thrust, 500 N on ~190 kg, is 2.6 m/s² in surge; the steered thrusters give about 1.8
+    /// m/s² in sway and 1 rad/s² in yaw; the chop heaves at ~0.5 m/s² and rolls and pitches
+    /// at ~0.3 rad/s². The σ are a little below those peaks, which the vessel reaches only
+    /// briefly.
     fn default() -> Self {
         Self {
-            linear_accel_std_mps2: [0.5, 0.3, 0.5],
-            angular_accel_std_radps2: [0.5, 0.5, 0.2],
+            linear_accel_std_mps2: [2.5, 1.8, 1.0],
+            angular_accel_std_radps2: [0.5, 0.5, 1.0],
             gyro_bias_walk_radps_per_sqrt_s: 1e-5,
         }
     }

@@ -21,13 +21,14 @@ use shared::keys::VesselId;
 use shared::messages::{
     CommandReply, DriveMode, GeodeticPosition, PlannedPath, StateSource, VesselState,
 };
-use shared::mission::Geofence;
 
 use super::node::{Inbound, VesselNode, endpoint_for_vessel};
 use crate::autonomy::{Site, VesselStack};
 use crate::config::VesselSettings;
 use crate::kinematics::wrap_angle;
 use crate::safety::SafetyState;
+use crate::sim::sensors::{SensorSuite, TrueMotion};
+use crate::sim::waves::WaveMotion;
 use crate::sim::world::{SimVessel, World, WorldSpec};
 
 /// Simulated seconds per wall second.
@@ -179,13 +180,18 @@ pub async fn run_fleet(
     let sims = (0..options.vessels)
         .map(|i| SimVessel::new(config.hull, config.thrusters, spec.spawn(i)))
         .collect();
+    // Each vessel's sensors and sea motion, seeded per vessel.
+    let field = nalgebra::Vector3::from(spec.file().magnetic_field_ned_ut);
+    let vessel_seed = |i: usize| options.seed.wrapping_mul(1000).wrapping_add(i as u64);
+    let mut sensors: Vec<SensorSuite> = (0..options.vessels)
+        .map(|i| SensorSuite::new(config.sensors, field, frame, vessel_seed(i)))
+        .collect();
+    let waves: Vec<WaveMotion> = (0..options.vessels)
+        .map(|i| WaveMotion::new(&spec.file().waves, vessel_seed(i)))
+        .collect();
     // Sessions open concurrently, each in its own task: each may wait out Zenoh's scouting
     // delay, and that wait blocks the task it runs in.
-    let site = Site {
-        datum: datum_msg,
-        geofence: Geofence(spec.file().geofence.clone()),
-        simulated: true,
-    };
+    let site = Site::simulated(&spec);
     let mut opening = Vec::with_capacity(options.vessels);
     for i in 0..options.vessels {
         let id = VesselId::simulated(i);
@@ -267,12 +273,15 @@ pub async fn run_fleet(
             let time_s = world.time_s();
             let current = world.environment().current_ned();
             let sim = world.vessel_mut(i).context("vessel index")?;
+            let truth = TrueMotion::of(sim, &waves[i].at(time_s), current);
+            let readings = sensors[i].sample(time_s, &truth);
+            node.stack.on_readings(&readings);
             if step.is_multiple_of(schedule.control_every) {
-                // Until the estimator lands (issue 4), the navigation solution is the truth.
-                let nav = Some(sim.planar_motion(current));
-                let out = node
-                    .stack
-                    .control_step(now_link, time_s, nav, &sim.thruster_readings());
+                // The truth is used only when the vessel is configured to steer by it.
+                let truth = Some(sim.planar_motion(current));
+                let out =
+                    node.stack
+                        .control_step(now_link, time_s, truth, &sim.thruster_readings());
                 sim.command(out.demands, out.powered);
             } else if !node.stack.output().powered {
                 // Killed between control steps: the contactor opens now, not at the next step.

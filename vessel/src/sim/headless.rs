@@ -1,17 +1,22 @@
 //! One simulated vessel and its full onboard stack, without a bus: the shore's heartbeats are
-//! generated at 10 Hz of simulated time and commands go straight to the stack. Link time is
+//! generated at 10 Hz of simulated time, commands go straight to the stack, and the simulated
+//! sensors feed its navigation filter every physics step. Link time is
 //! simulated time, so a run is deterministic for its seed and runs as fast as the CPU allows.
 //! `vessel score` and the closed-loop mission tests use it; `vessel sim` runs the same stack
 //! behind Zenoh.
 
+use nalgebra::Vector3;
+use shared::geodesy::{Geodetic, LocalNed};
 use shared::messages::{Command, Heartbeat};
-use shared::mission::Geofence;
 
 use super::environment::EnvironmentConfig;
+use super::sensors::{SensorSuite, TrueMotion};
+use super::waves::WaveMotion;
 use super::world::{SimVessel, World, WorldSpec};
 use crate::autonomy::{CommandRefusal, Site, StackError, VesselStack};
 use crate::config::VesselSettings;
 use crate::control::PlanarMotion;
+use crate::estimation::models::NavState;
 use crate::services::fleet::PHYSICS_DT_S;
 use shared::keys::VesselId;
 
@@ -23,6 +28,8 @@ pub const HEARTBEAT_PERIOD_S: f64 = 0.1;
 pub struct HeadlessVessel {
     world: World,
     stack: VesselStack,
+    sensors: SensorSuite,
+    waves: WaveMotion,
     control_every: u64,
     heartbeat_every: u64,
     steps: u64,
@@ -40,24 +47,35 @@ impl HeadlessVessel {
     ) -> Result<Self, StackError> {
         let c = settings.get().clone();
         let file = spec.file().clone();
-        let site = Site {
-            datum: file.datum,
-            geofence: Geofence(file.geofence.clone()),
-            simulated: true,
-        };
-        let stack = VesselStack::new(VesselId::simulated(0), settings, site)?;
+        let stack = VesselStack::new(VesselId::simulated(0), settings, Site::simulated(&spec))?;
+        let sensors = SensorSuite::new(
+            c.sensors,
+            Vector3::from(file.magnetic_field_ned_ut),
+            LocalNed::new(Geodetic::from(file.datum)),
+            seed,
+        );
+        let waves = WaveMotion::new(&file.waves, seed);
         let sim = SimVessel::new(c.hull, c.thrusters, spec.spawn(0));
         let every = |period_s: f64| ((period_s / PHYSICS_DT_S).round() as u64).max(1);
         let mut v = Self {
             world: World::with_environment(spec, vec![sim], environment, seed),
             stack,
+            sensors,
+            waves,
             control_every: every(1.0 / c.rates.control_hz),
             heartbeat_every: every(HEARTBEAT_PERIOD_S),
             steps: 0,
             heartbeats: true,
         };
         v.beat();
-        // One control step so the stack has a navigation solution before any command.
+        // Run the sensors until the navigation filter has started (its first GPS fix after a
+        // magnetometer sample, well under a second), so commands find a position.
+        for _ in 0..200 {
+            v.sense();
+            if v.stack.navigator().initialised() {
+                break;
+            }
+        }
         v.control();
         Ok(v)
     }
@@ -68,6 +86,38 @@ impl HeadlessVessel {
             kill: false,
         };
         self.stack.on_heartbeat(self.world.time_s(), &hb);
+    }
+
+    fn sense(&mut self) {
+        let t = self.world.time_s();
+        let truth = self.true_motion();
+        let readings = self.sensors.sample(t, &truth);
+        self.stack.on_readings(&readings);
+    }
+
+    /// The true 6-DOF motion now.
+    pub fn true_motion(&self) -> TrueMotion {
+        let t = self.world.time_s();
+        TrueMotion::of(
+            &self.world.vessels()[0],
+            &self.waves.at(t),
+            self.world.environment().current_ned(),
+        )
+    }
+
+    /// The true navigation state now (η, ν and the sensors' true gyro bias).
+    pub fn true_state(&self) -> NavState {
+        self.true_motion().nav_state(&self.sensors.gyro_bias())
+    }
+
+    /// The sensors.
+    pub fn sensors(&self) -> &SensorSuite {
+        &self.sensors
+    }
+
+    /// The sensors (to force a GPS outage, say).
+    pub fn sensors_mut(&mut self) -> &mut SensorSuite {
+        &mut self.sensors
     }
 
     fn control(&mut self) {
@@ -96,6 +146,7 @@ impl HeadlessVessel {
                 sim.command(out.demands, out.powered);
             }
         }
+        self.sense();
         if self.steps.is_multiple_of(self.control_every) {
             self.control();
         }
@@ -117,7 +168,7 @@ impl HeadlessVessel {
         self.world.time_s()
     }
 
-    /// The true planar motion.
+    /// The true planar motion (what scoring measures).
     pub fn navigation(&self) -> PlanarMotion {
         self.world.vessels()[0].planar_motion(self.world.environment().current_ned())
     }

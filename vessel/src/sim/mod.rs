@@ -6,5 +6,7 @@
 pub mod environment;
 pub mod headless;
 pub mod hull;
+pub mod sensors;
 pub mod thruster;
+pub mod waves;
 pub mod world;

@@ -80,6 +80,18 @@ pub struct WorldFile {
     /// Start poses, used in order; vessels beyond the list start in a row behind the last.
     #[serde(default)]
     pub spawns: Vec<Spawn>,
+    /// Wave-driven roll, pitch and heave.
+    #[serde(default)]
+    pub waves: super::waves::WaveConfig,
+    /// The Earth's magnetic field m^n at the site (north, east, down), µT.
+    #[serde(default = "default_magnetic_field")]
+    pub magnetic_field_ned_ut: [f64; 3],
+}
+
+/// The field at Marina Bay, Singapore (WMM, rounded): 41.6 µT, inclination −16°, declination
+/// 0.2° east.
+fn default_magnetic_field() -> [f64; 3] {
+    [40.0, 0.14, -11.5]
 }
 
 /// Why a world file is unusable.
@@ -161,6 +173,30 @@ impl WorldSpec {
             .any(|p| !p.north_m.is_finite() || !p.east_m.is_finite())
         {
             return Err(bad("geofence vertex is not finite".into()));
+        }
+        let w = &file.waves;
+        let wave_values = [
+            w.roll_amplitude_deg,
+            w.pitch_amplitude_deg,
+            w.heave_amplitude_m,
+            w.period_s,
+        ];
+        if wave_values.iter().any(|v| !v.is_finite() || *v < 0.0)
+            || w.roll_amplitude_deg > 30.0
+            || w.pitch_amplitude_deg > 30.0
+            || (w.period_s == 0.0 && wave_values[..3].iter().any(|a| *a > 0.0))
+        {
+            return Err(bad(format!(
+                "waves {w:?}: amplitudes must be 0-30° (roll, pitch), heave ≥ 0, and the period positive when anything moves"
+            )));
+        }
+        if file.magnetic_field_ned_ut.iter().any(|v| !v.is_finite())
+            || Vector3::from(file.magnetic_field_ned_ut).norm() < 1.0
+        {
+            return Err(bad(format!(
+                "magnetic field {:?} µT is not finite or implausibly weak",
+                file.magnetic_field_ned_ut
+            )));
         }
         let e = &file.environment;
         let env_values = [

@@ -1,7 +1,8 @@
 """Reference Riccati solution and LQR gains for vessel/tests/lqr.rs, from scipy.
 
-The WAM-V tracking-error system of vessel::control (hull defaults of vessel::sim::hull, weights
-of TrackingConfig::default(), control period 0.05 s), discretised with scipy.linalg.expm (Van
+The WAM-V tracking-error system of vessel::control (hull defaults of vessel::sim::hull, the
+weights of `reference_weights()` in lqr.rs: Bryson's rule with 0.5 m, 5 deg, 0.3 m/s, 5 deg/s,
+150 N, 300 N m; control period 0.05 s), discretised with scipy.linalg.expm (Van
 Loan) and solved with scipy.linalg.solve_discrete_are, an independent implementation.
 
 Run: pip install scipy==1.* numpy && python3 make_lqr_reference.py

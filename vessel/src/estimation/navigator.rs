@@ -1,0 +1,405 @@
+//! The vessel's navigation filter: the UKF of [`super::ukf`] over x = (η, ν, b) with the
+//! models of [`super::models`], fed by the IMU, magnetometer and GPS (and, once vision runs,
+//! landmark bearings). A pure core: every reading carries its time and the filter predicts to
+//! it first. It starts on the first GPS fix after a magnetometer reading (position from the
+//! fix, heading from the field, the rest at zero with wide covariance).
+//!
+//! Every update is gated on its normalised innovation squared against the χ² quantile of
+//! [`GATE_PROBABILITY`]; rejections are counted per sensor and reported, with the running
+//! mean NIS that shows whether the filter's covariance is honest.
+
+use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
+use serde::{Deserialize, Serialize};
+use shared::geodesy::{Geodetic, LocalNed, WGS84_A_M, WGS84_E2};
+
+use super::models::{
+    self, CameraMount, GPS_ANGLES, ImuMount, NAV_STATES, NavCovariance, NavState,
+    ProcessNoiseConfig, STATE_ANGLES,
+};
+use super::ukf::{SigmaParams, Ukf, UkfError};
+use crate::control::PlanarMotion;
+use crate::sim::sensors::{GpsFix, ImuReading, MagReading};
+
+/// Updates are rejected when their NIS exceeds the χ² quantile at this probability.
+pub const GATE_PROBABILITY: f64 = 0.999;
+/// χ²(3) at 0.999.
+const CHI2_3_999: f64 = 16.266;
+/// χ²(6) at 0.999.
+const CHI2_6_999: f64 = 22.458;
+/// The longest single prediction step, s (longer gaps are split).
+const MAX_PREDICT_STEP_S: f64 = 0.05;
+/// After this many GPS fixes in a row fail the gate, the filter has lost its position (a
+/// gate that rejects every fix can never recover): the position and velocity covariance is
+/// reopened and the fix applied ungated. Counted in [`EstimatorStats::gps_resets`].
+pub const GPS_REJECTIONS_BEFORE_RESET: u32 = 10;
+
+/// Estimator tuning: the noise it assumes of each sensor (datasheet values) and the process.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct EstimatorConfig {
+    /// White-noise-acceleration process model.
+    pub process: ProcessNoiseConfig,
+    /// Accelerometer σ, m/s².
+    pub accel_std_mps2: f64,
+    /// Gyro σ, rad/s.
+    pub gyro_std_radps: f64,
+    /// Magnetometer σ, µT.
+    pub mag_std_ut: f64,
+    /// GPS horizontal σ, m.
+    pub gps_horizontal_std_m: f64,
+    /// GPS vertical σ, m.
+    pub gps_vertical_std_m: f64,
+    /// Initial σ of the gyro bias, rad/s.
+    pub initial_gyro_bias_std_radps: f64,
+}
+
+impl Default for EstimatorConfig {
+    fn default() -> Self {
+        Self {
+            process: ProcessNoiseConfig::default(),
+            accel_std_mps2: 0.03,
+            gyro_std_radps: 0.003,
+            mag_std_ut: 0.3,
+            gps_horizontal_std_m: 0.1,
+            gps_vertical_std_m: 0.2,
+            initial_gyro_bias_std_radps: 0.01,
+        }
+    }
+}
+
+/// Innovation statistics of one sensor.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize)]
+pub struct SensorStats {
+    /// Updates attempted.
+    pub updates: u64,
+    /// Updates the gate rejected.
+    pub rejected: u64,
+    /// Mean NIS over the updates (its expectation is the measurement size when consistent).
+    pub nis_mean: f64,
+    /// The last NIS.
+    pub nis_last: f64,
+}
+
+impl SensorStats {
+    fn record(&mut self, nis: f64, accepted: bool) {
+        self.updates += 1;
+        if !accepted {
+            self.rejected += 1;
+        }
+        self.nis_mean += (nis - self.nis_mean) / self.updates as f64;
+        self.nis_last = nis;
+    }
+}
+
+/// Per-sensor statistics.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize)]
+pub struct EstimatorStats {
+    /// IMU (accelerometer and gyro together, 6 components).
+    pub imu: SensorStats,
+    /// Magnetometer.
+    pub magnetometer: SensorStats,
+    /// GPS.
+    pub gps: SensorStats,
+    /// Landmark bearings.
+    pub landmark: SensorStats,
+    /// Filter steps that failed (covariance lost definiteness, or a model went non-finite).
+    pub failures: u64,
+    /// Times the position was reopened after [`GPS_REJECTIONS_BEFORE_RESET`] rejections.
+    pub gps_resets: u64,
+}
+
+/// The navigation filter.
+#[derive(Debug, Clone)]
+pub struct Navigator {
+    config: EstimatorConfig,
+    mount: ImuMount,
+    field_ned_ut: Vector3<f64>,
+    frame: LocalNed,
+    datum: Geodetic,
+    ukf: Option<Ukf<NAV_STATES>>,
+    time_s: f64,
+    last_mag: Option<MagReading>,
+    gps_rejections_in_a_row: u32,
+    stats: EstimatorStats,
+}
+
+impl Navigator {
+    /// A filter waiting for its first fix.
+    pub fn new(
+        config: EstimatorConfig,
+        mount: ImuMount,
+        field_ned_ut: Vector3<f64>,
+        datum: Geodetic,
+    ) -> Self {
+        Self {
+            config,
+            mount,
+            field_ned_ut,
+            frame: LocalNed::new(datum),
+            datum,
+            ukf: None,
+            time_s: 0.0,
+            last_mag: None,
+            gps_rejections_in_a_row: 0,
+            stats: EstimatorStats::default(),
+        }
+    }
+
+    /// Start from a known state and covariance at `time_s` (tests, and a warm restart).
+    pub fn start_at(&mut self, time_s: f64, x: NavState, p: NavCovariance) {
+        self.ukf = Some(Ukf::new(x, p, SigmaParams::default(), &STATE_ANGLES));
+        self.time_s = time_s;
+    }
+
+    /// True once the filter has started.
+    pub fn initialised(&self) -> bool {
+        self.ukf.is_some()
+    }
+
+    /// The estimate and its covariance.
+    pub fn estimate(&self) -> Option<(&NavState, &NavCovariance)> {
+        self.ukf.as_ref().map(|u| (&u.x, &u.p))
+    }
+
+    /// Time of the estimate, s.
+    pub fn time_s(&self) -> f64 {
+        self.time_s
+    }
+
+    /// Innovation statistics.
+    pub fn stats(&self) -> &EstimatorStats {
+        &self.stats
+    }
+
+    /// The tracking law's view of the estimate: (N, E, ψ) and their NED rates.
+    pub fn planar_motion(&self) -> Option<PlanarMotion> {
+        let (x, _) = self.estimate()?;
+        let v_ned = models::rotation_nb(x) * Vector3::new(x[6], x[7], x[8]);
+        let omega = Vector3::new(x[9], x[10], x[11]);
+        let yaw_rate = models::kinematic_jacobian(x).fixed_view::<1, 3>(5, 3) * omega;
+        Some(PlanarMotion {
+            q: Vector3::new(x[0], x[1], x[5]),
+            q_dot: Vector3::new(v_ned.x, v_ned.y, yaw_rate[0]),
+        })
+    }
+
+    fn predict_to(&mut self, t: f64) -> Result<(), UkfError> {
+        let process = self.config.process;
+        let Some(ukf) = self.ukf.as_mut() else {
+            return Ok(());
+        };
+        while t > self.time_s + 1e-12 {
+            let dt = (t - self.time_s).min(MAX_PREDICT_STEP_S);
+            let q = models::process_noise(&ukf.x, dt, &process);
+            ukf.predict(|x| models::predict_state(x, dt), &q)?;
+            self.time_s += dt;
+        }
+        Ok(())
+    }
+
+    fn note(&mut self, r: Result<(), UkfError>) {
+        if r.is_err() {
+            self.stats.failures += 1;
+        }
+    }
+
+    /// An IMU sample: predict to its time, then one 6-D update (eq. 27 with eq. 30's noise,
+    /// and eq. 31).
+    pub fn on_imu(&mut self, reading: &ImuReading) {
+        let r = self.imu(reading);
+        self.note(r);
+    }
+
+    fn imu(&mut self, reading: &ImuReading) -> Result<(), UkfError> {
+        self.predict_to(reading.time_s)?;
+        let c = self.config;
+        let mount = self.mount;
+        let Some(ukf) = self.ukf.as_mut() else {
+            return Ok(());
+        };
+        let mut y = SVector::<f64, 6>::zeros();
+        y.fixed_rows_mut::<3>(0).copy_from(&reading.accel_mps2);
+        y.fixed_rows_mut::<3>(3).copy_from(&reading.gyro_radps);
+        let mut r = SMatrix::<f64, 6, 6>::zeros();
+        r.fixed_view_mut::<3, 3>(0, 0)
+            .copy_from(&models::accelerometer_noise(
+                &mount,
+                &c.process.q_vdot(),
+                &(Matrix3::identity() * c.accel_std_mps2.powi(2)),
+            ));
+        r.fixed_view_mut::<3, 3>(3, 3)
+            .copy_from(&(Matrix3::identity() * c.gyro_std_radps.powi(2)));
+        let h = |x: &NavState| {
+            let mut out = SVector::<f64, 6>::zeros();
+            out.fixed_rows_mut::<3>(0)
+                .copy_from(&models::accelerometer(x, &mount));
+            out.fixed_rows_mut::<3>(3)
+                .copy_from(&models::gyro(x, &mount));
+            out
+        };
+        let inn = ukf.update(&y, h, &r, &[], Some(CHI2_6_999))?;
+        self.stats.imu.record(inn.nis, inn.accepted);
+        Ok(())
+    }
+
+    /// A magnetometer sample (eq. 32).
+    pub fn on_mag(&mut self, reading: &MagReading) {
+        self.last_mag = Some(*reading);
+        let r = self.mag(reading);
+        self.note(r);
+    }
+
+    fn mag(&mut self, reading: &MagReading) -> Result<(), UkfError> {
+        self.predict_to(reading.time_s)?;
+        let (mount, field) = (self.mount, self.field_ned_ut);
+        let r = Matrix3::identity() * self.config.mag_std_ut.powi(2);
+        let Some(ukf) = self.ukf.as_mut() else {
+            return Ok(());
+        };
+        let inn = ukf.update(
+            &reading.field_ut,
+            |x| models::magnetometer(x, &mount, &field),
+            &r,
+            &[],
+            Some(CHI2_3_999),
+        )?;
+        self.stats.magnetometer.record(inn.nis, inn.accepted);
+        Ok(())
+    }
+
+    /// A GPS fix (eq. 40). The first one, after a magnetometer sample, starts the filter.
+    pub fn on_gps(&mut self, fix: &GpsFix) {
+        if self.ukf.is_none() {
+            self.initialise(fix);
+            return;
+        }
+        let r = self.gps(fix);
+        self.note(r);
+    }
+
+    /// R_GPS in the measurement's units: metres turned into radians of latitude and longitude
+    /// through the meridian and prime-vertical radii at the datum.
+    fn gps_noise(&self) -> Matrix3<f64> {
+        let lat = self.datum.lat_rad;
+        let s2 = lat.sin().powi(2);
+        let n = WGS84_A_M / (1.0 - WGS84_E2 * s2).sqrt();
+        let m = WGS84_A_M * (1.0 - WGS84_E2) / (1.0 - WGS84_E2 * s2).powf(1.5);
+        let h = self.datum.height_m;
+        let c = self.config;
+        Matrix3::from_diagonal(&Vector3::new(
+            (c.gps_horizontal_std_m / (m + h)).powi(2),
+            (c.gps_horizontal_std_m / ((n + h) * lat.cos())).powi(2),
+            c.gps_vertical_std_m.powi(2),
+        ))
+    }
+
+    fn gps(&mut self, fix: &GpsFix) -> Result<(), UkfError> {
+        self.predict_to(fix.time_s)?;
+        let r = self.gps_noise();
+        let frame = self.frame;
+        let c = self.config;
+        let reset = self.gps_rejections_in_a_row >= GPS_REJECTIONS_BEFORE_RESET;
+        let Some(ukf) = self.ukf.as_mut() else {
+            return Ok(());
+        };
+        if reset {
+            // Reopen position and velocity: the fix decides where the vessel is again.
+            let mut p = ukf.p;
+            for i in 0..3 {
+                for j in 0..NAV_STATES {
+                    for (row, col) in [(i, j), (j, i), (6 + i, j), (j, 6 + i)] {
+                        if row != col {
+                            p[(row, col)] = 0.0;
+                        }
+                    }
+                }
+            }
+            for i in 0..3 {
+                p[(i, i)] += (10.0 * c.gps_horizontal_std_m.max(c.gps_vertical_std_m)).powi(2);
+                p[(6 + i, 6 + i)] += 1.0;
+            }
+            ukf.p = p;
+            self.stats.gps_resets += 1;
+        }
+        let y = Vector3::new(fix.lat_rad, fix.lon_rad, fix.height_m);
+        let gate = (!reset).then_some(CHI2_3_999);
+        let inn = ukf.update(&y, |x| models::gps(x, &frame), &r, &GPS_ANGLES, gate)?;
+        self.gps_rejections_in_a_row = if inn.accepted {
+            0
+        } else {
+            self.gps_rejections_in_a_row + 1
+        };
+        self.stats.gps.record(inn.nis, inn.accepted);
+        Ok(())
+    }
+
+    /// A bearing to a known landmark (eq. 41-42) from `camera`, measured at `time_s` with σ
+    /// `std` per component of the unit vector.
+    pub fn on_landmark(
+        &mut self,
+        time_s: f64,
+        camera: &CameraMount,
+        landmark_ned: &Vector3<f64>,
+        bearing: &Vector3<f64>,
+        std: f64,
+    ) {
+        let r = self.landmark(time_s, camera, landmark_ned, bearing, std);
+        self.note(r);
+    }
+
+    fn landmark(
+        &mut self,
+        time_s: f64,
+        camera: &CameraMount,
+        landmark_ned: &Vector3<f64>,
+        bearing: &Vector3<f64>,
+        std: f64,
+    ) -> Result<(), UkfError> {
+        self.predict_to(time_s)?;
+        let Some(ukf) = self.ukf.as_mut() else {
+            return Ok(());
+        };
+        let inn = ukf.update(
+            bearing,
+            |x| models::landmark_bearing(x, camera, landmark_ned),
+            &(Matrix3::identity() * std * std),
+            &[],
+            Some(CHI2_3_999),
+        )?;
+        self.stats.landmark.record(inn.nis, inn.accepted);
+        Ok(())
+    }
+
+    fn initialise(&mut self, fix: &GpsFix) {
+        let Some(mag) = self.last_mag else {
+            return;
+        };
+        let ned = self.frame.geodetic_to_ned(Geodetic {
+            lat_rad: fix.lat_rad,
+            lon_rad: fix.lon_rad,
+            height_m: fix.height_m,
+        });
+        // Level: the body sees the field's horizontal part rotated by −ψ.
+        let b = self.mount.rotation_mb.transpose() * mag.field_ut;
+        let m = self.field_ned_ut;
+        let yaw = (-b.y).atan2(b.x) + m.y.atan2(m.x);
+        let mut x = NavState::zeros();
+        x[models::NORTH] = ned.north_m;
+        x[models::EAST] = ned.east_m;
+        x[models::DOWN] = ned.down_m;
+        x[models::YAW] = crate::kinematics::wrap_angle(yaw);
+        let c = self.config;
+        let mut sd = [0.0; NAV_STATES];
+        sd[..3].copy_from_slice(&[
+            3.0 * c.gps_horizontal_std_m,
+            3.0 * c.gps_horizontal_std_m,
+            3.0 * c.gps_vertical_std_m,
+        ]);
+        sd[3..6].copy_from_slice(&[5f64.to_radians(), 5f64.to_radians(), 10f64.to_radians()]);
+        sd[6..9].copy_from_slice(&[1.0, 1.0, 0.3]);
+        sd[9..12].copy_from_slice(&[0.1, 0.1, 0.1]);
+        sd[12..15].fill(c.initial_gyro_bias_std_radps);
+        let p = NavCovariance::from_diagonal(&SVector::from(sd.map(|s| s * s)));
+        self.start_at(fix.time_s, x, p);
+    }
+}
