@@ -147,6 +147,7 @@ function renderPanels() {
           <dt>latency p50 / p99</dt><dd class="latency"></dd>
           <dt>loss</dt><dd class="loss"></dd>
           <dt>state</dt><dd class="source"></dd>
+          <dt>estimate σ</dt><dd class="sigma"></dd>
           <dt>mission</dt><dd class="mission"></dd>
         </dl>
         <div class="actions">
@@ -193,6 +194,8 @@ function renderPanels() {
       ? `<span class="alarm">STALE ${fmt(s.state_age_s, 1, ' s')}</span>`
       : (s.state_source || '—').replace('_', ' ');
     el.querySelector('.mission').innerHTML = missionText(s, v.mission);
+    el.querySelector('.sigma').textContent = s.position_std_m === null || s.position_std_m === undefined
+      ? '—' : `${s.position_std_m.toFixed(2)} m · steering by ${(s.steering_by || '—').replace('_', ' ')}`;
     const planningThis = planning && planning.vessel === id;
     el.classList.toggle('planning', !!planningThis);
     el.querySelector('[data-action="plan"]').textContent = planningThis ? `Planning (${planning.points.length})` : 'Plan';
@@ -348,6 +351,33 @@ function drawGrid() {
   ctx.textAlign = 'left'; ctx.fillText('N ↑', 12 * dpr, 20 * dpr);
 }
 
+// The estimate's 95 % position ellipse and, in simulation, the true position beside it.
+function drawUncertainty(v) {
+  const dpr = devicePixelRatio;
+  const s = v.state;
+  if (!s || !s.horizontal_covariance_m2) return;
+  const [a, b, c] = s.horizontal_covariance_m2;
+  const mid = (a + c) / 2, rad2 = Math.sqrt(((a - c) / 2) ** 2 + b * b);
+  const k = Math.sqrt(5.991); // χ²(2) at 95 %
+  const major = k * Math.sqrt(Math.max(mid + rad2, 0)), minor = k * Math.sqrt(Math.max(mid - rad2, 0));
+  const angle = 0.5 * Math.atan2(2 * b, a - c); // from north towards east
+  const [x, y] = toScreen(v.north, v.east);
+  const px = view.pxPerM * dpr;
+  ctx.save();
+  ctx.translate(x, y); ctx.rotate(angle);
+  ctx.strokeStyle = v.colour; ctx.globalAlpha = 0.9; ctx.lineWidth = 1.5 * dpr;
+  ctx.beginPath(); ctx.ellipse(0, 0, Math.max(minor * px, 1), Math.max(major * px, 1), 0, 0, 2 * Math.PI); ctx.stroke();
+  ctx.restore();
+  if (s.truth) {
+    const p = vesselToMap(v, s.truth.north_m, s.truth.east_m);
+    if (p) {
+      const [tx, ty] = toScreen(p[0], p[1]);
+      ctx.strokeStyle = '#ffffff'; ctx.lineWidth = 1.5 * dpr;
+      ctx.beginPath(); ctx.moveTo(tx - 5 * dpr, ty); ctx.lineTo(tx + 5 * dpr, ty); ctx.moveTo(tx, ty - 5 * dpr); ctx.lineTo(tx, ty + 5 * dpr); ctx.stroke();
+    }
+  }
+}
+
 function drawVessel(id, v) {
   const dpr = devicePixelRatio;
   if (v.trail.length > 1) {
@@ -432,6 +462,7 @@ function frame() {
   for (const v of vessels.values()) drawMission(v);
   drawPlan();
   for (const [id, v] of vessels) if (v.north !== undefined) drawVessel(id, v);
+  for (const v of vessels.values()) if (v.north !== undefined) drawUncertainty(v);
   requestAnimationFrame(frame);
 }
 requestAnimationFrame(frame);

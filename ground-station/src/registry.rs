@@ -210,6 +210,10 @@ pub struct VesselSummary {
     pub mission_arrived: bool,
     /// The waypoint being approached.
     pub active_waypoint: Option<u32>,
+    /// The estimate's horizontal position standard deviation, √(σ²_N + σ²_E), m.
+    pub position_std_m: Option<f64>,
+    /// What the vessel's controller steers by.
+    pub steering_by: Option<shared::messages::StateSource>,
     /// How many waypoints the mission has.
     pub mission_waypoints: Option<usize>,
     /// Why the last mission was aborted.
@@ -424,6 +428,10 @@ impl FleetRegistry {
             mission_arrived: r.mission.as_ref().is_some_and(|m| m.body.arrived),
             active_waypoint: r.mission.as_ref().and_then(|m| m.body.active_waypoint),
             mission_waypoints: r.mission.as_ref().map(|m| m.body.waypoints.len()),
+            position_std_m: state
+                .and_then(|s| s.horizontal_covariance_m2)
+                .map(|c| (c[0] + c[2]).max(0.0).sqrt()),
+            steering_by: health.and_then(|h| h.steering_by),
             mission_aborted: r.mission.as_ref().and_then(|m| m.body.aborted.clone()),
         }
     }
@@ -481,6 +489,9 @@ mod tests {
                 yaw_rate_radps: 0.0,
                 speed_mps: 1.0,
                 course_rad: 0.5,
+                covariance_diagonal: None,
+                horizontal_covariance_m2: None,
+                truth: None,
             },
         ))
         .expect("encodes")
@@ -505,6 +516,8 @@ mod tests {
                     height_m: 0.0,
                 },
                 simulated: true,
+                steering_by: None,
+                estimator: None,
             },
         ))
         .expect("encodes")

@@ -304,8 +304,15 @@ async fn summary_when(state: &AppState, pred: impl Fn(&Value) -> bool) -> Value 
 async fn missions_are_checked_at_the_station_and_run_by_the_vessel() {
     let s = setup().await;
     let st = &s.state;
-    let v = summary_when(st, |v| v["mission"] == "idle" && v["north_m"].is_number()).await;
+    let v = summary_when(st, |v| {
+        v["mission"] == "idle" && v["north_m"].is_number() && v["state_source"] == "estimate"
+    })
+    .await;
     assert_eq!(v["mission"], "idle", "{v}");
+    // The vessel publishes its navigation filter's estimate, with its uncertainty.
+    assert_eq!(v["state_source"], "estimate", "{v}");
+    let sigma = v["position_std_m"].as_f64().expect("σ with an estimate");
+    assert!(sigma > 0.0 && sigma < 0.5, "{v}");
     let (n, e) = (
         v["north_m"].as_f64().expect("north"),
         v["east_m"].as_f64().expect("east"),

@@ -244,6 +244,13 @@ mod tests {
             yaw_rate_radps: 0.05,
             speed_mps: 1.503,
             course_rad: 1.07,
+            covariance_diagonal: Some(vec![0.01; 15]),
+            horizontal_covariance_m2: Some([0.01, 0.001, 0.012]),
+            truth: Some(TruePose {
+                north_m: 12.4,
+                east_m: -3.3,
+                yaw_rad: 1.001,
+            }),
         }
     }
 
@@ -314,6 +321,18 @@ mod tests {
                 height_m: 0.0,
             },
             simulated: true,
+            steering_by: Some(StateSource::Estimate),
+            estimator: Some(EstimatorHealth {
+                sensors: vec![SensorInnovations {
+                    sensor: "gps".into(),
+                    updates: 100,
+                    rejected: 1,
+                    nis_mean: 3.1,
+                    nis_last: 2.2,
+                }],
+                gps_resets: 0,
+                failures: 0,
+            }),
         });
         round_trip(CameraFrame {
             camera: 0,

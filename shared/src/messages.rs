@@ -76,6 +76,28 @@ pub struct VesselState {
     pub speed_mps: f64,
     /// Course over ground, from north towards east.
     pub course_rad: f64,
+    /// With an estimate: the diagonal of its covariance, in the UKF's state order
+    /// (N, E, D m²; φ, θ, ψ rad²; u, v, w (m/s)²; p, q, r (rad/s)²; gyro bias (rad/s)²).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub covariance_diagonal: Option<Vec<f64>>,
+    /// With an estimate: the horizontal position covariance [nn, ne, ee], m².
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub horizontal_covariance_m2: Option<[f64; 3]>,
+    /// In simulation, the true pose beside the estimate.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub truth: Option<TruePose>,
+}
+
+/// The simulator's true pose, sent beside an estimate so the shore can show both.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct TruePose {
+    /// North of the datum, m.
+    pub north_m: f64,
+    /// East of the datum, m.
+    pub east_m: f64,
+    /// Yaw, rad.
+    pub yaw_rad: f64,
 }
 
 impl Message for VesselState {
@@ -240,6 +262,40 @@ pub struct Health {
     pub datum: GeodeticPosition,
     /// True when this vessel is simulated.
     pub simulated: bool,
+    /// What the controller steers by.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub steering_by: Option<StateSource>,
+    /// The navigation filter's health, once it runs.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub estimator: Option<EstimatorHealth>,
+}
+
+/// Innovation statistics of one sensor in the navigation filter.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct SensorInnovations {
+    /// `imu`, `magnetometer`, `gps` or `landmark`.
+    pub sensor: String,
+    /// Updates attempted.
+    pub updates: u64,
+    /// Updates the innovation gate rejected.
+    pub rejected: u64,
+    /// Mean normalised innovation squared (its expectation is the measurement size).
+    pub nis_mean: f64,
+    /// The last NIS.
+    pub nis_last: f64,
+}
+
+/// The navigation filter's health.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct EstimatorHealth {
+    /// Per sensor.
+    pub sensors: Vec<SensorInnovations>,
+    /// Times the filter reopened its position after rejecting fix after fix.
+    pub gps_resets: u64,
+    /// Filter steps that failed (and were skipped).
+    pub failures: u64,
 }
 
 impl Message for Health {

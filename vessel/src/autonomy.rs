@@ -16,8 +16,8 @@
 use shared::geodesy::{Geodetic, LocalNed};
 use shared::keys::VesselId;
 use shared::messages::{
-    Command, DriveMode, GeodeticPosition, Health, Heartbeat, KillReason, NorthEast,
-    ThrusterSetpoint, ThrusterStatus,
+    Command, DriveMode, EstimatorHealth, GeodeticPosition, Health, Heartbeat, KillReason,
+    NorthEast, SensorInnovations, StateSource, ThrusterSetpoint, ThrusterStatus,
 };
 use shared::mission::{Geofence, MissionStatus};
 
@@ -490,6 +490,32 @@ impl VesselStack {
             thrusters: self.output.status.to_vec(),
             datum: self.site.datum,
             simulated: self.site.simulated,
+            steering_by: Some(match self.navigation_source() {
+                NavigationSource::Estimate => StateSource::Estimate,
+                NavigationSource::Truth => StateSource::SimulatedTruth,
+            }),
+            estimator: self.navigator.initialised().then(|| {
+                let s = self.navigator.stats();
+                let row = |sensor: &str, x: &crate::estimation::navigator::SensorStats| {
+                    SensorInnovations {
+                        sensor: sensor.into(),
+                        updates: x.updates,
+                        rejected: x.rejected,
+                        nis_mean: x.nis_mean,
+                        nis_last: x.nis_last,
+                    }
+                };
+                EstimatorHealth {
+                    sensors: vec![
+                        row("imu", &s.imu),
+                        row("magnetometer", &s.magnetometer),
+                        row("gps", &s.gps),
+                        row("landmark", &s.landmark),
+                    ],
+                    gps_resets: s.gps_resets,
+                    failures: s.failures,
+                }
+            }),
         }
     }
 }

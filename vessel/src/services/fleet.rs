@@ -19,12 +19,13 @@ use shared::codec::wall_clock_ns;
 use shared::geodesy::{Geodetic, LocalNed, Ned};
 use shared::keys::VesselId;
 use shared::messages::{
-    CommandReply, DriveMode, GeodeticPosition, PlannedPath, StateSource, VesselState,
+    CommandReply, DriveMode, GeodeticPosition, PlannedPath, StateSource, TruePose, VesselState,
 };
 
 use super::node::{Inbound, VesselNode, endpoint_for_vessel};
 use crate::autonomy::{Site, VesselStack};
 use crate::config::VesselSettings;
+use crate::estimation::models::{NavCovariance, NavState, rotation_nb};
 use crate::kinematics::wrap_angle;
 use crate::safety::SafetyState;
 use crate::sim::sensors::{SensorSuite, TrueMotion};
@@ -323,7 +324,18 @@ pub async fn run_fleet(
             let stamp_ns = epoch_ns + (world.time_s() * 1e9) as i64;
             let current = world.environment().current_ned();
             for (node, sim) in nodes.iter_mut().zip(world.vessels()) {
-                let msg = state_message(sim, current, &frame);
+                let msg = match node.stack.navigator().estimate() {
+                    Some((x, p)) => {
+                        let pose = sim.pose();
+                        let truth = TruePose {
+                            north_m: pose.north_m,
+                            east_m: pose.east_m,
+                            yaw_rad: pose.yaw_rad,
+                        };
+                        estimate_message(x, p, &frame, Some(truth))
+                    }
+                    None => state_message(sim, current, &frame),
+                };
                 report.bytes += node.state.put(stamp_ns, msg).await? as u64;
                 report.messages += 1;
             }
@@ -368,11 +380,55 @@ pub fn state_message(sim: &SimVessel, current_ned: (f64, f64), frame: &LocalNed)
         pitch_rate_radps: nu.pitch_rate_radps,
         yaw_rate_radps: nu.yaw_rate_radps,
         speed_mps: vn.hypot(ve),
-        course_rad: if vn.hypot(ve) > 1e-6 {
-            wrap_angle(ve.atan2(vn))
-        } else {
-            pose.yaw_rad
-        },
+        course_rad: course(vn, ve, pose.yaw_rad),
+        covariance_diagonal: None,
+        horizontal_covariance_m2: None,
+        truth: None,
+    }
+}
+
+fn course(vn: f64, ve: f64, yaw_rad: f64) -> f64 {
+    if vn.hypot(ve) > 1e-6 {
+        wrap_angle(ve.atan2(vn))
+    } else {
+        yaw_rad
+    }
+}
+
+/// The `state` message from the navigation filter's estimate `x` with covariance `p`, with
+/// the simulator's true pose `truth` beside it when there is one.
+pub fn estimate_message(
+    x: &NavState,
+    p: &NavCovariance,
+    frame: &LocalNed,
+    truth: Option<TruePose>,
+) -> VesselState {
+    let geo = frame.ned_to_geodetic(Ned {
+        north_m: x[0],
+        east_m: x[1],
+        down_m: x[2],
+    });
+    let v_ned = rotation_nb(x) * nalgebra::Vector3::new(x[6], x[7], x[8]);
+    VesselState {
+        source: StateSource::Estimate,
+        position: GeodeticPosition::from(geo),
+        north_m: x[0],
+        east_m: x[1],
+        down_m: x[2],
+        roll_rad: x[3],
+        pitch_rad: x[4],
+        yaw_rad: x[5],
+        surge_mps: x[6],
+        sway_mps: x[7],
+        heave_mps: x[8],
+        roll_rate_radps: x[9],
+        pitch_rate_radps: x[10],
+        yaw_rate_radps: x[11],
+        speed_mps: v_ned.x.hypot(v_ned.y),
+        course_rad: course(v_ned.x, v_ned.y, x[5]),
+        covariance_diagonal: Some(p.diagonal().iter().copied().collect()),
+        horizontal_covariance_m2: Some([p[(0, 0)], p[(0, 1)], p[(1, 1)]]),
+        truth,
     }
 }
 
