@@ -10,7 +10,7 @@ use shared::geodesy::{Geodetic, LocalNed};
 use shared::messages::{Command, Heartbeat};
 
 use super::environment::EnvironmentConfig;
-use super::sensors::{SensorSuite, TrueMotion};
+use super::sensors::{Readings, SensorSuite, TrueMotion};
 use super::waves::WaveMotion;
 use super::world::{SimVessel, World, WorldSpec};
 use crate::autonomy::{CommandRefusal, Site, StackError, VesselStack};
@@ -30,6 +30,7 @@ pub struct HeadlessVessel {
     stack: VesselStack,
     sensors: SensorSuite,
     waves: WaveMotion,
+    last_readings: Readings,
     control_every: u64,
     heartbeat_every: u64,
     steps: u64,
@@ -62,6 +63,7 @@ impl HeadlessVessel {
             stack,
             sensors,
             waves,
+            last_readings: Readings::default(),
             control_every: every(1.0 / c.rates.control_hz),
             heartbeat_every: every(HEARTBEAT_PERIOD_S),
             steps: 0,
@@ -93,6 +95,12 @@ impl HeadlessVessel {
         let truth = self.true_motion();
         let readings = self.sensors.sample(t, &truth);
         self.stack.on_readings(&readings);
+        self.last_readings = readings;
+    }
+
+    /// What the sensors delivered at the last step (to record a sequence).
+    pub fn last_readings(&self) -> Readings {
+        self.last_readings
     }
 
     /// The true 6-DOF motion now.
