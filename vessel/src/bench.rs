@@ -16,6 +16,10 @@
 //!   pseudo-inverse of the extended thrust configuration matrix for the same demands.
 //! - `control_step`: tracking law (eq. 7) + allocation + inverse propeller model (eq. 17),
 //!   against the same with the pseudo-inverse allocation.
+//! - `ukf_predict_imu_update` and `ukf_gps_update`: the navigation filter on a recorded sensor
+//!   sequence (15 states, 31 sigma points), against filterpy's UKF with the same models on
+//!   the same readings, timed by `vessel/tests/data/make_ukf_reference.py --time` (run with
+//!   `python3` when it and filterpy are installed; otherwise the baseline is reported missing).
 
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -509,6 +513,96 @@ pub fn control_step_row(steps: usize) -> anyhow::Result<Row> {
     })
 }
 
+/// The filterpy baseline's timings of `sequence`, or why there are none.
+fn filterpy_timings(sequence: &Value) -> Result<Value, String> {
+    let script =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/make_ukf_reference.py");
+    if !script.exists() {
+        return Err(format!("{} not found", script.display()));
+    }
+    let file = std::env::temp_dir().join(format!("ukf-bench-{}.json", std::process::id()));
+    std::fs::write(&file, sequence.to_string()).map_err(|e| e.to_string())?;
+    let out = std::process::Command::new("python3")
+        .arg(&script)
+        .arg("--time")
+        .arg(&file)
+        .output();
+    let _ = std::fs::remove_file(&file);
+    let out = out.map_err(|e| format!("python3: {e}"))?;
+    if !out.status.success() {
+        return Err(format!(
+            "python3 {} --time failed (is filterpy installed?): {}",
+            script.display(),
+            String::from_utf8_lossy(&out.stderr)
+                .lines()
+                .last()
+                .unwrap_or("")
+        ));
+    }
+    serde_json::from_slice(&out.stdout).map_err(|e| e.to_string())
+}
+
+/// The navigation filter's steps on a recorded sequence, against filterpy on the same one.
+pub fn ukf_rows(passes: usize) -> anyhow::Result<[Row; 2]> {
+    use crate::estimation::sequence::{feed, record};
+    let sequence = record(20.0, 11)?;
+    let (config, world) = (VesselConfig::default(), WorldSpec::default_world());
+    let (mut imu_us, mut gps_us) = (Vec::new(), Vec::new());
+    for _ in 0..passes {
+        let mut nav = sequence.started_navigator(&config, &world);
+        for r in &sequence.readings {
+            let s = Instant::now();
+            feed(&mut nav, r);
+            let us = s.elapsed().as_secs_f64() * 1e6;
+            if r.imu.is_some() {
+                imu_us.push(us);
+            } else if r.gps.is_some() {
+                gps_us.push(us);
+            }
+        }
+        std::hint::black_box(nav.estimate().map(|(x, _)| x[0]));
+    }
+    let (im, ip) = timed_percentiles(imu_us);
+    let (gm, gp) = timed_percentiles(gps_us);
+    let (imu_base, gps_base, ir, gr) = match filterpy_timings(&sequence.to_json(&config, &world)) {
+        Ok(b) => {
+            let f = |k: &str| b[k].as_f64().unwrap_or(f64::NAN);
+            (
+                vec![
+                    ("median_us", f("imu_median_us")),
+                    ("p99_us", f("imu_p99_us")),
+                ],
+                vec![
+                    ("median_us", f("gps_median_us")),
+                    ("p99_us", f("gps_p99_us")),
+                ],
+                f("imu_median_us") / im,
+                f("gps_median_us") / gm,
+            )
+        }
+        Err(why) => {
+            eprintln!("ukf rows: no filterpy baseline: {why}");
+            (vec![], vec![], f64::NAN, f64::NAN)
+        }
+    };
+    Ok([
+        Row {
+            name: "ukf_predict_imu_update",
+            figures: vec![("median_us", im), ("p99_us", ip)],
+            baseline: "filterpy_same_models",
+            baseline_figures: imu_base,
+            ratio: ir,
+        },
+        Row {
+            name: "ukf_gps_update",
+            figures: vec![("median_us", gm), ("p99_us", gp)],
+            baseline: "filterpy_same_models",
+            baseline_figures: gps_base,
+            ratio: gr,
+        },
+    ])
+}
+
 fn print_row(row: &Row, json: bool) {
     if json {
         println!("{}", row.to_json());
@@ -546,6 +640,9 @@ pub async fn run(args: BenchArgs) -> anyhow::Result<()> {
     print_row(&codec_row(20_000)?, args.json);
     print_row(&allocation_row(20_000)?, args.json);
     print_row(&control_step_row(20_000)?, args.json);
+    for row in ukf_rows(5)? {
+        print_row(&row, args.json);
+    }
     print_row(&sim_fleet_row(args.sim_seconds).await?, args.json);
     print_row(&latency_row(&gs, args.samples).await?, args.json);
     Ok(())
@@ -554,6 +651,19 @@ pub async fn run(args: BenchArgs) -> anyhow::Result<()> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn ukf_rows_time_every_step_of_a_recorded_sequence() {
+        for row in ukf_rows(1).expect("rows") {
+            let median = row.figures[0].1;
+            assert!(median > 0.0 && median.is_finite(), "{}: {median}", row.name);
+            // The filterpy baseline is there when python3 and filterpy are; if so, it is
+            // positive too.
+            if let Some((_, b)) = row.baseline_figures.first() {
+                assert!(*b > 0.0, "{}", row.name);
+            }
+        }
+    }
 
     #[test]
     fn allocation_rows_measure_both_paths() {

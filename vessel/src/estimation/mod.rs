@@ -4,4 +4,5 @@
 
 pub mod models;
 pub mod navigator;
+pub mod sequence;
 pub mod ukf;

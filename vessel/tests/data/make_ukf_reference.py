@@ -21,9 +21,15 @@ quantile at 0.999), and the rejections are counted.
 Run: pip install filterpy numpy scipy && python3 make_ukf_reference.py
 Reads nav_sequence.json (written by the ignored test `record_sequence`); writes
 nav_filterpy.json with the state and covariance diagonal after every GPS fix.
+
+`python3 make_ukf_reference.py --time SEQUENCE.json` instead times the same steps (predict +
+IMU update per IMU sample, and the GPS update) and prints them as JSON: the baseline of the
+`ukf_*` rows of `vessel bench`.
 """
 import json
 import os
+import sys
+import time as clock
 
 import numpy as np
 from filterpy.kalman import MerweScaledSigmaPoints, UnscentedKalmanFilter, unscented_transform
@@ -35,7 +41,8 @@ EP2 = (A_WGS**2 - B_WGS**2) / B_WGS**2
 G = 9.80665
 ANGLES = [3, 4, 5]
 
-seq = json.load(open(os.path.join(HERE, "nav_sequence.json")))
+TIMING = len(sys.argv) == 3 and sys.argv[1] == "--time"
+seq = json.load(open(sys.argv[2] if TIMING else os.path.join(HERE, "nav_sequence.json")))
 est = seq["estimator"]
 lever = np.array(seq["lever_arm_m"])
 field = np.array(seq["field_ned_ut"])
@@ -218,15 +225,26 @@ R_GPS = np.diag([(est["gps_horizontal_std_m"] / (m_rad + h0)) ** 2,
                  est["gps_vertical_std_m"] ** 2])
 
 checkpoints = []
+imu_us, gps_us = [], []
 for r in seq["readings"]:
+    start = clock.perf_counter_ns()
     predict_to(r["t"])
     if r["kind"] == "imu":
         update("imu", np.concatenate([r["acc"], r["gyro"]]), h_imu, R_IMU)
+        imu_us.append((clock.perf_counter_ns() - start) / 1e3)
     elif r["kind"] == "mag":
         update("mag", r["field"], h_mag, R_MAG)
     else:
+        start = clock.perf_counter_ns()
         update("gps", [r["lat"], r["lon"], r["h"]], h_gps, R_GPS, z_mean_gps, z_residual_gps)
+        gps_us.append((clock.perf_counter_ns() - start) / 1e3)
         checkpoints.append({"t": r["t"], "x": ukf.x.tolist(), "p_diag": np.diag(ukf.P).tolist()})
+
+if TIMING:
+    print(json.dumps({"imu_median_us": float(np.median(imu_us)), "imu_p99_us": float(np.percentile(imu_us, 99)),
+                      "gps_median_us": float(np.median(gps_us)), "gps_p99_us": float(np.percentile(gps_us, 99)),
+                      "imu_samples": len(imu_us), "gps_samples": len(gps_us)}))
+    sys.exit(0)
 
 json.dump({"filterpy": "UnscentedKalmanFilter + MerweScaledSigmaPoints", "rejected": rejected,
            "checkpoints": checkpoints},
