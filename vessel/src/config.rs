@@ -88,11 +88,9 @@ pub struct VesselConfig {
 #[serde(rename_all = "snake_case")]
 pub enum NavigationSource {
     /// The UKF's estimate (the only choice on a real boat).
-    Estimate,
-    /// The simulator's truth (simulation only). The default for now: steering by the
-    /// estimate drifts through GPS dropouts, because the paper's white-noise-acceleration
-    /// model cannot see the accelerations the controller makes (see `estimation`).
     #[default]
+    Estimate,
+    /// The simulator's truth (simulation only: to compare against the estimate).
     Truth,
 }
 
@@ -338,7 +336,7 @@ impl VesselConfig {
         }
         for v in es
             .process
-            .linear_accel_std_mps2
+            .linear_jerk_std_mps3
             .iter()
             .chain(&es.process.angular_accel_std_radps2)
         {

@@ -1,7 +1,7 @@
 //! The navigation filter on the simulator's honest sensors (IMU with bias and lever arm,
-//! magnetometer, GPS with dropouts; waves rolling and heaving the hull), with the vessel
-//! driven by its own estimate: accuracy against truth, graceful growth through a GPS outage,
-//! and consistency (NEES inside its χ² bounds over 20 seeded runs).
+//! magnetometer, GPS with dropouts; waves rolling and heaving the hull): accuracy against
+//! truth, graceful growth through a GPS outage, and consistency (NEES inside its χ² bounds
+//! over 20 seeded runs).
 
 use shared::messages::Command;
 use shared::mission::{LocalWaypoint, MissionSpec, Waypoint};
@@ -23,20 +23,11 @@ fn breezy() -> EnvironmentConfig {
     }
 }
 
-/// A vessel on a 25 m square, steering by its estimate.
+/// A vessel on a 25 m square. It steers by truth, so that the filter's errors here are its
+/// own; steering by the estimate is what `missions.rs` and `vessel score` exercise.
 fn underway(seed: u64) -> HeadlessVessel {
     let mut c = vessel::config::VesselConfig::default();
-    if std::env::var("TRUTH").is_ok() {
-        c.navigation = vessel::config::NavigationSource::Truth;
-    }
-    if let Ok(w) = std::env::var("POSW") {
-        let p: f64 = w.parse().expect("number");
-        c.tracking.position_weight = 1.0 / (p * p);
-    }
-    if let Ok(w) = std::env::var("VELW") {
-        let p: f64 = w.parse().expect("number");
-        c.tracking.velocity_weight = 1.0 / (p * p);
-    }
+    c.navigation = vessel::config::NavigationSource::Truth;
     let mut v = HeadlessVessel::new(
         WorldSpec::default_world(),
         breezy(),
@@ -82,8 +73,7 @@ fn nees(v: &HeadlessVessel) -> f64 {
     e.dot(&chol.solve(&e))
 }
 
-/// Steering by truth, so the filter's errors are its own (the loop on the estimate is a
-/// separate question): 110 s of a 25 m square in a breeze after 10 s to converge.
+/// 110 s of a 25 m square in a breeze after 10 s to converge.
 #[test]
 fn estimate_tracks_truth_with_gps() {
     for seed in 1..=3 {
@@ -110,7 +100,8 @@ fn estimate_tracks_truth_with_gps() {
         );
         assert_eq!((stats.failures, stats.gps_resets), (0, 0));
         // Consistency of each sensor: mean NIS near its dimension (IMU 6, the rest 3); the
-        // IMU's is lower because eq. 30 adds the whole acceleration variance to R.
+        // IMU's is lower because its R carries the lever arm's share of the angular
+        // acceleration at its full σ, which the boat rarely reaches.
         assert!((2.0..5.0).contains(&stats.gps.nis_mean), "{:?}", stats.gps);
         assert!(
             (2.0..5.0).contains(&stats.magnetometer.nis_mean),
@@ -154,7 +145,7 @@ fn a_ten_second_gps_outage_degrades_gracefully() {
 }
 
 /// Average NEES over 20 seeded runs, at each second from 20 s to 60 s: the run-average
-/// times 20 is χ²(20·15) when the filter is consistent, inside [254, 350] at 95 %. The
+/// times 20 is χ²(20·n) when the filter is consistent (n = 18 states). The
 /// per-state normalised errors are printed to show which states are over- or under-confident.
 #[test]
 fn nees_over_twenty_runs() {
@@ -177,7 +168,11 @@ fn nees_over_twenty_runs() {
     }
     eprintln!("per-state normalised error² (1 when consistent): {per_state:.2?}");
     let averages: Vec<f64> = sums.iter().map(|s| s / runs as f64).collect();
-    let (lo, hi) = (254.0 / runs as f64, 350.0 / runs as f64);
+    // χ²(k) quantiles by Wilson and Hilferty's approximation (good to 0.1 % at k in the
+    // hundreds): k (1 − 2/(9k) ± 1.96 √(2/(9k)))³.
+    let k = (runs as usize * NAV_STATES) as f64;
+    let q = |z: f64| k * (1.0 - 2.0 / (9.0 * k) + z * (2.0 / (9.0 * k)).sqrt()).powi(3);
+    let (lo, hi) = (q(-1.96) / runs as f64, q(1.96) / runs as f64);
     let inside = averages.iter().filter(|a| (lo..=hi).contains(*a)).count();
     let mean = averages.iter().sum::<f64>() / times as f64;
     eprintln!(

@@ -238,3 +238,33 @@ fn scores_are_deterministic_and_meet_the_task() {
     assert!((w.score - errors.iter().sum::<f64>() / 4.0).abs() < 1e-12);
     assert!(pose_error(0.0, 0.0) == 0.0);
 }
+
+#[test]
+fn steering_by_the_estimate_keeps_station_within_a_fifth_of_truth() {
+    for seed in 1..=3 {
+        let run = |navigation| {
+            let mut c = vessel::config::VesselConfig::default();
+            c.navigation = navigation;
+            vessel::score::run(
+                Task::StationKeeping,
+                seed,
+                WorldSpec::default_world(),
+                c.validate().expect("valid"),
+            )
+            .expect("runs")
+        };
+        let truth = run(vessel::config::NavigationSource::Truth);
+        let estimate = run(vessel::config::NavigationSource::Estimate);
+        let change = (estimate.score - truth.score) / truth.score;
+        eprintln!(
+            "seed {seed}: truth {:.3}, estimate {:.3} ({:+.0} %), estimate error {:.3} m RMS",
+            truth.score,
+            estimate.score,
+            change * 100.0,
+            estimate.estimate_rms_error_m
+        );
+        assert!(estimate.success, "{estimate:?}");
+        assert!(change.abs() < 0.2, "seed {seed}: {change:+.3}");
+        assert_eq!(estimate.navigation, "estimate");
+    }
+}

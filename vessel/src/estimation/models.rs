@@ -1,10 +1,19 @@
 //! The vessel's process and measurement models, paper §2.6.1-2.6.4, as pure functions of the
-//! state x = (η, ν, b) ∈ ℝ¹⁵:
+//! state x = (η, ν, a, b) ∈ ℝ¹⁸:
 //!
 //! ```text
-//! x = [N, E, D, φ, θ, ψ,  u, v, w, p, q, r,  b_x, b_y, b_z]
-//!      η (NED position, ZYX Euler angles)  ν (body velocities)  b (gyro bias)
+//! x = [N, E, D, φ, θ, ψ,  u, v, w, p, q, r,  a_x, a_y, a_z,  b_x, b_y, b_z]
+//!      η (NED position, ZYX Euler angles)  ν (body velocities)  a  b (gyro bias)
 //! ```
+//!
+//! One extension of the paper's model: the body's translational acceleration a (the a_B^b of
+//! eq. 27, inertial acceleration in body axes) is a state, driven by white jerk, instead of
+//! white noise. With a as noise (eq. 22 as printed) the accelerometer informs only the
+//! attitude, velocity is observed through GPS positions alone, and its estimate lags every
+//! acceleration the controller makes: steering by it, the loop drifted metres through 3 s GPS
+//! dropouts. With a as a state the accelerometer measures it directly (eq. 27 unchanged, a no
+//! longer averaged out), velocity integrates it, and ν̇ = a − ω × ν holds the Coriolis term a
+//! turning hull needs. Angular acceleration stays white noise, as in eq. 22.
 //!
 //! One deviation from the paper as printed: eq. 27 writes the accelerometer's lever-arm term
 //! as S(ω)r_{M/B}, which is a velocity, not an acceleration. The acceleration of a point M
@@ -20,7 +29,7 @@ use shared::geodesy::{LocalNed, Ned, ecef_to_geodetic};
 use crate::kinematics::skew;
 
 /// Number of states.
-pub const NAV_STATES: usize = 15;
+pub const NAV_STATES: usize = 18;
 /// The state vector.
 pub type NavState = SVector<f64, NAV_STATES>;
 /// Its covariance.
@@ -42,8 +51,10 @@ pub const YAW: usize = 5;
 pub const SURGE: usize = 6;
 /// Index of roll rate p.
 pub const ROLL_RATE: usize = 9;
+/// Index of the body acceleration a_x (a starts here).
+pub const ACCEL: usize = 12;
 /// Index of the gyro bias b_x (b starts here).
-pub const GYRO_BIAS: usize = 12;
+pub const GYRO_BIAS: usize = 15;
 /// The angle components of the state, for circular means and wrapped residuals.
 pub const STATE_ANGLES: [usize; 3] = [ROLL, PITCH, YAW];
 
@@ -89,26 +100,35 @@ pub fn kinematic_jacobian(x: &NavState) -> SMatrix<f64, 6, 6> {
     j
 }
 
-/// The deterministic part of eq. 22: η ← η + T J(η) ν, ν and b held.
+/// The deterministic part of eq. 22 with the acceleration state: η ← η + T J(η) ν + ½T² R a,
+/// v ← v + T (a − ω × v), ω, a and b held.
 pub fn predict_state(x: &NavState, dt_s: f64) -> NavState {
     let j = kinematic_jacobian(x);
     let nu = x.fixed_rows::<6>(SURGE).into_owned();
+    let (v, omega) = eta_nu(x);
+    let a = Vector3::new(x[ACCEL], x[ACCEL + 1], x[ACCEL + 2]);
     let eta_dot = j * nu;
+    let pos_accel = j.fixed_view::<3, 3>(0, 0) * a;
+    let v_dot = a - omega.cross(&v);
     let mut out = *x;
     for i in 0..6 {
         out[i] += dt_s * eta_dot[i];
     }
+    for i in 0..3 {
+        out[i] += 0.5 * dt_s * dt_s * pos_accel[i];
+        out[SURGE + i] += dt_s * v_dot[i];
+    }
     out
 }
 
-/// Process noise of the white-noise-acceleration model (eq. 23-25), plus a gyro-bias random
-/// walk (the paper holds b constant; a small walk keeps the filter from becoming certain of a
-/// bias that drifts with temperature).
+/// Process noise: white jerk driving the translational acceleration state, white angular
+/// acceleration (eq. 25), and a gyro-bias random walk (the paper holds b constant; a small walk
+/// keeps the filter from becoming certain of a bias that drifts with temperature).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct ProcessNoiseConfig {
-    /// σ of surge, sway, heave acceleration, m/s².
-    pub linear_accel_std_mps2: [f64; 3],
+    /// σ of surge, sway, heave jerk (the rate of change of a), m/s³.
+    pub linear_jerk_std_mps3: [f64; 3],
     /// σ of roll, pitch, yaw angular acceleration, rad/s².
     pub angular_accel_std_radps2: [f64; 3],
     /// Gyro-bias random walk, rad/s per √s.
@@ -116,14 +136,13 @@ pub struct ProcessNoiseConfig {
 }
 
 impl Default for ProcessNoiseConfig {
-    /// Of the order of the largest accelerations the WAM-V can make (the paper's rule): full
-    /// thrust, 500 N on ~190 kg, is 2.6 m/s² in surge; the steered thrusters give about 1.8
-    /// m/s² in sway and 1 rad/s² in yaw; the chop heaves at ~0.5 m/s² and rolls and pitches
-    /// at ~0.3 rad/s². The σ are a little below those peaks, which the vessel reaches only
-    /// briefly.
+    /// Angular accelerations of the order of the largest the WAM-V makes (the paper's rule):
+    /// about 1 rad/s² in yaw from the thrusters, ~0.3 rad/s² of roll and pitch in the chop.
+    /// Jerk: thrust changes over the motors' 0.2 s lag (full thrust is 2.6 m/s² in surge), and
+    /// the chop's heave acceleration turns over at ~1.5 m/s³.
     fn default() -> Self {
         Self {
-            linear_accel_std_mps2: [2.5, 1.8, 1.0],
+            linear_jerk_std_mps3: [5.0, 4.0, 2.0],
             angular_accel_std_radps2: [0.5, 0.5, 1.0],
             gyro_bias_walk_radps_per_sqrt_s: 1e-5,
         }
@@ -131,36 +150,47 @@ impl Default for ProcessNoiseConfig {
 }
 
 impl ProcessNoiseConfig {
-    /// Q_v of eq. 23.
-    pub fn q_v(&self) -> SMatrix<f64, 6, 6> {
+    /// The covariance of the driving noise w = [jerk; angular acceleration] (the analogue of
+    /// Q_v, eq. 23).
+    pub fn q_w(&self) -> SMatrix<f64, 6, 6> {
         let mut q = SMatrix::<f64, 6, 6>::zeros();
         for i in 0..3 {
-            q[(i, i)] = self.linear_accel_std_mps2[i].powi(2);
+            q[(i, i)] = self.linear_jerk_std_mps3[i].powi(2);
             q[(i + 3, i + 3)] = self.angular_accel_std_radps2[i].powi(2);
         }
         q
     }
 
-    /// Q_v̇ of eq. 24 (the translational block, used by eq. 30).
-    pub fn q_vdot(&self) -> Matrix3<f64> {
-        Matrix3::from_diagonal(&Vector3::from(self.linear_accel_std_mps2.map(|s| s * s)))
+    /// Q_ω̇ of eq. 25.
+    pub fn q_omega_dot(&self) -> Matrix3<f64> {
+        Matrix3::from_diagonal(&Vector3::from(self.angular_accel_std_radps2.map(|s| s * s)))
     }
 }
 
-/// Γ_a(η) of eq. 22.
+/// Γ(η): how the driving noise [jerk; angular acceleration] enters the state over one step
+/// (the analogue of Γ_a of eq. 22): jerk reaches position as T³/6 R, velocity as ½T², the
+/// acceleration as T; angular acceleration reaches the angles as ½T² T_Θ and ω as T.
 pub fn gamma_a(x: &NavState, dt_s: f64) -> SMatrix<f64, NAV_STATES, 6> {
+    let j = kinematic_jacobian(x);
+    let t = dt_s;
     let mut g = SMatrix::<f64, NAV_STATES, 6>::zeros();
-    g.fixed_view_mut::<6, 6>(0, 0)
-        .copy_from(&(kinematic_jacobian(x) * (0.5 * dt_s * dt_s)));
-    g.fixed_view_mut::<6, 6>(SURGE, 0)
-        .copy_from(&(SMatrix::<f64, 6, 6>::identity() * dt_s));
+    g.fixed_view_mut::<3, 3>(0, 0)
+        .copy_from(&(j.fixed_view::<3, 3>(0, 0) * (t * t * t / 6.0)));
+    g.fixed_view_mut::<3, 3>(3, 3)
+        .copy_from(&(j.fixed_view::<3, 3>(3, 3) * (0.5 * t * t)));
+    g.fixed_view_mut::<3, 3>(SURGE, 0)
+        .copy_from(&(Matrix3::identity() * (0.5 * t * t)));
+    g.fixed_view_mut::<3, 3>(ROLL_RATE, 3)
+        .copy_from(&(Matrix3::identity() * t));
+    g.fixed_view_mut::<3, 3>(ACCEL, 0)
+        .copy_from(&(Matrix3::identity() * t));
     g
 }
 
-/// Q_k = Γ_a(η) Q_v Γ_a(η)ᵀ (eq. 26), plus the bias walk.
+/// Q_k = Γ(η) Q_w Γ(η)ᵀ (the form of eq. 26), plus the bias walk.
 pub fn process_noise(x: &NavState, dt_s: f64, noise: &ProcessNoiseConfig) -> NavCovariance {
     let g = gamma_a(x, dt_s);
-    let q = g * noise.q_v() * g.transpose();
+    let q = g * noise.q_w() * g.transpose();
     let mut q = (q + q.transpose()) * 0.5;
     for i in 0..3 {
         q[(GYRO_BIAS + i, GYRO_BIAS + i)] += noise.gyro_bias_walk_radps_per_sqrt_s.powi(2) * dt_s;
@@ -186,22 +216,26 @@ impl Default for ImuMount {
     }
 }
 
-/// ŷ_acc of eq. 27 with the unknown acceleration input at its mean (zero) and the
-/// centripetal lever-arm term (see the module note).
+/// ŷ_acc of eq. 27: R_b^m (a + S(ω)S(ω) r_{M/B} − (R_b^n)ᵀ g^n), with a the acceleration
+/// state and the centripetal lever-arm term (see the module note).
 pub fn accelerometer(x: &NavState, mount: &ImuMount) -> Vector3<f64> {
     let (_, omega) = eta_nu(x);
+    let a = Vector3::new(x[ACCEL], x[ACCEL + 1], x[ACCEL + 2]);
     let g_n = Vector3::new(0.0, 0.0, GRAVITY_MPS2);
     let s = skew(&omega);
-    mount.rotation_mb * (s * s * mount.lever_arm_m - rotation_nb(x).transpose() * g_n)
+    mount.rotation_mb * (a + s * s * mount.lever_arm_m - rotation_nb(x).transpose() * g_n)
 }
 
-/// R of eq. 30: R_b^m Q_v̇ (R_b^m)ᵀ + R_acc.
+/// The accelerometer's noise in the form of eq. 28-30, with the unknown input now the
+/// angular acceleration at the lever arm: ω̇ × r = −S(r) ω̇, so
+/// R = R_b^m S(r) Q_ω̇ S(r)ᵀ (R_b^m)ᵀ + R_acc.
 pub fn accelerometer_noise(
     mount: &ImuMount,
-    q_vdot: &Matrix3<f64>,
+    q_omega_dot: &Matrix3<f64>,
     r_acc: &Matrix3<f64>,
 ) -> Matrix3<f64> {
-    mount.rotation_mb * q_vdot * mount.rotation_mb.transpose() + r_acc
+    let s = mount.rotation_mb * skew(&mount.lever_arm_m);
+    s * q_omega_dot * s.transpose() + r_acc
 }
 
 /// ŷ_gyro of eq. 31: R_b^m (ω + b).
@@ -293,7 +327,7 @@ mod tests {
     }
 
     #[test]
-    fn process_model_is_eq22_and_its_noise_eq26() {
+    fn process_model_is_eq22_with_the_acceleration_state_and_its_noise_eq26() {
         // Surging at 2 m/s heading east for 0.1 s: 0.2 m east.
         let x = state(
             [1.0, 2.0, 0.0, 0.0, 0.0, std::f64::consts::FRAC_PI_2],
@@ -307,26 +341,43 @@ mod tests {
             std::f64::consts::FRAC_PI_2 + 0.03,
             epsilon = 1e-12
         );
-        assert_eq!(next.fixed_rows::<9>(SURGE), x.fixed_rows::<9>(SURGE));
+        // Turning at r = 0.3 with u = 2 and no acceleration: v̇ = −ω × v = (0, −0.6, 0).
+        assert_relative_eq!(next[SURGE], 2.0, epsilon = 1e-12);
+        assert_relative_eq!(next[SURGE + 1], -0.06, epsilon = 1e-12);
+        // Accelerating at 1 m/s² in surge, heading east: ½T² more east and T more surge.
+        let mut accel = state([0.0; 6], [0.0; 6]);
+        accel[YAW] = std::f64::consts::FRAC_PI_2;
+        accel[ACCEL] = 1.0;
+        let next = predict_state(&accel, 0.1);
+        assert_relative_eq!(next[EAST], 0.005, epsilon = 1e-12);
+        assert_relative_eq!(next[SURGE], 0.1, epsilon = 1e-12);
+        assert_eq!(next[ACCEL], 1.0);
         let noise = ProcessNoiseConfig::default();
         let t = 0.05;
         let q = process_noise(&x, t, &noise);
-        let qv = noise.q_v();
-        // ν block: T² Q_v; η-ν block: ½T³ J Q_v; η block: ¼T⁴ J Q_v Jᵀ.
+        let qw = noise.q_w();
+        // Acceleration block: T² Q_jerk; velocity: ¼T⁴ Q_jerk; ω: T² Q_ω̇; ω-Θ: ½T³ T_Θ Q_ω̇.
         let j = kinematic_jacobian(&x);
+        let qj = qw.fixed_view::<3, 3>(0, 0).into_owned();
+        let qo = qw.fixed_view::<3, 3>(3, 3).into_owned();
         assert_relative_eq!(
-            q.fixed_view::<6, 6>(SURGE, SURGE).into_owned(),
-            qv * t * t,
+            q.fixed_view::<3, 3>(ACCEL, ACCEL).into_owned(),
+            qj * t * t,
             epsilon = 1e-18
         );
         assert_relative_eq!(
-            q.fixed_view::<6, 6>(0, SURGE).into_owned(),
-            j * qv * (0.5 * t * t * t),
+            q.fixed_view::<3, 3>(SURGE, SURGE).into_owned(),
+            qj * (0.25 * t.powi(4)),
             epsilon = 1e-18
         );
         assert_relative_eq!(
-            q.fixed_view::<6, 6>(0, 0).into_owned(),
-            j * qv * j.transpose() * (0.25 * t.powi(4)),
+            q.fixed_view::<3, 3>(ROLL_RATE, ROLL_RATE).into_owned(),
+            qo * t * t,
+            epsilon = 1e-18
+        );
+        assert_relative_eq!(
+            q.fixed_view::<3, 3>(ROLL, ROLL_RATE).into_owned(),
+            j.fixed_view::<3, 3>(3, 3) * qo * (0.5 * t.powi(3)),
             epsilon = 1e-18
         );
         assert!((q - q.transpose()).norm() == 0.0);
@@ -361,16 +412,17 @@ mod tests {
             Vector3::new(-0.25, 0.0, -GRAVITY_MPS2),
             epsilon = 1e-12
         );
-        // Eq. 30 with the IMU yawed 90°: the surge and sway variances swap.
-        let yawed = ImuMount {
-            rotation_mb: Rotation3::from_axis_angle(&Vector3::z_axis(), 0.5 * std::f64::consts::PI)
-                .into_inner(),
-            ..m
-        };
-        let q = Matrix3::from_diagonal(&Vector3::new(0.25, 0.09, 0.25));
-        let r = accelerometer_noise(&yawed, &q, &(Matrix3::identity() * 0.01));
-        assert_relative_eq!(r[(0, 0)], 0.1, epsilon = 1e-12);
-        assert_relative_eq!(r[(1, 1)], 0.26, epsilon = 1e-12);
+        // Accelerating at the acceleration state's value.
+        let mut surging = level;
+        surging[ACCEL] = 0.7;
+        assert_relative_eq!(accelerometer(&surging, &m).x, 0.7, epsilon = 1e-12);
+        // The noise of eq. 28-30 with ω̇ the unknown input: an IMU 1 m ahead sees yaw
+        // acceleration as sway, roll acceleration not at all along x.
+        let q = Matrix3::from_diagonal(&Vector3::new(0.25, 0.09, 0.04));
+        let r = accelerometer_noise(&arm, &q, &(Matrix3::identity() * 0.01));
+        assert_relative_eq!(r[(0, 0)], 0.01, epsilon = 1e-12);
+        assert_relative_eq!(r[(1, 1)], 0.05, epsilon = 1e-12);
+        assert_relative_eq!(r[(2, 2)], 0.1, epsilon = 1e-12);
     }
 
     #[test]

@@ -1,4 +1,4 @@
-//! The vessel's navigation filter: the UKF of [`super::ukf`] over x = (η, ν, b) with the
+//! The vessel's navigation filter: the UKF of [`super::ukf`] over x = (η, ν, a, b) with the
 //! models of [`super::models`], fed by the IMU, magnetometer and GPS (and, once vision runs,
 //! landmark bearings). A pure core: every reading carries its time and the filter predicts to
 //! it first. It starts on the first GPS fix after a magnetometer reading (position from the
@@ -203,8 +203,8 @@ impl Navigator {
         }
     }
 
-    /// An IMU sample: predict to its time, then one 6-D update (eq. 27 with eq. 30's noise,
-    /// and eq. 31).
+    /// An IMU sample: predict to its time, then one 6-D update (eq. 27 with the noise of
+    /// [`models::accelerometer_noise`], and eq. 31).
     pub fn on_imu(&mut self, reading: &ImuReading) {
         let r = self.imu(reading);
         self.note(r);
@@ -224,7 +224,7 @@ impl Navigator {
         r.fixed_view_mut::<3, 3>(0, 0)
             .copy_from(&models::accelerometer_noise(
                 &mount,
-                &c.process.q_vdot(),
+                &c.process.q_omega_dot(),
                 &(Matrix3::identity() * c.accel_std_mps2.powi(2)),
             ));
         r.fixed_view_mut::<3, 3>(3, 3)
@@ -398,7 +398,8 @@ impl Navigator {
         sd[3..6].copy_from_slice(&[5f64.to_radians(), 5f64.to_radians(), 10f64.to_radians()]);
         sd[6..9].copy_from_slice(&[1.0, 1.0, 0.3]);
         sd[9..12].copy_from_slice(&[0.1, 0.1, 0.1]);
-        sd[12..15].fill(c.initial_gyro_bias_std_radps);
+        sd[12..15].copy_from_slice(&[0.5, 0.5, 0.5]);
+        sd[15..18].fill(c.initial_gyro_bias_std_radps);
         let p = NavCovariance::from_diagonal(&SVector::from(sd.map(|s| s * s)));
         self.start_at(fix.time_s, x, p);
     }

@@ -161,7 +161,7 @@ impl Sequence {
             "field_ned_ut": world.file().magnetic_field_ned_ut,
             "lever_arm_m": config.sensors.imu.lever_arm_m,
             "estimator": {
-                "linear_accel_std_mps2": e.process.linear_accel_std_mps2,
+                "linear_jerk_std_mps3": e.process.linear_jerk_std_mps3,
                 "angular_accel_std_radps2": e.process.angular_accel_std_radps2,
                 "gyro_bias_walk_radps_per_sqrt_s": e.process.gyro_bias_walk_radps_per_sqrt_s,
                 "accel_std_mps2": e.accel_std_mps2,

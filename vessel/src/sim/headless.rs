@@ -113,9 +113,11 @@ impl HeadlessVessel {
         )
     }
 
-    /// The true navigation state now (η, ν and the sensors' true gyro bias).
+    /// The true navigation state now (η, ν, the body acceleration over the last step and the
+    /// sensors' true gyro bias).
     pub fn true_state(&self) -> NavState {
-        self.true_motion().nav_state(&self.sensors.gyro_bias())
+        self.true_motion()
+            .nav_state(&self.sensors.true_accel_body(), &self.sensors.gyro_bias())
     }
 
     /// The sensors.

@@ -209,17 +209,20 @@ impl TrueMotion {
         }
     }
 
-    /// As a navigation state, with the given gyro bias.
-    pub fn nav_state(&self, gyro_bias: &Vector3<f64>) -> NavState {
+    /// As a navigation state, with the body acceleration `accel_body` (inertial acceleration
+    /// in body axes) and the given gyro bias.
+    pub fn nav_state(&self, accel_body: &Vector3<f64>, gyro_bias: &Vector3<f64>) -> NavState {
+        use crate::estimation::models::{ACCEL, GYRO_BIAS, ROLL_RATE, SURGE};
         let mut x = NavState::zeros();
         for i in 0..6 {
             x[i] = self.eta[i];
         }
         let nu = rotation_nb(&x).transpose() * self.velocity_ned_mps;
         for i in 0..3 {
-            x[6 + i] = nu[i];
-            x[9 + i] = self.omega_radps[i];
-            x[12 + i] = gyro_bias[i];
+            x[SURGE + i] = nu[i];
+            x[ROLL_RATE + i] = self.omega_radps[i];
+            x[ACCEL + i] = accel_body[i];
+            x[GYRO_BIAS + i] = gyro_bias[i];
         }
         x
     }
@@ -235,6 +238,7 @@ pub struct SensorSuite {
     rng: ChaCha8Rng,
     gyro_bias: Vector3<f64>,
     previous: Option<(f64, Vector3<f64>, Vector3<f64>)>,
+    accel_body: Vector3<f64>,
     next_imu_s: f64,
     next_mag_s: f64,
     next_gps_s: f64,
@@ -276,6 +280,7 @@ impl SensorSuite {
             rng,
             gyro_bias,
             previous: None,
+            accel_body: Vector3::zeros(),
             next_imu_s: 0.0,
             next_mag_s: 0.0,
             next_gps_s: 0.0,
@@ -289,6 +294,11 @@ impl SensorSuite {
     /// The true gyro bias of this run (for scoring the estimator).
     pub fn gyro_bias(&self) -> Vector3<f64> {
         self.gyro_bias
+    }
+
+    /// The true body acceleration (inertial, in body axes) at the last sample.
+    pub fn true_accel_body(&self) -> Vector3<f64> {
+        self.accel_body
     }
 
     /// True while the GPS is in a dropout at `t`.
@@ -318,6 +328,7 @@ impl SensorSuite {
             _ => (Vector3::zeros(), Vector3::zeros()),
         };
         self.previous = Some((t, truth.velocity_ned_mps, omega));
+        self.accel_body = r_nb.transpose() * accel_ned;
 
         if t + 1e-9 >= self.next_imu_s {
             self.next_imu_s += 1.0 / c.imu.rate_hz;

@@ -4,10 +4,14 @@ An independent implementation: filterpy's UnscentedKalmanFilter and MerweScaledS
 (Van der Merwe's scaled sigma points, the same alpha, beta, kappa as the Rust filter), with the
 paper's models written again here in numpy from the equations, not from the Rust code:
 
-  process     eq. 22 (Euler step of eta' = J(eta) nu, nu and b held), Q_k of eq. 26 plus a
-              gyro-bias random walk, long gaps split into steps of at most 0.05 s
-  accel       eq. 27 with the unknown acceleration at zero and the centripetal lever-arm term
-              S(w)S(w) r (see vessel/src/estimation/models.rs), R of eq. 30
+  state       x = (eta, nu, a, b), 18 states: eq. 22's state with the body acceleration a as a
+              state driven by white jerk (the extension vessel/src/estimation/models.rs
+              explains)
+  process     eq. 22 extended: eta += T J(eta) nu + T^2/2 R a, v += T (a - w x v), w, a, b
+              held; Q_k in the form of eq. 26 from jerk and angular acceleration, plus a
+              gyro-bias random walk; long gaps split into steps of at most 0.05 s
+  accel       eq. 27 with a from the state and the centripetal lever-arm term S(w)S(w) r; its
+              noise R_acc + S(r) Q_wdot S(r)^T (the form of eq. 28-30)
   gyro        eq. 31 (stacked with the accelerometer into one 6-D update)
   magnet.     eq. 32
   GPS         eq. 40 through the closed form of eq. 33-39 (latitude, longitude in rad, height)
@@ -85,26 +89,34 @@ def skew(w):
 
 def fx(x, dt):
     out = x.copy()
-    out[:6] = x[:6] + dt * jac(x) @ x[6:12]
+    j = jac(x)
+    v, w, a = x[6:9], x[9:12], x[12:15]
+    out[:6] = x[:6] + dt * j @ x[6:12]
+    out[:3] += 0.5 * dt * dt * j[:3, :3] @ a
+    out[6:9] = v + dt * (a - np.cross(w, v))
     return out
 
 
 def q_k(x, dt):
-    qv = np.diag(np.array(est["linear_accel_std_mps2"] + est["angular_accel_std_radps2"]) ** 2)
-    gam = np.zeros((15, 6))
-    gam[:6, :] = 0.5 * dt * dt * jac(x)
-    gam[6:12, :] = dt * np.eye(6)
-    q = gam @ qv @ gam.T
+    qw = np.diag(np.array(est["linear_jerk_std_mps3"] + est["angular_accel_std_radps2"]) ** 2)
+    j = jac(x)
+    gam = np.zeros((18, 6))
+    gam[0:3, 0:3] = dt**3 / 6.0 * j[:3, :3]
+    gam[3:6, 3:6] = 0.5 * dt * dt * j[3:, 3:]
+    gam[6:9, 0:3] = 0.5 * dt * dt * np.eye(3)
+    gam[9:12, 3:6] = dt * np.eye(3)
+    gam[12:15, 0:3] = dt * np.eye(3)
+    q = gam @ qw @ gam.T
     q = 0.5 * (q + q.T)
-    q[12:, 12:] += np.eye(3) * est["gyro_bias_walk_radps_per_sqrt_s"] ** 2 * dt
+    q[15:, 15:] += np.eye(3) * est["gyro_bias_walk_radps_per_sqrt_s"] ** 2 * dt
     return q
 
 
 def h_imu(x):
     w = x[9:12]
     s = skew(w)
-    acc = s @ s @ lever - rot_nb(x[3], x[4], x[5]).T @ np.array([0, 0, G])
-    return np.concatenate([acc, w + x[12:15]])
+    acc = x[12:15] + s @ s @ lever - rot_nb(x[3], x[4], x[5]).T @ np.array([0, 0, G])
+    return np.concatenate([acc, w + x[15:18]])
 
 
 def h_mag(x):
@@ -171,9 +183,9 @@ def state_add(x, dx):
 
 
 sig = seq["sigma"]
-points = MerweScaledSigmaPoints(15, alpha=sig["alpha"], beta=sig["beta"], kappa=sig["kappa"],
+points = MerweScaledSigmaPoints(18, alpha=sig["alpha"], beta=sig["beta"], kappa=sig["kappa"],
                                 subtract=x_residual)
-ukf = UnscentedKalmanFilter(dim_x=15, dim_z=3, dt=0.01, fx=fx, hx=h_mag, points=points,
+ukf = UnscentedKalmanFilter(dim_x=18, dim_z=3, dt=0.01, fx=fx, hx=h_mag, points=points,
                             x_mean_fn=x_mean, residual_x=x_residual)
 ukf.state_add = state_add
 ukf.x = np.array(seq["start"]["x"], dtype=float)
@@ -212,9 +224,9 @@ def update(kind, z, h, r, z_mean=None, z_residual=None):
     ukf.P = 0.5 * (ukf.P + ukf.P.T)
 
 
-qvdot = np.diag(np.array(est["linear_accel_std_mps2"]) ** 2)
+q_wdot = np.diag(np.array(est["angular_accel_std_radps2"]) ** 2)
 R_IMU = np.zeros((6, 6))
-R_IMU[:3, :3] = qvdot + np.eye(3) * est["accel_std_mps2"] ** 2
+R_IMU[:3, :3] = skew(lever) @ q_wdot @ skew(lever).T + np.eye(3) * est["accel_std_mps2"] ** 2
 R_IMU[3:, 3:] = np.eye(3) * est["gyro_std_radps"] ** 2
 R_MAG = np.eye(3) * est["mag_std_ut"] ** 2
 s2 = np.sin(lat0) ** 2
