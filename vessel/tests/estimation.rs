@@ -26,8 +26,10 @@ fn breezy() -> EnvironmentConfig {
 /// A vessel on a 25 m square. It steers by truth, so that the filter's errors here are its
 /// own; steering by the estimate is what `missions.rs` and `vessel score` exercise.
 fn underway(seed: u64) -> HeadlessVessel {
-    let mut c = vessel::config::VesselConfig::default();
-    c.navigation = vessel::config::NavigationSource::Truth;
+    let c = vessel::config::VesselConfig {
+        navigation: vessel::config::NavigationSource::Truth,
+        ..Default::default()
+    };
     let mut v = HeadlessVessel::new(
         WorldSpec::default_world(),
         breezy(),

@@ -243,8 +243,10 @@ fn scores_are_deterministic_and_meet_the_task() {
 fn steering_by_the_estimate_keeps_station_within_a_fifth_of_truth() {
     for seed in 1..=3 {
         let run = |navigation| {
-            let mut c = vessel::config::VesselConfig::default();
-            c.navigation = navigation;
+            let c = vessel::config::VesselConfig {
+                navigation,
+                ..Default::default()
+            };
             vessel::score::run(
                 Task::StationKeeping,
                 seed,
