@@ -77,7 +77,8 @@ pub struct VesselState {
     /// Course over ground, from north towards east.
     pub course_rad: f64,
     /// With an estimate: the diagonal of its covariance, in the UKF's state order
-    /// (N, E, D m²; φ, θ, ψ rad²; u, v, w (m/s)²; p, q, r (rad/s)²; gyro bias (rad/s)²).
+    /// (N, E, D m²; φ, θ, ψ rad²; u, v, w (m/s)²; p, q, r (rad/s)²; body acceleration
+    /// (m/s²)²; gyro bias (rad/s)²).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub covariance_diagonal: Option<Vec<f64>>,
     /// With an estimate: the horizontal position covariance [nn, ne, ee], m².
