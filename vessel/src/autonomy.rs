@@ -231,6 +231,17 @@ impl VesselStack {
         if let Some(g) = &readings.gps {
             self.navigator.on_gps(g);
         }
+        let c = self.settings.get();
+        let camera = c.sensors.landmarks.camera();
+        for l in readings.landmarks.iter().flatten() {
+            self.navigator.on_landmark(
+                l.time_s,
+                &camera,
+                &l.landmark_ned_m,
+                &l.bearing,
+                c.estimator.landmark_bearing_std,
+            );
+        }
     }
 
     /// What the controller is configured to steer by.

@@ -310,6 +310,9 @@ impl VesselConfig {
             ("sensors.gps.dropouts_per_s", sn.gps.dropouts_per_s),
             ("sensors.gps.dropout_mean_s", sn.gps.dropout_mean_s),
             ("sensors.gps.latency_s", sn.gps.latency_s),
+            ("sensors.landmarks.rate_hz", sn.landmarks.rate_hz),
+            ("sensors.landmarks.range_m", sn.landmarks.range_m),
+            ("sensors.landmarks.bearing_std", sn.landmarks.bearing_std),
         ] {
             non_negative(field, v)?;
         }

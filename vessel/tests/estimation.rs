@@ -1,5 +1,6 @@
 //! The navigation filter on the simulator's honest sensors (IMU with bias and lever arm,
-//! magnetometer, GPS with dropouts; waves rolling and heaving the hull): accuracy against
+//! magnetometer, GPS with dropouts, bearings to the world's buoys; waves rolling and heaving
+//! the hull): accuracy against
 //! truth, graceful growth through a GPS outage, and consistency (NEES inside its χ² bounds
 //! over 20 seeded runs).
 
@@ -111,6 +112,13 @@ fn estimate_tracks_truth_with_gps() {
             stats.magnetometer
         );
         assert!(stats.imu.nis_mean < 9.0, "{:?}", stats.imu);
+        // The gate buoys 30 m north are in the forward camera's view for much of the square.
+        assert!(stats.landmark.updates > 100, "{:?}", stats.landmark);
+        assert!(
+            (2.0..5.0).contains(&stats.landmark.nis_mean),
+            "{:?}",
+            stats.landmark
+        );
     }
 }
 

@@ -51,6 +51,8 @@ pub struct EstimatorConfig {
     pub gps_vertical_std_m: f64,
     /// Initial σ of the gyro bias, rad/s.
     pub initial_gyro_bias_std_radps: f64,
+    /// σ of each component of a landmark bearing's unit vector.
+    pub landmark_bearing_std: f64,
 }
 
 impl Default for EstimatorConfig {
@@ -63,6 +65,7 @@ impl Default for EstimatorConfig {
             gps_horizontal_std_m: 0.1,
             gps_vertical_std_m: 0.2,
             initial_gyro_bias_std_radps: 0.01,
+            landmark_bearing_std: 0.005,
         }
     }
 }

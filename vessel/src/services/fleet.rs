@@ -185,7 +185,10 @@ pub async fn run_fleet(
     let field = nalgebra::Vector3::from(spec.file().magnetic_field_ned_ut);
     let vessel_seed = |i: usize| options.seed.wrapping_mul(1000).wrapping_add(i as u64);
     let mut sensors: Vec<SensorSuite> = (0..options.vessels)
-        .map(|i| SensorSuite::new(config.sensors, field, frame, vessel_seed(i)))
+        .map(|i| {
+            SensorSuite::new(config.sensors, field, frame, vessel_seed(i))
+                .with_landmarks(spec.landmarks())
+        })
         .collect();
     let waves: Vec<WaveMotion> = (0..options.vessels)
         .map(|i| WaveMotion::new(&spec.file().waves, vessel_seed(i)))

@@ -54,7 +54,8 @@ impl HeadlessVessel {
             Vector3::from(file.magnetic_field_ned_ut),
             LocalNed::new(Geodetic::from(file.datum)),
             seed,
-        );
+        )
+        .with_landmarks(spec.landmarks());
         let waves = WaveMotion::new(&file.waves, seed);
         let sim = SimVessel::new(c.hull, c.thrusters, spec.spawn(0));
         let every = |period_s: f64| ((period_s / PHYSICS_DT_S).round() as u64).max(1);

@@ -20,7 +20,9 @@ use shared::geodesy::{LocalNed, Ned, ecef_to_geodetic};
 
 use super::waves::WaveState;
 use super::world::SimVessel;
-use crate::estimation::models::{GRAVITY_MPS2, ImuMount, NavState, rotation_nb};
+use crate::estimation::models::{
+    CameraMount, GRAVITY_MPS2, ImuMount, NavState, landmark_bearing, rotation_nb,
+};
 use crate::kinematics::skew;
 
 /// The inertial measurement unit.
@@ -109,6 +111,43 @@ impl Default for GpsConfig {
     }
 }
 
+/// Bearings to known landmarks (the world's buoys and totems) from the forward camera: a
+/// stand-in for the vision stage (issue 5), which will produce the same readings from images.
+/// Data association is given (the simulator knows which buoy it sees).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct LandmarkSensorConfig {
+    /// Sample rate, Hz (0 turns the sensor off).
+    pub rate_hz: f64,
+    /// Landmarks further than this are not seen, m.
+    pub range_m: f64,
+    /// Half the camera's horizontal and vertical field of view, degrees.
+    pub half_fov_deg: f64,
+    /// σ of each component of the measured unit vector (≈ rad of bearing).
+    pub bearing_std: f64,
+    /// The camera's optical centre r_{C/B}^b, m (it looks along the bow).
+    pub camera_position_m: [f64; 3],
+}
+
+impl Default for LandmarkSensorConfig {
+    fn default() -> Self {
+        Self {
+            rate_hz: 5.0,
+            range_m: 40.0,
+            half_fov_deg: 35.0,
+            bearing_std: 0.005,
+            camera_position_m: [1.5, 0.0, -1.2],
+        }
+    }
+}
+
+impl LandmarkSensorConfig {
+    /// The camera the bearings are measured in.
+    pub fn camera(&self) -> CameraMount {
+        CameraMount::looking(0.0, Vector3::from(self.camera_position_m))
+    }
+}
+
 /// Every sensor of a vessel.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
 #[serde(deny_unknown_fields, default)]
@@ -119,6 +158,8 @@ pub struct SensorsConfig {
     pub magnetometer: MagnetometerConfig,
     /// GPS.
     pub gps: GpsConfig,
+    /// Landmark bearings.
+    pub landmarks: LandmarkSensorConfig,
 }
 
 impl SensorsConfig {
@@ -164,6 +205,20 @@ pub struct GpsFix {
     pub height_m: f64,
 }
 
+/// A bearing to a known landmark (eq. 41).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LandmarkBearing {
+    /// When it was measured, s.
+    pub time_s: f64,
+    /// Where the landmark is, NED m.
+    pub landmark_ned_m: Vector3<f64>,
+    /// The measured unit vector from the camera to it, camera axes (with noise).
+    pub bearing: Vector3<f64>,
+}
+
+/// At most this many landmark bearings per sample (the nearest in view).
+pub const MAX_LANDMARKS_PER_SAMPLE: usize = 4;
+
 /// What the sensors delivered at one step.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct Readings {
@@ -173,6 +228,8 @@ pub struct Readings {
     pub mag: Option<MagReading>,
     /// A GPS fix.
     pub gps: Option<GpsFix>,
+    /// Bearings to landmarks in view.
+    pub landmarks: [Option<LandmarkBearing>; MAX_LANDMARKS_PER_SAMPLE],
 }
 
 /// The true 6-DOF motion of a simulated vessel.
@@ -243,6 +300,8 @@ pub struct SensorSuite {
     next_mag_s: f64,
     next_gps_s: f64,
     gps_out_until_s: f64,
+    landmarks: Vec<Vector3<f64>>,
+    next_landmark_s: f64,
     imu_queue: VecDeque<(f64, ImuReading)>,
     mag_queue: VecDeque<(f64, MagReading)>,
     gps_queue: VecDeque<(f64, GpsFix)>,
@@ -285,10 +344,18 @@ impl SensorSuite {
             next_mag_s: 0.0,
             next_gps_s: 0.0,
             gps_out_until_s: f64::NEG_INFINITY,
+            landmarks: Vec::new(),
+            next_landmark_s: 0.0,
             imu_queue: VecDeque::new(),
             mag_queue: VecDeque::new(),
             gps_queue: VecDeque::new(),
         }
+    }
+
+    /// The landmarks the camera can see (NED positions).
+    pub fn with_landmarks(mut self, landmarks: Vec<Vector3<f64>>) -> Self {
+        self.landmarks = landmarks;
+        self
     }
 
     /// The true gyro bias of this run (for scoring the estimator).
@@ -383,10 +450,40 @@ impl SensorSuite {
                 self.gps_queue.push_back((t + c.gps.latency_s, fix));
             }
         }
+        let mut landmarks = [None; MAX_LANDMARKS_PER_SAMPLE];
+        let lc = c.landmarks;
+        if lc.rate_hz > 0.0 && !self.landmarks.is_empty() && t + 1e-9 >= self.next_landmark_s {
+            self.next_landmark_s += 1.0 / lc.rate_hz;
+            let camera = lc.camera();
+            let here = Vector3::new(truth.eta[0], truth.eta[1], truth.eta[2]);
+            let cos_fov = lc.half_fov_deg.to_radians().cos();
+            let mut seen: Vec<(f64, Vector3<f64>, Vector3<f64>)> = self
+                .landmarks
+                .iter()
+                .filter_map(|l| {
+                    let range = (l - here).norm();
+                    let b = landmark_bearing(&x, &camera, l);
+                    // In front, inside the field of view both ways, and in range.
+                    let in_view = b.z > 0.0
+                        && b.z / (b.x * b.x + b.z * b.z).sqrt() >= cos_fov
+                        && b.z / (b.y * b.y + b.z * b.z).sqrt() >= cos_fov;
+                    (range <= lc.range_m && in_view).then_some((range, *l, b))
+                })
+                .collect();
+            seen.sort_by(|a, b| a.0.total_cmp(&b.0));
+            for (slot, (_, l, b)) in landmarks.iter_mut().zip(seen) {
+                *slot = Some(LandmarkBearing {
+                    time_s: t,
+                    landmark_ned_m: l,
+                    bearing: b + gaussian3(&mut self.rng, lc.bearing_std),
+                });
+            }
+        }
         Readings {
             imu: pop_due(&mut self.imu_queue, t),
             mag: pop_due(&mut self.mag_queue, t),
             gps: pop_due(&mut self.gps_queue, t),
+            landmarks,
         }
     }
 }

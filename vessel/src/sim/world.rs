@@ -244,6 +244,17 @@ impl WorldSpec {
         &self.file
     }
 
+    /// The positions of the buoys and totems a camera can take bearings to (NED, at the
+    /// waterline).
+    pub fn landmarks(&self) -> Vec<Vector3<f64>> {
+        self.file
+            .objects
+            .iter()
+            .filter(|o| matches!(o.kind, ObjectKind::Buoy | ObjectKind::Totem))
+            .map(|o| Vector3::new(o.north_m, o.east_m, 0.0))
+            .collect()
+    }
+
     /// True when (north, east) is inside the geofence polygon (even-odd rule).
     pub fn in_geofence(&self, north_m: f64, east_m: f64) -> bool {
         point_in_polygon(&self.file.geofence, north_m, east_m)
