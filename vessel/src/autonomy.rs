@@ -165,6 +165,7 @@ impl VesselStack {
         let navigator = Navigator::new(
             c.estimator,
             c.sensors.imu_mount(),
+            c.sensors.landmarks.camera(),
             nalgebra::Vector3::from(site.magnetic_field_ned_ut),
             Geodetic::from(site.datum),
         );
@@ -222,26 +223,7 @@ impl VesselStack {
 
     /// Sensor readings arrived: the navigation filter takes them, in time order.
     pub fn on_readings(&mut self, readings: &Readings) {
-        if let Some(m) = &readings.mag {
-            self.navigator.on_mag(m);
-        }
-        if let Some(i) = &readings.imu {
-            self.navigator.on_imu(i);
-        }
-        if let Some(g) = &readings.gps {
-            self.navigator.on_gps(g);
-        }
-        let c = self.settings.get();
-        let camera = c.sensors.landmarks.camera();
-        for l in readings.landmarks.iter().flatten() {
-            self.navigator.on_landmark(
-                l.time_s,
-                &camera,
-                &l.landmark_ned_m,
-                &l.bearing,
-                c.estimator.landmark_bearing_std,
-            );
-        }
+        self.navigator.on_readings(readings);
     }
 
     /// What the controller is configured to steer by.

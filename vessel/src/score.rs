@@ -199,18 +199,6 @@ pub fn run(
             let d2 = (e.q.x - q.x).powi(2) + (e.q.y - q.y).powi(2);
             est_sq += d2;
             est_max = est_max.max(d2.sqrt());
-            if std::env::var_os("SCORE_TRACE").is_some()
-                && v.time_s() > 100.0
-                && (v.time_s() * 100.0).round() as i64 % 100 == 0
-            {
-                eprintln!(
-                    "t {:.0} est err {:.2} gps_out {} p {:?}",
-                    v.time_s(),
-                    d2.sqrt(),
-                    v.sensors().gps_out(v.time_s()),
-                    q.as_slice()
-                );
-            }
             est_h_sq += wrap_angle(e.q.z - q.z).powi(2);
             est_n += 1;
         }

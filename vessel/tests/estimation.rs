@@ -8,21 +8,8 @@ use shared::messages::Command;
 use shared::mission::{LocalWaypoint, MissionSpec, Waypoint};
 use vessel::estimation::models::{NAV_STATES, NavState, STATE_ANGLES};
 use vessel::kinematics::wrap_angle;
-use vessel::sim::environment::EnvironmentConfig;
 use vessel::sim::headless::HeadlessVessel;
 use vessel::sim::world::WorldSpec;
-
-fn breezy() -> EnvironmentConfig {
-    EnvironmentConfig {
-        current_north_mps: 0.1,
-        current_east_mps: 0.2,
-        wind_speed_mps: 4.0,
-        wind_from_deg: 200.0,
-        gust_std_mps: 1.0,
-        gust_direction_std_deg: 10.0,
-        gust_time_constant_s: 8.0,
-    }
-}
 
 /// A vessel on a 25 m square. It steers by truth, so that the filter's errors here are its
 /// own; steering by the estimate is what `missions.rs` and `vessel score` exercise.
@@ -33,7 +20,7 @@ fn underway(seed: u64) -> HeadlessVessel {
     };
     let mut v = HeadlessVessel::new(
         WorldSpec::default_world(),
-        breezy(),
+        vessel::estimation::sequence::breeze(),
         c.validate().expect("valid"),
         seed,
     )

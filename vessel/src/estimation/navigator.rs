@@ -18,7 +18,7 @@ use super::models::{
 };
 use super::ukf::{SigmaParams, Ukf, UkfError};
 use crate::control::PlanarMotion;
-use crate::sim::sensors::{GpsFix, ImuReading, MagReading};
+use crate::sim::sensors::{GpsFix, ImuReading, MagReading, Readings};
 
 /// Updates are rejected when their NIS exceeds the χ² quantile at this probability.
 pub const GATE_PROBABILITY: f64 = 0.999;
@@ -116,6 +116,7 @@ pub struct EstimatorStats {
 pub struct Navigator {
     config: EstimatorConfig,
     mount: ImuMount,
+    camera: CameraMount,
     field_ned_ut: Vector3<f64>,
     frame: LocalNed,
     datum: Geodetic,
@@ -127,16 +128,19 @@ pub struct Navigator {
 }
 
 impl Navigator {
-    /// A filter waiting for its first fix.
+    /// A filter waiting for its first fix, for an IMU at `mount` and landmark bearings taken
+    /// by `camera`.
     pub fn new(
         config: EstimatorConfig,
         mount: ImuMount,
+        camera: CameraMount,
         field_ned_ut: Vector3<f64>,
         datum: Geodetic,
     ) -> Self {
         Self {
             config,
             mount,
+            camera,
             field_ned_ut,
             frame: LocalNed::new(datum),
             datum,
@@ -203,6 +207,23 @@ impl Navigator {
     fn note(&mut self, r: Result<(), UkfError>) {
         if r.is_err() {
             self.stats.failures += 1;
+        }
+    }
+
+    /// One step's sensor readings, in time order: magnetometer, IMU, GPS, landmark bearings.
+    pub fn on_readings(&mut self, readings: &Readings) {
+        if let Some(m) = &readings.mag {
+            self.on_mag(m);
+        }
+        if let Some(i) = &readings.imu {
+            self.on_imu(i);
+        }
+        if let Some(g) = &readings.gps {
+            self.on_gps(g);
+        }
+        let (camera, std) = (self.camera, self.config.landmark_bearing_std);
+        for l in readings.landmarks.iter().flatten() {
+            self.on_landmark(l.time_s, &camera, &l.landmark_ned_m, &l.bearing, std);
         }
     }
 

@@ -36,21 +36,28 @@ pub fn navigator(config: &VesselConfig, world: &WorldSpec) -> Navigator {
     Navigator::new(
         config.estimator,
         config.sensors.imu_mount(),
+        config.sensors.landmarks.camera(),
         Vector3::from(world.file().magnetic_field_ned_ut),
         Geodetic::from(world.file().datum),
     )
 }
 
-/// Feed one step's readings in the stack's order: magnetometer, IMU, GPS.
+/// Feed one step's readings, as the stack does.
 pub fn feed(nav: &mut Navigator, r: &Readings) {
-    if let Some(m) = &r.mag {
-        nav.on_mag(m);
-    }
-    if let Some(i) = &r.imu {
-        nav.on_imu(i);
-    }
-    if let Some(g) = &r.gps {
-        nav.on_gps(g);
+    nav.on_readings(r);
+}
+
+/// The weather the recorded sequences (and the estimator's tests) sail in: 4 m/s of wind
+/// with gusts and a 0.22 m/s current.
+pub fn breeze() -> EnvironmentConfig {
+    EnvironmentConfig {
+        current_north_mps: 0.1,
+        current_east_mps: 0.2,
+        wind_speed_mps: 4.0,
+        wind_from_deg: 200.0,
+        gust_std_mps: 1.0,
+        gust_direction_std_deg: 10.0,
+        gust_time_constant_s: 8.0,
     }
 }
 
@@ -59,16 +66,7 @@ pub fn feed(nav: &mut Navigator, r: &Readings) {
 pub fn record(seconds: f64, seed: u64) -> anyhow::Result<Sequence> {
     let config = VesselConfig::default();
     let world = WorldSpec::default_world();
-    let env = EnvironmentConfig {
-        current_north_mps: 0.1,
-        current_east_mps: 0.2,
-        wind_speed_mps: 4.0,
-        wind_from_deg: 200.0,
-        gust_std_mps: 1.0,
-        gust_direction_std_deg: 10.0,
-        gust_time_constant_s: 8.0,
-    };
-    let mut v = HeadlessVessel::new(world.clone(), env, config.clone().validate()?, seed)?;
+    let mut v = HeadlessVessel::new(world.clone(), breeze(), config.clone().validate()?, seed)?;
     v.command(&Command::Arm)?;
     let q = v.navigation().q;
     v.command(&Command::Mission {
