@@ -270,3 +270,40 @@ fn steering_by_the_estimate_keeps_station_within_a_fifth_of_truth() {
         assert_eq!(estimate.navigation, "estimate");
     }
 }
+
+/// Wayfinding scores are means of per-goal minima of the pose error at the instant the vessel
+/// reaches each goal, a few tenths at most, and a few centimetres of estimate error move a
+/// single run by tens of per cent either way (docs/scores.md). The comparison that means
+/// something is over seeds: the mean score of five seeded runs steering by the estimate stays
+/// within a fifth of the same five runs steering by truth, and every run still succeeds.
+#[test]
+fn steering_by_the_estimate_finds_the_way_within_a_fifth_of_truth_over_seeds() {
+    let run = |navigation, seed| {
+        let c = vessel::config::VesselConfig {
+            navigation,
+            ..Default::default()
+        };
+        vessel::score::run(
+            Task::Wayfinding,
+            seed,
+            WorldSpec::default_world(),
+            c.validate().expect("valid"),
+        )
+        .expect("runs")
+    };
+    let (mut truth_sum, mut estimate_sum) = (0.0, 0.0);
+    for seed in 1..=5 {
+        let truth = run(vessel::config::NavigationSource::Truth, seed);
+        let estimate = run(vessel::config::NavigationSource::Estimate, seed);
+        eprintln!(
+            "seed {seed}: truth {:.3}, estimate {:.3}",
+            truth.score, estimate.score
+        );
+        assert!(truth.success && estimate.success, "{estimate:?}");
+        truth_sum += truth.score;
+        estimate_sum += estimate.score;
+    }
+    let change = (estimate_sum - truth_sum) / truth_sum;
+    eprintln!("mean over seeds: {:+.1} %", change * 100.0);
+    assert!(change.abs() < 0.2, "{change:+.3}");
+}
