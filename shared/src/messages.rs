@@ -105,6 +105,66 @@ impl Message for VesselState {
     const KIND: &'static str = "state";
 }
 
+/// The colours RobotX objects come in: what the world files paint and the vision names.
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize, JsonSchema,
+)]
+#[serde(rename_all = "snake_case")]
+pub enum Colour {
+    /// Red (port gate buoys, totems, placard symbols, light buoy).
+    Red,
+    /// Green (starboard gate buoys, totems, placard symbols, light buoy).
+    Green,
+    /// Blue (markers, placard symbols, light buoy).
+    Blue,
+    /// Yellow (totems).
+    Yellow,
+    /// White (placard boards, markers).
+    White,
+    /// Black (obstacle buoys, the light buoy's post).
+    Black,
+    /// Orange (obstacle buoys).
+    Orange,
+}
+
+impl Colour {
+    /// Every colour, in label order.
+    pub const ALL: [Colour; 7] = [
+        Colour::Red,
+        Colour::Green,
+        Colour::Blue,
+        Colour::Yellow,
+        Colour::White,
+        Colour::Black,
+        Colour::Orange,
+    ];
+
+    /// The lower-case name, as in world files and on the wire.
+    pub fn name(self) -> &'static str {
+        match self {
+            Colour::Red => "red",
+            Colour::Green => "green",
+            Colour::Blue => "blue",
+            Colour::Yellow => "yellow",
+            Colour::White => "white",
+            Colour::Black => "black",
+            Colour::Orange => "orange",
+        }
+    }
+}
+
+/// The symbols on dock placards.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum Symbol {
+    /// A filled circle.
+    Circle,
+    /// A filled triangle, point up.
+    Triangle,
+    /// A filled cross (plus sign).
+    Cross,
+}
+
 /// What a detected object is.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
 #[serde(rename_all = "snake_case")]

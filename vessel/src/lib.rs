@@ -17,3 +17,4 @@ pub mod score;
 pub mod services;
 pub mod sim;
 pub mod thrust;
+pub mod vision;

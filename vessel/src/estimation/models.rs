@@ -264,28 +264,7 @@ pub fn gps(x: &NavState, frame: &LocalNed) -> Vector3<f64> {
 /// The measurement angles of [`gps`]: longitude wraps at the antimeridian.
 pub const GPS_ANGLES: [usize; 1] = [1];
 
-/// Where a camera sits: its axes {c} (R_b^c) and its optical centre r_{C/B}^b.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct CameraMount {
-    /// R_b^c: body vectors into camera axes (z along the optical axis, x right, y down).
-    pub rotation_cb: Matrix3<f64>,
-    /// r_{C/B}^b, m.
-    pub position_m: Vector3<f64>,
-}
-
-impl CameraMount {
-    /// A camera looking along the body's x axis (forward), rotated `yaw_rad` towards
-    /// starboard, at `position_m`.
-    pub fn looking(yaw_rad: f64, position_m: Vector3<f64>) -> Self {
-        // Camera axes in body terms for a forward camera: z = x_b, x = y_b, y = z_b.
-        let forward = Matrix3::new(0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 1.0, 0.0, 0.0);
-        let turn = Rotation3::from_axis_angle(&Vector3::z_axis(), yaw_rad).into_inner();
-        Self {
-            rotation_cb: forward * turn.transpose(),
-            position_m,
-        }
-    }
-}
+pub use crate::vision::camera::CameraMount;
 
 /// ŷ_L of eq. 41-42: the unit vector from the camera to landmark L, in camera axes.
 pub fn landmark_bearing(

@@ -6,6 +6,7 @@
 pub mod environment;
 pub mod headless;
 pub mod hull;
+pub mod render;
 pub mod sensors;
 pub mod thruster;
 pub mod waves;

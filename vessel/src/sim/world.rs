@@ -8,7 +8,7 @@ use nalgebra::Vector3;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
-use shared::messages::{GeodeticPosition, NorthEast};
+use shared::messages::{Colour, GeodeticPosition, NorthEast, Symbol};
 
 use super::environment::{Environment, EnvironmentConfig};
 use super::hull::{HullConfig, HullModel, PlanarState};
@@ -39,14 +39,100 @@ pub enum ObjectKind {
 pub struct WorldObject {
     /// What it is.
     pub kind: ObjectKind,
-    /// Colour name.
-    pub colour: String,
+    /// Its colour: a buoy's or totem's paint, a placard's symbol, the light buoy's post.
+    pub colour: Colour,
     /// Position, m north of the datum.
     pub north_m: f64,
     /// Position, m east of the datum.
     pub east_m: f64,
-    /// Radius, m.
+    /// Radius, m: a buoy's sphere, a totem's cylinder, half a placard's width, the light
+    /// buoy's lamp.
     pub radius_m: f64,
+    /// Height above the water, m: a totem's top, a placard's top edge, the light buoy's lamp
+    /// top. Defaults by kind (see [`WorldObject::height`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub height_m: Option<f64>,
+    /// A placard's symbol.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub symbol: Option<Symbol>,
+    /// The direction a placard faces (its outward normal), degrees clockwise from north.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub facing_deg: Option<f64>,
+    /// The light buoy's colour sequence, one colour a second, then two seconds dark.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub sequence: Vec<Colour>,
+}
+
+impl WorldObject {
+    /// A buoy of `colour` and `radius_m` at (north, east).
+    pub fn buoy(colour: Colour, north_m: f64, east_m: f64, radius_m: f64) -> Self {
+        Self {
+            kind: ObjectKind::Buoy,
+            colour,
+            north_m,
+            east_m,
+            radius_m,
+            height_m: None,
+            symbol: None,
+            facing_deg: None,
+            sequence: Vec::new(),
+        }
+    }
+
+    /// Height above the water, m: as written, or the kind's default (a totem 1.0 m, a placard's
+    /// top edge 2.0 m, the light buoy's lamp top 2.0 m; a buoy's top is 1.5 radii, its centre
+    /// floating half a radius above the water).
+    pub fn height(&self) -> f64 {
+        self.height_m.unwrap_or(match self.kind {
+            ObjectKind::Buoy => 1.5 * self.radius_m,
+            ObjectKind::Totem => 1.0,
+            ObjectKind::Placard | ObjectKind::LightBuoy => 2.0,
+        })
+    }
+
+    /// The light buoy's lamp colour at time `time_s`, or `None` while dark (and for anything
+    /// that is not a light buoy).
+    pub fn lamp_colour(&self, time_s: f64) -> Option<Colour> {
+        if self.kind != ObjectKind::LightBuoy || self.sequence.is_empty() {
+            return None;
+        }
+        let period = self.sequence.len() as f64 + 2.0;
+        let slot = time_s.rem_euclid(period).floor() as usize;
+        self.sequence.get(slot).copied()
+    }
+
+    fn check(&self) -> Result<(), String> {
+        let finite = [self.north_m, self.east_m, self.radius_m]
+            .iter()
+            .chain(self.height_m.iter())
+            .chain(self.facing_deg.iter())
+            .all(|v| v.is_finite());
+        if !finite || !(self.radius_m > 0.0 && self.radius_m <= 5.0) {
+            return Err(format!("object {self:?} has a bad position or radius"));
+        }
+        if !(self.height() > 0.0 && self.height() <= 10.0) {
+            return Err(format!("object {self:?}: height must be in (0, 10] m"));
+        }
+        match self.kind {
+            ObjectKind::Placard if self.symbol.is_none() || self.facing_deg.is_none() => {
+                Err(format!(
+                    "placard at {} N {} E needs a symbol and facing_deg",
+                    self.north_m, self.east_m
+                ))
+            }
+            ObjectKind::Placard if self.height() < 2.0 * self.radius_m => Err(format!(
+                "placard at {} N {} E: its top ({} m) is below its bottom",
+                self.north_m,
+                self.east_m,
+                self.height()
+            )),
+            ObjectKind::LightBuoy if self.sequence.is_empty() => Err(format!(
+                "light buoy at {} N {} E needs a colour sequence",
+                self.north_m, self.east_m
+            )),
+            _ => Ok(()),
+        }
+    }
 }
 
 /// Where a vessel starts.
@@ -219,13 +305,7 @@ impl WorldSpec {
             )));
         }
         for o in &file.objects {
-            if !(o.north_m.is_finite()
-                && o.east_m.is_finite()
-                && o.radius_m.is_finite()
-                && o.radius_m > 0.0)
-            {
-                return Err(bad(format!("object {o:?} has a bad position or radius")));
-            }
+            o.check().map_err(bad)?;
         }
         let spec = Self { file };
         for s in &spec.file.spawns {

@@ -1,0 +1,314 @@
+//! Colour classification by look-up table (paper §2.5.3), seeded from one or two operator hints
+//! and extended automatically from the pixels inside detected shapes.
+//!
+//! A pixel's colour is converted to YUV (BT.601, full range, integer arithmetic) and each
+//! channel quantised to 6 bits; the 18-bit index addresses a 256 KiB table of 8-bit labels:
+//! 0 is "nothing of interest", `1 + i` is [`Colour::ALL`]`[i]`. Classifying a pixel is one table
+//! read.
+//!
+//! A hint (a box around an object, or one pixel on it) labels every cell its pixels fall in, and
+//! the cells next to those (one step in each of Y, U, V): a box of a few hundred pixels covers
+//! the object's shading and the sensor's noise. Extension (§2.5.3) closes the loop with the
+//! shape detectors: pixels inside a fitted shape, away from its edge, that the table leaves
+//! unlabelled are labelled with the shape's colour when their cell is within
+//! [`ColourLut::EXTEND_REACH`] steps of a cell already carrying that colour. So the labelled
+//! region follows a colour as the light drifts (noon to dusk), one small step per frame, while
+//! a colour far from anything labelled (the water behind a mis-fit) is never taken; cells of
+//! another colour are never relabelled.
+
+use image::RgbImage;
+use shared::messages::Colour;
+
+/// Bits kept per YUV channel.
+const BITS: u32 = 6;
+const SIDE: usize = 1 << BITS;
+const CELLS: usize = SIDE * SIDE * SIDE;
+
+/// The label of a cell: 0 for nothing, else 1 + the index in [`Colour::ALL`].
+pub type Label = u8;
+
+/// The label of a colour.
+pub fn label_of(colour: Colour) -> Label {
+    Colour::ALL
+        .iter()
+        .position(|c| *c == colour)
+        .map_or(0, |i| i as u8 + 1)
+}
+
+/// The colour of a label, `None` for 0 or an unknown label.
+pub fn colour_of(label: Label) -> Option<Colour> {
+    (label as usize)
+        .checked_sub(1)
+        .and_then(|i| Colour::ALL.get(i).copied())
+}
+
+/// YUV (BT.601 full range) of an RGB pixel, each 0-255.
+pub fn yuv(rgb: [u8; 3]) -> [u8; 3] {
+    let (r, g, b) = (i32::from(rgb[0]), i32::from(rgb[1]), i32::from(rgb[2]));
+    let y = (77 * r + 150 * g + 29 * b + 128) >> 8;
+    let u = ((-43 * r - 85 * g + 128 * b + 128) >> 8) + 128;
+    let v = ((128 * r - 107 * g - 21 * b + 128) >> 8) + 128;
+    [
+        y.clamp(0, 255) as u8,
+        u.clamp(0, 255) as u8,
+        v.clamp(0, 255) as u8,
+    ]
+}
+
+fn cell_of(rgb: [u8; 3]) -> usize {
+    let [y, u, v] = yuv(rgb);
+    let s = 8 - BITS;
+    (usize::from(y >> s) << (2 * BITS)) | (usize::from(u >> s) << BITS) | usize::from(v >> s)
+}
+
+fn cell_coords(cell: usize) -> [i32; 3] {
+    [
+        (cell >> (2 * BITS)) as i32,
+        ((cell >> BITS) & (SIDE - 1)) as i32,
+        (cell & (SIDE - 1)) as i32,
+    ]
+}
+
+fn cell_at(c: [i32; 3]) -> Option<usize> {
+    c.iter()
+        .all(|v| (0..SIDE as i32).contains(v))
+        .then(|| ((c[0] as usize) << (2 * BITS)) | ((c[1] as usize) << BITS) | c[2] as usize)
+}
+
+/// An operator's hint: where in an image an object of a colour is.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Hint {
+    /// Every pixel in the box (u0, v0, u1, v1), inclusive, is the colour.
+    Box(u32, u32, u32, u32),
+    /// This pixel is the colour; so are its 4-connected neighbours within a small colour
+    /// distance, up to a few hundred pixels (a flood fill).
+    Pixel(u32, u32),
+}
+
+/// The look-up table.
+#[derive(Clone)]
+pub struct ColourLut {
+    labels: Vec<Label>,
+}
+
+impl std::fmt::Debug for ColourLut {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("ColourLut")
+            .field("labelled_cells", &self.labelled_cells())
+            .finish()
+    }
+}
+
+impl Default for ColourLut {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl ColourLut {
+    /// How far (cells, Chebyshev distance in Y, U, V) extension reaches from a labelled cell.
+    pub const EXTEND_REACH: i32 = 2;
+
+    /// An empty table: nothing is of interest.
+    pub fn new() -> Self {
+        Self {
+            labels: vec![0; CELLS],
+        }
+    }
+
+    /// The label of a pixel.
+    #[inline]
+    pub fn classify(&self, rgb: [u8; 3]) -> Label {
+        self.labels[cell_of(rgb)]
+    }
+
+    /// How many cells carry a label.
+    pub fn labelled_cells(&self) -> usize {
+        self.labels.iter().filter(|l| **l != 0).count()
+    }
+
+    /// How many cells carry `colour`.
+    pub fn cells_of(&self, colour: Colour) -> usize {
+        let l = label_of(colour);
+        self.labels.iter().filter(|x| **x == l).count()
+    }
+
+    /// Teach the table `colour` from a hint in `image`; returns the cells labelled. Cells
+    /// already labelled with another colour keep their label.
+    pub fn seed(&mut self, image: &RgbImage, hint: Hint, colour: Colour) -> usize {
+        let pixels = match hint {
+            Hint::Box(u0, v0, u1, v1) => {
+                let mut p = Vec::new();
+                for v in v0..=v1.min(image.height().saturating_sub(1)) {
+                    for u in u0..=u1.min(image.width().saturating_sub(1)) {
+                        p.push(image.get_pixel(u, v).0);
+                    }
+                }
+                p
+            }
+            Hint::Pixel(u, v) => flood(image, u, v),
+        };
+        let label = label_of(colour);
+        let mut seeded = Vec::new();
+        for rgb in pixels {
+            let c = cell_of(rgb);
+            seeded.push(c);
+        }
+        seeded.sort_unstable();
+        seeded.dedup();
+        let mut count = 0;
+        for &c in &seeded {
+            let [y, u, v] = cell_coords(c);
+            for dy in -1..=1 {
+                for du in -1..=1 {
+                    for dv in -1..=1 {
+                        if let Some(n) = cell_at([y + dy, u + du, v + dv])
+                            && self.labels[n] == 0
+                        {
+                            self.labels[n] = label;
+                            count += 1;
+                        }
+                    }
+                }
+            }
+        }
+        count
+    }
+
+    /// Extend `colour` from pixels known (by a fitted shape) to be that colour: each pixel's
+    /// unlabelled cell within [`Self::EXTEND_REACH`] of a `colour` cell takes the label.
+    /// Returns the cells added.
+    pub fn extend(&mut self, pixels: impl IntoIterator<Item = [u8; 3]>, colour: Colour) -> usize {
+        let label = label_of(colour);
+        let mut added = 0;
+        for rgb in pixels {
+            let c = cell_of(rgb);
+            if self.labels[c] != 0 {
+                continue;
+            }
+            let [y, u, v] = cell_coords(c);
+            let r = Self::EXTEND_REACH;
+            let near = (-r..=r).any(|dy| {
+                (-r..=r).any(|du| {
+                    (-r..=r).any(|dv| {
+                        cell_at([y + dy, u + du, v + dv]).is_some_and(|n| self.labels[n] == label)
+                    })
+                })
+            });
+            if near {
+                self.labels[c] = label;
+                added += 1;
+            }
+        }
+        added
+    }
+}
+
+/// The pixels 4-connected to (u, v) whose colour is within a small YUV distance of it, at
+/// most 4096.
+fn flood(image: &RgbImage, u: u32, v: u32) -> Vec<[u8; 3]> {
+    let (w, h) = image.dimensions();
+    if u >= w || v >= h {
+        return Vec::new();
+    }
+    let seed = yuv(image.get_pixel(u, v).0);
+    let close = |p: [u8; 3]| {
+        let q = yuv(p);
+        (0..3).all(|k| (i32::from(q[k]) - i32::from(seed[k])).abs() <= if k == 0 { 40 } else { 14 })
+    };
+    let mut seen = vec![false; (w * h) as usize];
+    let mut stack = vec![(u, v)];
+    let mut out = Vec::new();
+    seen[(v * w + u) as usize] = true;
+    while let Some((x, y)) = stack.pop() {
+        let p = image.get_pixel(x, y).0;
+        out.push(p);
+        if out.len() >= 4096 {
+            break;
+        }
+        let neighbours = [
+            (x.wrapping_sub(1), y),
+            (x + 1, y),
+            (x, y.wrapping_sub(1)),
+            (x, y + 1),
+        ];
+        for (nx, ny) in neighbours {
+            if nx < w && ny < h && !seen[(ny * w + nx) as usize] {
+                seen[(ny * w + nx) as usize] = true;
+                if close(image.get_pixel(nx, ny).0) {
+                    stack.push((nx, ny));
+                }
+            }
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn yuv_matches_bt601_at_known_colours() {
+        assert_eq!(yuv([0, 0, 0]), [0, 128, 128]);
+        assert_eq!(yuv([255, 255, 255]), [255, 128, 128]);
+        // Pure red: Y = 0.299·255 = 76, U = 128 − 0.169·255 = 85, V = 128 + 0.5·255 = 255.
+        let [y, u, v] = yuv([255, 0, 0]);
+        assert!((i32::from(y) - 76).abs() <= 1 && (i32::from(u) - 85).abs() <= 1 && v == 255);
+        let [y, u, v] = yuv([0, 0, 255]);
+        assert!((i32::from(y) - 29).abs() <= 1 && u == 255 && (i32::from(v) - 107).abs() <= 1);
+    }
+
+    #[test]
+    fn labels_round_trip_through_colours() {
+        for c in Colour::ALL {
+            assert_eq!(colour_of(label_of(c)), Some(c));
+        }
+        assert_eq!(colour_of(0), None);
+        assert_eq!(colour_of(200), None);
+    }
+
+    #[test]
+    fn a_box_hint_teaches_its_colour_and_extension_follows_a_drift() {
+        let mut img = RgbImage::new(40, 20);
+        for (x, _, p) in img.enumerate_pixels_mut() {
+            *p = if x < 20 {
+                image::Rgb([170, 30, 25])
+            } else {
+                image::Rgb([40, 80, 90])
+            };
+        }
+        let mut lut = ColourLut::new();
+        assert!(lut.seed(&img, Hint::Box(2, 2, 10, 10), Colour::Red) > 0);
+        assert_eq!(lut.classify([170, 30, 25]), label_of(Colour::Red));
+        assert_eq!(lut.classify([40, 80, 90]), 0, "water is not red");
+        // A darker red (dusk) is outside the seeded cells...
+        let dusk = [120, 20, 12];
+        assert_eq!(lut.classify(dusk), 0);
+        // ...and is reached in small steps, as the light drifts, by extension.
+        let mut shade = [170.0f64, 30.0, 25.0];
+        for _ in 0..40 {
+            shade = [shade[0] - 1.25, shade[1] - 0.25, shade[2] - 0.33];
+            let px = shade.map(|c| c.round() as u8);
+            lut.extend([px], Colour::Red);
+        }
+        assert_eq!(lut.classify(dusk), label_of(Colour::Red));
+        // A colour far from any red cell is never taken by red.
+        assert_eq!(lut.extend([[40, 80, 90]], Colour::Red), 0);
+        assert_eq!(lut.classify([40, 80, 90]), 0);
+    }
+
+    #[test]
+    fn a_pixel_hint_floods_its_object_only() {
+        let mut img = RgbImage::from_pixel(30, 30, image::Rgb([40, 80, 90]));
+        for y in 10..20 {
+            for x in 10..20 {
+                img.put_pixel(x, y, image::Rgb([20, 120, 40]));
+            }
+        }
+        let mut lut = ColourLut::new();
+        lut.seed(&img, Hint::Pixel(15, 15), Colour::Green);
+        assert_eq!(lut.classify([20, 120, 40]), label_of(Colour::Green));
+        assert_eq!(lut.classify([40, 80, 90]), 0);
+    }
+}

@@ -1,0 +1,935 @@
+//! One camera frame from pixels to detections (paper §2.5, Figures 11 and 12).
+//!
+//! 1. The sparse pass: the pattern of [`super::sampling`], rotated by the attitude, picks under
+//!    1% of the pixels; each is classified through the LUT.
+//! 2. The dense scan: from every sample that hit a colour of interest (and is not inside a blob
+//!    already scanned), rows are scanned outward until background, classified, run-length
+//!    encoded and cleaned by the run FSM; the run through the seed gives a segment (two edge
+//!    points), and the blob grows row by row up and down. A few columns across the blob are
+//!    scanned the same way. Patterns in the runs mark a placard (a symbol between white runs;
+//!    the board's segment spans all three) and the light buoy (a lamp over a black post).
+//! 3. Shape fitting: constrained RANSAC on the segments, a circle for a squat blob and an upright
+//!    rectangle for a tall one; placards by their board rectangle and symbol profile.
+//! 4. Range fusion of §2.5.5 from the base declination (level frame, through the attitude), the
+//!    angular width and the angular height.
+//! 5. LUT extension: the pixels inside a well-fitted shape, away from its edge, extend the
+//!    shape's colour.
+//!
+//! The dense baseline ([`CameraVision::process_dense`]) classifies every pixel, labels connected
+//! components, and hands each component to the same scan and fit: the same detections, at the
+//! cost of touching every pixel.
+
+use image::RgbImage;
+use nalgebra::{Matrix3, Vector3};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+use shared::messages::{Colour, ObjectClass, Symbol};
+
+use super::camera::{CameraConfig, CameraMount, PixelPoint, SphericalCamera};
+use super::lut::{ColourLut, Label, colour_of, label_of};
+use super::range::{self, Geometry, Observation, RangeEstimate};
+use super::ransac::{self, Point, Segment};
+use super::runs::{PatternKind, Run, RunFilter, encode};
+use super::sampling::{SamplePattern, TargetSize, level_to_camera};
+
+/// Vision settings (the `[vision]` table of the vessel config).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct VisionConfig {
+    /// The smallest object the sample pattern guarantees: width, m.
+    pub target_width_m: f64,
+    /// The smallest object the sample pattern guarantees: height above the water, m.
+    pub target_height_m: f64,
+    /// The range the guarantee holds to, m.
+    pub max_range_m: f64,
+    /// Attitudes the pattern covers, degrees of roll or pitch.
+    pub attitude_margin_deg: f64,
+    /// Runs this long or shorter are noise, pixels.
+    pub noise_run_px: u32,
+    /// RANSAC draws per shape (Algorithm 1 uses 100).
+    pub ransac_iterations: usize,
+    /// RANSAC inlier distance d, pixels.
+    pub inlier_px: f64,
+    /// Blobs with fewer rows or columns are ignored, pixels.
+    pub min_blob_px: u32,
+    /// 1σ of an edge position, pixels.
+    pub edge_sigma_px: f64,
+    /// 1σ of the attitude estimate, degrees.
+    pub attitude_sigma_deg: f64,
+    /// Buoy radii in use, m (the ground plane picks among them).
+    pub buoy_radii_m: Vec<f64>,
+    /// Totem radius and height, m.
+    pub totem_radius_m: f64,
+    /// Totem height above the water, m.
+    pub totem_height_m: f64,
+    /// Placard half-width, m.
+    pub placard_half_width_m: f64,
+    /// Placard top edge above the water, m.
+    pub placard_top_m: f64,
+    /// The light buoy's lamp radius, m.
+    pub lamp_radius_m: f64,
+    /// The light buoy's lamp top above the water, m.
+    pub lamp_top_m: f64,
+    /// Whether shapes extend the LUT.
+    pub extend_lut: bool,
+}
+
+impl Default for VisionConfig {
+    fn default() -> Self {
+        Self {
+            target_width_m: 0.35,
+            target_height_m: 0.3,
+            max_range_m: 45.0,
+            attitude_margin_deg: 10.0,
+            noise_run_px: 2,
+            ransac_iterations: 100,
+            inlier_px: 1.5,
+            min_blob_px: 3,
+            edge_sigma_px: 0.5,
+            attitude_sigma_deg: 0.1,
+            buoy_radii_m: vec![0.25, 0.4, 0.5, 0.75],
+            totem_radius_m: 0.23,
+            totem_height_m: 1.0,
+            placard_half_width_m: 0.6,
+            placard_top_m: 2.0,
+            lamp_radius_m: 0.2,
+            lamp_top_m: 2.0,
+            extend_lut: true,
+        }
+    }
+}
+
+impl VisionConfig {
+    /// Why these settings cannot be used, if they cannot.
+    pub fn check(&self) -> Result<(), String> {
+        let positive = [
+            ("target_width_m", self.target_width_m),
+            ("target_height_m", self.target_height_m),
+            ("max_range_m", self.max_range_m),
+            ("inlier_px", self.inlier_px),
+            ("edge_sigma_px", self.edge_sigma_px),
+            ("attitude_sigma_deg", self.attitude_sigma_deg),
+            ("totem_radius_m", self.totem_radius_m),
+            ("totem_height_m", self.totem_height_m),
+            ("placard_half_width_m", self.placard_half_width_m),
+            ("placard_top_m", self.placard_top_m),
+            ("lamp_radius_m", self.lamp_radius_m),
+            ("lamp_top_m", self.lamp_top_m),
+        ];
+        for (name, v) in positive {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(format!("vision.{name} must be positive, got {v}"));
+            }
+        }
+        if !(0.0..=30.0).contains(&self.attitude_margin_deg) {
+            return Err("vision.attitude_margin_deg must be 0-30".into());
+        }
+        if self.buoy_radii_m.is_empty() || self.buoy_radii_m.iter().any(|r| !(*r > 0.0 && *r < 5.0))
+        {
+            return Err("vision.buoy_radii_m needs radii in (0, 5) m".into());
+        }
+        if self.ransac_iterations == 0 || self.ransac_iterations > 10_000 {
+            return Err("vision.ransac_iterations must be 1-10000".into());
+        }
+        if 2.0 * self.placard_half_width_m >= self.placard_top_m {
+            return Err("vision.placard_top_m must exceed the placard's height".into());
+        }
+        Ok(())
+    }
+
+    fn geometries(&self, class: ObjectClass) -> Vec<Geometry> {
+        match class {
+            ObjectClass::Buoy => self
+                .buoy_radii_m
+                .iter()
+                .map(|&r| Geometry::Sphere { radius_m: r })
+                .collect(),
+            ObjectClass::Totem => vec![Geometry::Cylinder {
+                radius_m: self.totem_radius_m,
+                height_m: self.totem_height_m,
+            }],
+            ObjectClass::Placard => vec![Geometry::Board {
+                half_width_m: self.placard_half_width_m,
+                bottom_m: self.placard_top_m - 2.0 * self.placard_half_width_m,
+                top_m: self.placard_top_m,
+            }],
+            ObjectClass::LightBuoy => vec![Geometry::Cylinder {
+                radius_m: self.lamp_radius_m,
+                height_m: self.lamp_top_m,
+            }],
+            ObjectClass::Vessel | ObjectClass::Obstacle => Vec::new(),
+        }
+    }
+}
+
+/// One object found in one frame.
+#[derive(Debug, Clone, PartialEq)]
+pub struct VisionDetection {
+    /// What it is.
+    pub class: ObjectClass,
+    /// Its colour (a placard's symbol colour, the light buoy's lamp).
+    pub colour: Colour,
+    /// A placard's symbol.
+    pub symbol: Option<Symbol>,
+    /// Unit ray to the object's centre, camera axes.
+    pub ray_camera: Vector3<f64>,
+    /// Bearing in the horizontal plane from the bow, towards starboard, rad.
+    pub bearing_rad: f64,
+    /// Declination of the ray to the object's base, rad.
+    pub base_declination_rad: f64,
+    /// Angular width, rad.
+    pub angular_width_rad: f64,
+    /// Angular height, rad.
+    pub angular_height_rad: f64,
+    /// The fused range, when ranged.
+    pub range: Option<RangeEstimate>,
+    /// Where in the image, pixels (u0, v0, u1, v1).
+    pub bbox: (f64, f64, f64, f64),
+    /// Share of edge points the fitted shape explains.
+    pub confidence: f64,
+}
+
+/// What one frame gave.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct FrameResult {
+    /// The detections.
+    pub detections: Vec<VisionDetection>,
+    /// Pixels the sparse pass sampled.
+    pub sampled_px: usize,
+    /// Pixels classified in all (samples and dense scans, or every pixel for the baseline).
+    pub classified_px: usize,
+    /// Cells the LUT gained.
+    pub lut_cells_added: usize,
+}
+
+/// A blob found by the dense scan.
+#[derive(Debug, Clone, Default)]
+struct Blob {
+    label: Label,
+    rows: Vec<Segment>,
+    columns: Vec<Segment>,
+    /// Symbol runs inside white rows: (label, segment).
+    symbols: Vec<(Label, Segment)>,
+    /// Where a lamp's post ends below it, per column that showed the pattern (v).
+    post_bottoms: Vec<f64>,
+}
+
+impl Blob {
+    fn bbox(&self) -> (f64, f64, f64, f64) {
+        let pts = self
+            .rows
+            .iter()
+            .chain(&self.columns)
+            .flat_map(|s| [s.a, s.b]);
+        pts.fold(
+            (
+                f64::INFINITY,
+                f64::INFINITY,
+                f64::NEG_INFINITY,
+                f64::NEG_INFINITY,
+            ),
+            |(a, b, c, d), p| (a.min(p.x), b.min(p.y), c.max(p.x), d.max(p.y)),
+        )
+    }
+}
+
+/// Counts pixel classifications.
+struct Classifier<'a> {
+    image: &'a RgbImage,
+    lut: &'a ColourLut,
+    dense: Option<&'a [Label]>,
+    count: std::cell::Cell<usize>,
+}
+
+impl Classifier<'_> {
+    #[inline]
+    fn at(&self, u: i32, v: i32) -> Label {
+        let w = self.image.width() as i32;
+        if let Some(d) = self.dense {
+            return d[(v * w + u) as usize];
+        }
+        self.count.set(self.count.get() + 1);
+        self.lut
+            .classify(self.image.get_pixel(u as u32, v as u32).0)
+    }
+}
+
+/// A camera's vision: its model, mount, sample pattern and run filter.
+#[derive(Debug, Clone)]
+pub struct CameraVision {
+    /// The camera.
+    pub camera: SphericalCamera,
+    /// Its mount.
+    pub mount: CameraMount,
+    /// The sample pattern.
+    pub pattern: SamplePattern,
+    filter: RunFilter,
+    config: VisionConfig,
+    mount_yaw_rad: f64,
+}
+
+/// A scanned line: the cleaned runs, which one is the target, and the line's geometry.
+struct Line {
+    runs: Vec<Run>,
+    target: usize,
+}
+
+impl CameraVision {
+    /// Vision for a configured camera.
+    pub fn new(camera: &CameraConfig, config: &VisionConfig) -> Self {
+        let model = camera.model();
+        let mount = camera.mount();
+        let pattern = SamplePattern::new(
+            &model,
+            -camera.position_m[2],
+            TargetSize {
+                width_m: config.target_width_m,
+                height_m: config.target_height_m,
+            },
+            config.max_range_m,
+            config.attitude_margin_deg.to_radians(),
+        );
+        Self {
+            camera: model,
+            mount,
+            pattern,
+            filter: RunFilter::new(config.noise_run_px),
+            config: config.clone(),
+            mount_yaw_rad: camera.yaw_deg.to_radians(),
+        }
+    }
+
+    /// The sparse pipeline on one frame taken at attitude (roll, pitch), extending `lut` from
+    /// what it finds (when configured to).
+    pub fn process(
+        &self,
+        image: &RgbImage,
+        lut: &mut ColourLut,
+        roll_rad: f64,
+        pitch_rad: f64,
+    ) -> FrameResult {
+        let samples = self
+            .pattern
+            .pixels(&self.camera, &self.mount, roll_rad, pitch_rad);
+        let (blobs, classified) = {
+            let c = Classifier {
+                image,
+                lut,
+                dense: None,
+                count: std::cell::Cell::new(0),
+            };
+            let mut blobs: Vec<Blob> = Vec::new();
+            for s in &samples {
+                let (u, v) = (s.u as i32, s.v as i32);
+                let label = c.at(u, v);
+                if label == 0 || self.inside_any(&blobs, u, v) {
+                    continue;
+                }
+                if let Some(b) = self.scan_blob(&c, u, v, label) {
+                    blobs.push(b);
+                }
+            }
+            (blobs, c.count.get())
+        };
+        self.finish(
+            image,
+            lut,
+            blobs,
+            roll_rad,
+            pitch_rad,
+            samples.len(),
+            classified,
+        )
+    }
+
+    /// The dense baseline: every pixel classified, connected components, the same scan and fit.
+    pub fn process_dense(
+        &self,
+        image: &RgbImage,
+        lut: &mut ColourLut,
+        roll_rad: f64,
+        pitch_rad: f64,
+    ) -> FrameResult {
+        let (w, h) = (image.width() as usize, image.height() as usize);
+        let labels: Vec<Label> = image.pixels().map(|p| lut.classify(p.0)).collect();
+        let seeds = components(&labels, w, h, self.config.min_blob_px as usize);
+        let blobs = {
+            let c = Classifier {
+                image,
+                lut,
+                dense: Some(&labels),
+                count: std::cell::Cell::new(0),
+            };
+            let mut blobs: Vec<Blob> = Vec::new();
+            for (u, v, label) in seeds {
+                if self.inside_any(&blobs, u, v) {
+                    continue;
+                }
+                if let Some(b) = self.scan_blob(&c, u, v, label) {
+                    blobs.push(b);
+                }
+            }
+            blobs
+        };
+        self.finish(image, lut, blobs, roll_rad, pitch_rad, 0, w * h)
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn finish(
+        &self,
+        image: &RgbImage,
+        lut: &mut ColourLut,
+        blobs: Vec<Blob>,
+        roll_rad: f64,
+        pitch_rad: f64,
+        sampled_px: usize,
+        classified_px: usize,
+    ) -> FrameResult {
+        let r_cl = level_to_camera(&self.mount, roll_rad, pitch_rad);
+        let mut rng = ChaCha8Rng::seed_from_u64(0x5eed);
+        let mut found: Vec<(VisionDetection, Blob)> = blobs
+            .into_iter()
+            .filter_map(|b| self.detect(&b, &r_cl, &mut rng).map(|d| (d, b)))
+            .collect();
+        // A lit light buoy's post is its own black blob: it belongs to the lamp above it.
+        let lamps: Vec<(f64, f64, f64)> = found
+            .iter()
+            .filter(|(d, _)| d.class == ObjectClass::LightBuoy)
+            .map(|(d, _)| (d.bbox.0, d.bbox.2, d.bbox.3))
+            .collect();
+        found.retain(|(d, _)| {
+            !(d.colour == Colour::Black
+                && lamps.iter().any(|&(l, r, bottom)| {
+                    d.bbox.0 < r + 2.0 && d.bbox.2 > l - 2.0 && (d.bbox.1 - bottom).abs() < 4.0
+                }))
+        });
+        let mut added = 0;
+        if self.config.extend_lut {
+            for (d, b) in &found {
+                if d.confidence >= 0.8 {
+                    added += self.extend(image, lut, d, b);
+                }
+            }
+        }
+        FrameResult {
+            detections: found.into_iter().map(|(d, _)| d).collect(),
+            sampled_px,
+            classified_px,
+            lut_cells_added: added,
+        }
+    }
+
+    fn inside_any(&self, blobs: &[Blob], u: i32, v: i32) -> bool {
+        let (u, v) = (f64::from(u), f64::from(v));
+        blobs.iter().any(|b| {
+            let (u0, v0, u1, v1) = b.bbox();
+            u >= u0 - 2.0 && u <= u1 + 2.0 && v >= v0 - 2.0 && v <= v1 + 2.0
+        })
+    }
+
+    /// Scan a line through `seed` (along u for a row, v for a column) until `gap` background
+    /// pixels in a row on both sides; clean its runs; find the target-label run through the
+    /// seed (or, for white, the placard pattern through it).
+    fn scan_line(
+        &self,
+        c: &Classifier,
+        fixed: i32,
+        seed: i32,
+        along_row: bool,
+        target: Label,
+    ) -> Option<Line> {
+        let (w, h) = (c.image.width() as i32, c.image.height() as i32);
+        let limit = if along_row { w } else { h };
+        let at = |k: i32| {
+            if along_row {
+                c.at(k, fixed)
+            } else {
+                c.at(fixed, k)
+            }
+        };
+        let gap = self.config.noise_run_px as i32 + 2;
+        let mut lo = seed;
+        let mut quiet = 0;
+        let mut left: Vec<Label> = Vec::new();
+        while lo > 0 && quiet < gap {
+            lo -= 1;
+            let l = at(lo);
+            quiet = if l == 0 { quiet + 1 } else { 0 };
+            left.push(l);
+        }
+        let mut hi = seed;
+        let mut quiet = 0;
+        let mut right: Vec<Label> = vec![at(seed)];
+        while hi < limit - 1 && quiet < gap {
+            hi += 1;
+            let l = at(hi);
+            quiet = if l == 0 { quiet + 1 } else { 0 };
+            right.push(l);
+        }
+        left.reverse();
+        left.extend(right);
+        let runs = self.filter.clean(&encode(&left, lo as u32));
+        let s = seed as u32;
+        let idx = runs.iter().position(|r| r.start <= s && s < r.end())?;
+        let white = label_of(Colour::White);
+        if target == white {
+            // A symbol between white runs makes one board run.
+            for m in self.filter.row_patterns(&runs) {
+                if m.kind == PatternKind::PlacardSymbol && (m.first..m.end).contains(&idx) {
+                    let mut merged = runs[..m.first].to_vec();
+                    let board = Run {
+                        label: white,
+                        start: runs[m.first].start,
+                        len: runs[m.end - 1].end() - runs[m.first].start,
+                    };
+                    merged.push(board);
+                    // Keep the symbol run after the board so callers can read it.
+                    let symbol = runs[m.first + 1];
+                    merged.extend_from_slice(&runs[m.end..]);
+                    let target = m.first;
+                    merged.push(symbol);
+                    return Some(Line {
+                        runs: merged,
+                        target,
+                    });
+                }
+            }
+        }
+        (runs[idx].label == target).then_some(Line { runs, target: idx })
+    }
+
+    /// Grow a blob of `label` from (u, v): rows up and down, then columns across.
+    fn scan_blob(&self, c: &Classifier, u: i32, v: i32, label: Label) -> Option<Blob> {
+        let (w, h) = (c.image.width() as i32, c.image.height() as i32);
+        let white = label_of(Colour::White);
+        let mut blob = Blob {
+            label,
+            ..Blob::default()
+        };
+        let push_row = |blob: &mut Blob, line: &Line, v: i32| -> (i32, i32) {
+            let r = line.runs[line.target];
+            let y = f64::from(v) + 0.5;
+            blob.rows.push(Segment {
+                a: Point::new(f64::from(r.start), y),
+                b: Point::new(f64::from(r.end()), y),
+            });
+            if label == white
+                && let Some(sym) = line.runs.last()
+                && sym.label != white
+                && sym.start > r.start
+                && sym.end() < r.end()
+            {
+                blob.symbols.push((
+                    sym.label,
+                    Segment {
+                        a: Point::new(f64::from(sym.start), y),
+                        b: Point::new(f64::from(sym.end()), y),
+                    },
+                ));
+            }
+            (r.start as i32, r.end() as i32)
+        };
+        let first = self.scan_line(c, v, u, true, label)?;
+        let (u0, u1) = push_row(&mut blob, &first, v);
+        for dir in [-1i32, 1] {
+            let (mut a, mut b) = (u0, u1);
+            let mut y = v + dir;
+            while y >= 0 && y < h && blob.rows.len() < 2000 {
+                let mid = (a + b) / 2;
+                let tries = [mid, a + 1, b - 2];
+                let line = tries.iter().filter(|x| **x >= 0 && **x < w).find_map(|&x| {
+                    (c.at(x, y) == label)
+                        .then(|| self.scan_line(c, y, x, true, label))
+                        .flatten()
+                });
+                let Some(line) = line else { break };
+                let r = line.runs[line.target];
+                // It must overlap the row before.
+                if (r.end() as i32) <= a || (r.start as i32) >= b {
+                    break;
+                }
+                (a, b) = push_row(&mut blob, &line, y);
+                y += dir;
+            }
+        }
+        let (bu0, bv0, bu1, bv1) = blob.bbox();
+        if bu1 - bu0 < f64::from(self.config.min_blob_px)
+            || bv1 - bv0 < f64::from(self.config.min_blob_px)
+        {
+            return None;
+        }
+        // Columns across the blob, each seeded at the middle of its row extent.
+        let black = label_of(Colour::Black);
+        for k in 1..=7 {
+            let x = (bu0 + (bu1 - bu0) * f64::from(k) / 8.0).floor() as i32;
+            let rows_here: Vec<&Segment> = blob
+                .rows
+                .iter()
+                .filter(|s| s.a.x <= f64::from(x) && s.b.x > f64::from(x))
+                .collect();
+            if rows_here.is_empty() {
+                continue;
+            }
+            let ys: Vec<f64> = rows_here.iter().map(|s| s.a.y).collect();
+            let mid = ((ys.iter().copied().fold(f64::INFINITY, f64::min)
+                + ys.iter().copied().fold(f64::NEG_INFINITY, f64::max))
+                / 2.0)
+                .floor() as i32;
+            let seed_y = [mid, ys[0].floor() as i32]
+                .into_iter()
+                .find(|&y| y >= 0 && y < h && c.at(x, y) == label);
+            let Some(seed_y) = seed_y else { continue };
+            let Some(line) = self.scan_line(c, x, seed_y, false, label) else {
+                continue;
+            };
+            let r = line.runs[line.target];
+            let xm = f64::from(x) + 0.5;
+            blob.columns.push(Segment {
+                a: Point::new(xm, f64::from(r.start)),
+                b: Point::new(xm, f64::from(r.end())),
+            });
+            for m in self.filter.column_patterns(&line.runs) {
+                if m.kind == PatternKind::LampOnPost
+                    && m.first == line.target
+                    && line.runs[m.first + 1].label == black
+                {
+                    blob.post_bottoms
+                        .push(f64::from(line.runs[m.first + 1].end()));
+                }
+            }
+        }
+        Some(blob)
+    }
+
+    /// Fit, classify and range a blob.
+    fn detect(
+        &self,
+        b: &Blob,
+        r_cl: &Matrix3<f64>,
+        rng: &mut ChaCha8Rng,
+    ) -> Option<VisionDetection> {
+        let colour = colour_of(b.label)?;
+        let (u0, v0, u1, v1) = b.bbox();
+        let d = self.config.inlier_px;
+        let iters = self.config.ransac_iterations;
+        let segments: Vec<Segment> = b.rows.iter().chain(&b.columns).copied().collect();
+        if colour == Colour::White {
+            // A white board only counts with a symbol on it.
+            if b.symbols.len() < 3 {
+                return None;
+            }
+            let fit = ransac::fit_rect_segments(&segments, d, iters, rng)?;
+            let m = fit.model;
+            let symbol_label = majority(b.symbols.iter().map(|s| s.0))?;
+            let symbol_rows: Vec<Segment> = b
+                .symbols
+                .iter()
+                .filter(|s| s.0 == symbol_label)
+                .map(|s| s.1)
+                .collect();
+            return self.finish_detection(
+                ObjectClass::Placard,
+                colour_of(symbol_label)?,
+                Some(symbol_shape(&symbol_rows)),
+                fit.inlier_fraction(),
+                (m.left, m.right, m.top, m.bottom),
+                Point::new((m.left + m.right) / 2.0, (m.top + m.bottom) / 2.0),
+                m.bottom,
+                r_cl,
+            );
+        }
+        if !b.post_bottoms.is_empty()
+            && matches!(colour, Colour::Red | Colour::Green | Colour::Blue)
+        {
+            let fit = ransac::fit_rect_segments(&segments, d, iters, rng)?;
+            let m = fit.model;
+            let post = b
+                .post_bottoms
+                .iter()
+                .copied()
+                .fold(f64::NEG_INFINITY, f64::max);
+            return self.finish_detection(
+                ObjectClass::LightBuoy,
+                colour,
+                None,
+                fit.inlier_fraction(),
+                (m.left, m.right, m.top, post),
+                Point::new((m.left + m.right) / 2.0, (m.top + m.bottom) / 2.0),
+                post,
+                r_cl,
+            );
+        }
+        // A buoy shows 2r wide by 1.5r tall; a totem about 1.0 m by 0.46 m.
+        let aspect = (v1 - v0) / (u1 - u0).max(1.0);
+        let circle = |rng: &mut ChaCha8Rng| ransac::fit_circle_segments(&b.rows, d, iters, rng);
+        let rect = |rng: &mut ChaCha8Rng| ransac::fit_rect_segments(&segments, d, iters, rng);
+        let buoy = |f: ransac::Fit<ransac::Circle>| {
+            let m = f.model;
+            (
+                ObjectClass::Buoy,
+                f.inlier_fraction(),
+                (
+                    m.centre.x - m.radius,
+                    m.centre.x + m.radius,
+                    m.centre.y - m.radius,
+                    v1,
+                ),
+                m.centre,
+            )
+        };
+        let totem = |f: ransac::Fit<ransac::Rect>| {
+            let m = f.model;
+            (
+                ObjectClass::Totem,
+                f.inlier_fraction(),
+                (m.left, m.right, m.top, m.bottom),
+                Point::new((m.left + m.right) / 2.0, (m.top + m.bottom) / 2.0),
+            )
+        };
+        let per_point = |cost: f64, n: usize| cost / n.max(1) as f64;
+        let (class, confidence, edges, centre) = if aspect < 1.2 {
+            circle(rng).map(buoy)
+        } else if aspect > 1.5 {
+            rect(rng).map(totem)
+        } else {
+            match (circle(rng), rect(rng)) {
+                (Some(c), Some(r))
+                    if per_point(r.cost, r.inliers.len()) < per_point(c.cost, c.inliers.len()) =>
+                {
+                    Some(totem(r))
+                }
+                (Some(c), _) => Some(buoy(c)),
+                (None, r) => r.map(totem),
+            }
+        }?;
+        self.finish_detection(
+            class, colour, None, confidence, edges, centre, edges.3, r_cl,
+        )
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn finish_detection(
+        &self,
+        class: ObjectClass,
+        colour: Colour,
+        symbol: Option<Symbol>,
+        confidence: f64,
+        (left, right, top, bottom): (f64, f64, f64, f64),
+        centre: Point,
+        base_v: f64,
+        r_cl: &Matrix3<f64>,
+    ) -> Option<VisionDetection> {
+        let ray = |u: f64, v: f64| self.camera.ray(PixelPoint { u, v });
+        let angle = |a: Vector3<f64>, b: Vector3<f64>| a.dot(&b).clamp(-1.0, 1.0).acos();
+        let cy = centre.y;
+        let width = angle(ray(left, cy), ray(right, cy));
+        let height = angle(ray(centre.x, top), ray(centre.x, base_v));
+        let base_level = r_cl.transpose() * ray(centre.x, base_v);
+        let base_declination = base_level.y.clamp(-1.0, 1.0).asin();
+        let ray_c = ray(centre.x, centre.y);
+        let level = r_cl.transpose() * ray_c;
+        let bearing = crate::kinematics::wrap_angle(self.mount_yaw_rad + level.x.atan2(level.z));
+        let pitch = self.camera.pitch_rad[0].max(self.camera.pitch_rad[1]);
+        let obs = Observation {
+            base_declination_rad: base_declination,
+            angular_width_rad: width,
+            angular_height_rad: if class == ObjectClass::Buoy {
+                0.0
+            } else {
+                height
+            },
+            edge_sigma_rad: self.config.edge_sigma_px * pitch,
+            attitude_sigma_rad: self.config.attitude_sigma_deg.to_radians(),
+        };
+        let camera_height = -self.mount.position_m.z;
+        let range = range::fuse(&obs, &self.config.geometries(class), camera_height);
+        Some(VisionDetection {
+            class,
+            colour,
+            symbol,
+            ray_camera: ray_c,
+            bearing_rad: bearing,
+            base_declination_rad: base_declination,
+            angular_width_rad: width,
+            angular_height_rad: height,
+            range,
+            bbox: (left, top, right, bottom),
+            confidence,
+        })
+    }
+
+    /// LUT extension from the inside of a detection's shape.
+    fn extend(
+        &self,
+        image: &RgbImage,
+        lut: &mut ColourLut,
+        d: &VisionDetection,
+        b: &Blob,
+    ) -> usize {
+        let (l, t, r, bt) = d.bbox;
+        let (w, h) = (image.width() as f64, image.height() as f64);
+        let inset = |a: f64, z: f64, k: f64| (a + (z - a) * k, z - (z - a) * k);
+        let (x0, x1) = inset(l, r, 0.25);
+        let (y0, y1) = match d.class {
+            ObjectClass::LightBuoy => inset(t, t + (r - l), 0.25),
+            _ => inset(t, bt, 0.25),
+        };
+        let mut pixels = Vec::new();
+        let mut y = y0.max(0.0);
+        while y < y1.min(h - 1.0) {
+            let mut x = x0.max(0.0);
+            while x < x1.min(w - 1.0) {
+                pixels.push(image.get_pixel(x as u32, y as u32).0);
+                x += 2.0;
+            }
+            y += 2.0;
+        }
+        match d.class {
+            ObjectClass::Placard => {
+                // The symbol's core extends the symbol colour; the board's rim, white.
+                let sym: Vec<[u8; 3]> = b
+                    .symbols
+                    .iter()
+                    .flat_map(|(_, s)| {
+                        let (a, z) = inset(s.a.x, s.b.x, 0.3);
+                        let y = s.a.y as u32;
+                        let mut p = Vec::new();
+                        let mut x = a;
+                        while x < z {
+                            p.push(image.get_pixel(x as u32, y).0);
+                            x += 2.0;
+                        }
+                        p
+                    })
+                    .collect();
+                let rim: Vec<[u8; 3]> = b
+                    .rows
+                    .iter()
+                    .flat_map(|s| {
+                        let y = s.a.y as u32;
+                        [s.a.x + 1.5, s.b.x - 2.5]
+                            .into_iter()
+                            .filter(|x| *x >= 0.0 && *x < w)
+                            .map(move |x| image.get_pixel(x as u32, y).0)
+                    })
+                    .collect();
+                lut.extend(sym, d.colour) + lut.extend(rim, Colour::White)
+            }
+            _ => lut.extend(pixels, d.colour),
+        }
+    }
+}
+
+fn majority(labels: impl Iterator<Item = Label>) -> Option<Label> {
+    let mut counts = [0usize; 256];
+    for l in labels {
+        counts[l as usize] += 1;
+    }
+    counts
+        .iter()
+        .enumerate()
+        .filter(|(_, c)| **c > 0)
+        .max_by_key(|(_, c)| **c)
+        .map(|(l, _)| l as Label)
+}
+
+/// A placard symbol's shape from its row segments (top to bottom): the width profile of a
+/// circle is √(1 − y²), of a point-up triangle grows linearly, of a cross is a narrow bar with
+/// a wide middle. The least-squares best template wins.
+fn symbol_shape(rows: &[Segment]) -> Symbol {
+    let mut rows: Vec<(f64, f64)> = rows
+        .iter()
+        .map(|s| (s.a.y, (s.b.x - s.a.x).abs()))
+        .collect();
+    rows.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let (Some(first), Some(last)) = (rows.first(), rows.last()) else {
+        return Symbol::Circle;
+    };
+    let (y0, y1) = (first.0 - 0.5, last.0 + 0.5);
+    let wmax = rows.iter().map(|r| r.1).fold(0.0, f64::max).max(1.0);
+    let span = (y1 - y0).max(1.0);
+    let templates: [(Symbol, fn(f64) -> f64); 3] = [
+        (Symbol::Circle, |t| {
+            (1.0 - (2.0 * t - 1.0).powi(2)).max(0.0).sqrt()
+        }),
+        (Symbol::Triangle, |t| t),
+        (Symbol::Cross, |t| {
+            if (t - 0.5).abs() <= 0.15 { 1.0 } else { 0.3 }
+        }),
+    ];
+    templates
+        .iter()
+        .map(|(s, f)| {
+            let err: f64 = rows
+                .iter()
+                .map(|(y, w)| (w / wmax - f((y - y0) / span)).powi(2))
+                .sum();
+            (*s, err)
+        })
+        .min_by(|a, b| a.1.total_cmp(&b.1))
+        .map_or(Symbol::Circle, |(s, _)| s)
+}
+
+/// Connected components (4-connected, same non-zero label) of a label image, each reported
+/// once by one of its pixels, if it is at least `min_size` pixels across in both directions.
+fn components(labels: &[Label], w: usize, h: usize, min_size: usize) -> Vec<(i32, i32, Label)> {
+    let mut parent: Vec<u32> = (0..(w * h) as u32).collect();
+    fn find(p: &mut [u32], mut x: u32) -> u32 {
+        while p[x as usize] != x {
+            p[x as usize] = p[p[x as usize] as usize];
+            x = p[x as usize];
+        }
+        x
+    }
+    for y in 0..h {
+        for x in 0..w {
+            let i = y * w + x;
+            let l = labels[i];
+            if l == 0 {
+                continue;
+            }
+            if x > 0 && labels[i - 1] == l {
+                let (a, b) = (
+                    find(&mut parent, i as u32),
+                    find(&mut parent, (i - 1) as u32),
+                );
+                parent[a as usize] = b;
+            }
+            if y > 0 && labels[i - w] == l {
+                let (a, b) = (
+                    find(&mut parent, i as u32),
+                    find(&mut parent, (i - w) as u32),
+                );
+                parent[a as usize] = b;
+            }
+        }
+    }
+    // Per root: bbox and a seed pixel near the middle row.
+    let mut boxes: std::collections::HashMap<u32, (usize, usize, usize, usize, usize)> =
+        std::collections::HashMap::new();
+    for y in 0..h {
+        for x in 0..w {
+            let i = y * w + x;
+            if labels[i] == 0 {
+                continue;
+            }
+            let r = find(&mut parent, i as u32);
+            let e = boxes.entry(r).or_insert((x, y, x, y, i));
+            e.0 = e.0.min(x);
+            e.1 = e.1.min(y);
+            e.2 = e.2.max(x);
+            e.3 = e.3.max(y);
+        }
+    }
+    let mut out: Vec<(i32, i32, Label)> = boxes
+        .values()
+        .filter(|b| b.2 + 1 - b.0 >= min_size && b.3 + 1 - b.1 >= min_size)
+        .map(|b| {
+            let i = b.4;
+            ((i % w) as i32, (i / w) as i32, labels[i])
+        })
+        .collect();
+    out.sort_unstable();
+    out
+}

@@ -1,0 +1,305 @@
+//! Classified runs and the finite state machine that filters them (paper §2.5.3).
+//!
+//! A scan line's labels become runs (label, start, length). Each run is written as one letter —
+//! `A` + label for a run longer than the noise length, `a` + label for a short one — and the
+//! run string goes through regular expressions, which the `regex` crate compiles into one
+//! finite automaton each:
+//!
+//! - noise: short runs between two long runs of the same label (`X[a-h]+X`) are that label (a
+//!   speckle on the water, a glint on a buoy); short runs between two different long runs are
+//!   edge jitter and are split between them; short runs at either end join their neighbour.
+//!   Repeated until nothing changes, then adjacent runs of one label merge.
+//! - patterns: on the cleaned string, sequences that mark an object by their arrangement rather
+//!   than one colour: a coloured run between two white runs along a row is a placard's symbol
+//!   (`F[BCD]F`), a red, green or blue run directly above a black one down a column is the
+//!   light buoy's lamp on its post (`[BCD]G`). Finding them costs one automaton pass over the
+//!   few runs a line has.
+
+use regex::Regex;
+use shared::messages::Colour;
+
+use super::lut::{Label, label_of};
+
+/// A run of one label along a scan line.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Run {
+    /// The label.
+    pub label: Label,
+    /// First pixel (offset along the line, in the line's own coordinate).
+    pub start: u32,
+    /// Length, pixels.
+    pub len: u32,
+}
+
+impl Run {
+    /// One past the last pixel.
+    pub fn end(&self) -> u32 {
+        self.start + self.len
+    }
+}
+
+/// Run-length encode `labels`, whose first element is at `offset`.
+pub fn encode(labels: &[Label], offset: u32) -> Vec<Run> {
+    let mut out: Vec<Run> = Vec::new();
+    for (i, &l) in labels.iter().enumerate() {
+        match out.last_mut() {
+            Some(r) if r.label == l => r.len += 1,
+            _ => out.push(Run {
+                label: l,
+                start: offset + i as u32,
+                len: 1,
+            }),
+        }
+    }
+    out
+}
+
+/// What a pattern marks.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PatternKind {
+    /// A coloured run between white runs along a row: a placard's symbol.
+    PlacardSymbol,
+    /// A red, green or blue run over a black run down a column: the light buoy's lamp.
+    LampOnPost,
+}
+
+/// A pattern found in a cleaned run sequence: which runs (indices, end exclusive).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct PatternMatch {
+    /// What it is.
+    pub kind: PatternKind,
+    /// First run of the match.
+    pub first: usize,
+    /// One past the last run.
+    pub end: usize,
+}
+
+/// The noise filter and pattern finder.
+#[derive(Debug, Clone)]
+pub struct RunFilter {
+    /// Runs this long or shorter are noise candidates.
+    pub noise_len: u32,
+    same_sides: Regex,
+    row_patterns: Vec<(PatternKind, Regex)>,
+    column_patterns: Vec<(PatternKind, Regex)>,
+}
+
+fn letter(label: Label, long: bool) -> char {
+    let base = if long { b'A' } else { b'a' };
+    char::from(base + label.min(25))
+}
+
+impl RunFilter {
+    /// A filter treating runs of up to `noise_len` pixels as noise.
+    pub fn new(noise_len: u32) -> Self {
+        let labels = 0..=Colour::ALL.len() as u8;
+        let same = labels
+            .map(|l| format!("{0}[a-z]+{0}", letter(l, true)))
+            .collect::<Vec<_>>()
+            .join("|");
+        let l = |c: Colour| letter(label_of(c), true);
+        let (white, black) = (l(Colour::White), l(Colour::Black));
+        let rgb = format!(
+            "[{}{}{}]",
+            l(Colour::Red),
+            l(Colour::Green),
+            l(Colour::Blue)
+        );
+        let compile = |p: &str| match Regex::new(p) {
+            Ok(r) => r,
+            // The patterns are fixed strings built above; failing to compile is a defect.
+            Err(e) => panic!("run pattern {p:?}: {e}"),
+        };
+        Self {
+            noise_len,
+            same_sides: compile(&same),
+            row_patterns: vec![(
+                PatternKind::PlacardSymbol,
+                compile(&format!("{white}{rgb}{white}")),
+            )],
+            column_patterns: vec![(PatternKind::LampOnPost, compile(&format!("{rgb}{black}")))],
+        }
+    }
+
+    fn spell(&self, runs: &[Run]) -> String {
+        runs.iter()
+            .map(|r| letter(r.label, r.len > self.noise_len))
+            .collect()
+    }
+
+    /// Remove noise: see the module documentation.
+    pub fn clean(&self, runs: &[Run]) -> Vec<Run> {
+        let mut runs = merge(runs.to_vec());
+        loop {
+            let text = self.spell(&runs);
+            // Letters are ASCII: byte offsets are run indices.
+            let Some(m) = self.same_sides.find(&text) else {
+                break;
+            };
+            let label = runs[m.start()].label;
+            for r in &mut runs[m.start()..m.end()] {
+                r.label = label;
+            }
+            runs = merge(runs);
+        }
+        // Short runs between different long runs: split the gap between the neighbours.
+        let text = self.spell(&runs);
+        let bytes = text.as_bytes();
+        let mut i = 0;
+        let mut out: Vec<Run> = Vec::with_capacity(runs.len());
+        while i < runs.len() {
+            if bytes[i].is_ascii_lowercase() {
+                let j = (i..runs.len())
+                    .find(|&k| bytes[k].is_ascii_uppercase())
+                    .unwrap_or(runs.len());
+                let start = runs[i].start;
+                let end = runs[j - 1].end();
+                match (out.last_mut(), runs.get(j)) {
+                    (Some(prev), Some(_)) => {
+                        let half = (end - start) / 2;
+                        prev.len += half;
+                        // The rest goes to the next long run.
+                        let next = &mut runs[j];
+                        next.len += end - (start + half);
+                        next.start = start + half;
+                    }
+                    (Some(prev), None) => prev.len += end - start,
+                    (None, Some(_)) => {
+                        let next = &mut runs[j];
+                        next.len += end - start;
+                        next.start = start;
+                    }
+                    // Nothing long on the line: keep it as it is.
+                    (None, None) => out.extend_from_slice(&runs[i..j]),
+                }
+                i = j;
+            } else {
+                out.push(runs[i]);
+                i += 1;
+            }
+        }
+        merge(out)
+    }
+
+    fn find(&self, runs: &[Run], patterns: &[(PatternKind, Regex)]) -> Vec<PatternMatch> {
+        let text = self.spell(runs);
+        let mut out = Vec::new();
+        for (kind, re) in patterns {
+            for m in re.find_iter(&text) {
+                out.push(PatternMatch {
+                    kind: *kind,
+                    first: m.start(),
+                    end: m.end(),
+                });
+            }
+        }
+        out
+    }
+
+    /// Patterns along a (cleaned) row, left to right.
+    pub fn row_patterns(&self, runs: &[Run]) -> Vec<PatternMatch> {
+        self.find(runs, &self.row_patterns)
+    }
+
+    /// Patterns down a (cleaned) column, top to bottom.
+    pub fn column_patterns(&self, runs: &[Run]) -> Vec<PatternMatch> {
+        self.find(runs, &self.column_patterns)
+    }
+}
+
+/// Join adjacent runs of one label.
+fn merge(runs: Vec<Run>) -> Vec<Run> {
+    let mut out: Vec<Run> = Vec::with_capacity(runs.len());
+    for r in runs {
+        match out.last_mut() {
+            Some(p) if p.label == r.label && p.end() == r.start => p.len += r.len,
+            _ => out.push(r),
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn line(spec: &[(Label, u32)]) -> Vec<Label> {
+        spec.iter()
+            .flat_map(|&(l, n)| std::iter::repeat_n(l, n as usize))
+            .collect()
+    }
+
+    fn shape(runs: &[Run]) -> Vec<(Label, u32)> {
+        runs.iter().map(|r| (r.label, r.len)).collect()
+    }
+
+    #[test]
+    fn speckle_on_the_water_and_a_glint_on_a_buoy_are_removed() {
+        let red = label_of(Colour::Red);
+        let labels = line(&[
+            (0, 30),
+            (red, 1),
+            (0, 10),
+            (red, 20),
+            (0, 2),
+            (red, 15),
+            (0, 40),
+        ]);
+        let f = RunFilter::new(2);
+        let clean = f.clean(&encode(&labels, 100));
+        assert_eq!(shape(&clean), vec![(0, 41), (red, 37), (0, 40)]);
+        assert_eq!(clean[1].start, 141);
+        // Lengths are conserved and the runs tile the line.
+        assert_eq!(
+            clean.iter().map(|r| r.len).sum::<u32>(),
+            labels.len() as u32
+        );
+        assert!(clean.windows(2).all(|w| w[0].end() == w[1].start));
+    }
+
+    #[test]
+    fn edge_jitter_between_two_colours_is_split() {
+        let (red, white) = (label_of(Colour::Red), label_of(Colour::White));
+        let labels = line(&[(white, 10), (0, 1), (3, 1), (red, 10)]);
+        let clean = RunFilter::new(2).clean(&encode(&labels, 0));
+        assert_eq!(shape(&clean), vec![(white, 11), (red, 11)]);
+    }
+
+    #[test]
+    fn a_line_of_only_noise_is_kept() {
+        let labels = line(&[(1, 2), (0, 1), (2, 2)]);
+        let clean = RunFilter::new(2).clean(&encode(&labels, 0));
+        assert_eq!(clean.len(), 3);
+    }
+
+    #[test]
+    fn placard_symbols_and_lamps_are_found_as_patterns() {
+        let (w, b, k) = (
+            label_of(Colour::White),
+            label_of(Colour::Blue),
+            label_of(Colour::Black),
+        );
+        let f = RunFilter::new(2);
+        let row = f.clean(&encode(
+            &line(&[(0, 20), (w, 8), (b, 12), (w, 8), (0, 20)]),
+            0,
+        ));
+        let m = f.row_patterns(&row);
+        assert_eq!(m.len(), 1);
+        assert_eq!(m[0].kind, PatternKind::PlacardSymbol);
+        assert_eq!(row[m[0].first + 1].label, b);
+        let col = f.clean(&encode(
+            &line(&[(0, 20), (label_of(Colour::Green), 10), (k, 30), (0, 9)]),
+            0,
+        ));
+        let m = f.column_patterns(&col);
+        assert_eq!(m.len(), 1);
+        assert_eq!(m[0].kind, PatternKind::LampOnPost);
+        // A white run alone, or red next to white, is no pattern.
+        let plain = f.clean(&encode(
+            &line(&[(0, 20), (w, 8), (label_of(Colour::Red), 8), (0, 9)]),
+            0,
+        ));
+        assert!(f.row_patterns(&plain).is_empty());
+    }
+}

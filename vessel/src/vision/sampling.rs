@@ -1,0 +1,247 @@
+//! The ground-plane sample pattern of paper §2.5.2.
+//!
+//! Rays are laid out once, at start-up, in the camera's level frame {L}: z along the camera's
+//! heading in the horizontal plane, x to its right, y straight down, so a ray at azimuth a
+//! (right of the heading) and declination δ (below the horizon) is
+//! (cos δ sin a, sin δ, cos δ cos a). A ray below the horizon meets the water at the
+//! horizontal distance d(δ) = h / tan δ for a camera h above the water. An object standing on
+//! the water whose base is there, at least w wide and H tall, spans the azimuths
+//! a ± atan(w / 2d) and the declinations from δ up to atan((h − H) / d): an angular height of
+//! η(δ) = δ − atan((h − H) / d(δ)). Any object whose base is nearer is bigger, which is why the
+//! paper calls assuming the ray meets the object's base conservative.
+//!
+//! Rows start at the lowest declination the camera can see (the bottom of the image, plus the
+//! attitude margin) and step up by half the angular height of a target based at the *next*
+//! row, δ_{k+1} = δ_k − η(δ_{k+1}) / 2 (solved by fixed-point iteration; η shrinks with
+//! distance, so stepping by the farther row's height is the conservative choice). An object
+//! based between two rows then spans at least the two rows above its base: its angular height
+//! exceeds the sum of two half-steps. Along row k the azimuth step is atan(w / 2 d_k), half the
+//! width of a target at that row's distance; every object the row crosses is based nearer and is
+//! at least that wide, so each row meets it at least twice. Rows continue two beyond the maximum
+//! range. That is the guarantee (checked as a property): every target of the chosen size within
+//! range and in view is sampled at least four times.
+//!
+//! Each frame the fixed rays are rotated by the attitude (roll and pitch; the level frame
+//! already carries the camera's mount yaw) into camera axes and projected through the inverse
+//! of eq. 20; those that land on the image are the pixels sampled.
+
+use nalgebra::{Matrix3, Vector3};
+
+use super::camera::{CameraMount, SphericalCamera};
+
+/// The smallest object the pattern must not miss.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TargetSize {
+    /// Width, m.
+    pub width_m: f64,
+    /// Height above the water, m.
+    pub height_m: f64,
+}
+
+/// One row of the pattern.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SampleRow {
+    /// Declination below the horizon, rad.
+    pub declination_rad: f64,
+    /// Where its rays meet the water, m.
+    pub ground_m: f64,
+    /// Azimuth step, rad.
+    pub azimuth_step_rad: f64,
+}
+
+/// A sampled pixel.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct SamplePixel {
+    /// Column.
+    pub u: u32,
+    /// Row.
+    pub v: u32,
+    /// Which pattern row it came from.
+    pub row: u16,
+}
+
+/// The pattern for one camera.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SamplePattern {
+    /// The rows, nearest first.
+    pub rows: Vec<SampleRow>,
+    /// Every ray in the level frame, with its row index.
+    rays: Vec<(Vector3<f64>, u16)>,
+    camera_height_m: f64,
+    target: TargetSize,
+}
+
+impl SamplePattern {
+    /// The pattern for `camera` mounted `camera_height_m` above the water, guaranteeing
+    /// `target` up to `max_range_m`, for attitudes within `attitude_margin_rad` of level.
+    pub fn new(
+        camera: &SphericalCamera,
+        camera_height_m: f64,
+        target: TargetSize,
+        max_range_m: f64,
+        attitude_margin_rad: f64,
+    ) -> Self {
+        let h = camera_height_m.max(0.1);
+        let [hfov, vfov] = camera.fov_rad();
+        let ground = |delta: f64| h / delta.tan();
+        let eta = |delta: f64| delta - ((h - target.height_m) / ground(delta)).atan();
+        let far = (h / max_range_m).atan();
+        let mut rows = Vec::new();
+        let mut delta = (vfov / 2.0 + attitude_margin_rad).min(80f64.to_radians());
+        let mut beyond = 0;
+        while beyond < 2 && delta > 1e-4 {
+            let d = ground(delta);
+            rows.push(SampleRow {
+                declination_rad: delta,
+                ground_m: d,
+                azimuth_step_rad: (target.width_m / (2.0 * d)).atan(),
+            });
+            if delta < far {
+                beyond += 1;
+            }
+            // δ' = δ − η(δ')/2, by fixed-point iteration from δ' = δ.
+            let mut next = delta;
+            for _ in 0..20 {
+                next = delta - eta(next) / 2.0;
+            }
+            delta = next;
+        }
+        let half_az = (hfov / 2.0 + attitude_margin_rad).min(std::f64::consts::PI);
+        let mut rays = Vec::new();
+        for (k, row) in rows.iter().enumerate() {
+            let n = (half_az / row.azimuth_step_rad).ceil() as i64;
+            let (sd, cd) = row.declination_rad.sin_cos();
+            for i in -n..=n {
+                let a = i as f64 * row.azimuth_step_rad;
+                let (sa, ca) = a.sin_cos();
+                rays.push((Vector3::new(cd * sa, sd, cd * ca), k as u16));
+            }
+        }
+        Self {
+            rows,
+            rays,
+            camera_height_m: h,
+            target,
+        }
+    }
+
+    /// Every ray in the level frame and its row.
+    pub fn level_rays(&self) -> &[(Vector3<f64>, u16)] {
+        &self.rays
+    }
+
+    /// The camera height the pattern was laid out for, m.
+    pub fn camera_height_m(&self) -> f64 {
+        self.camera_height_m
+    }
+
+    /// The target it guarantees.
+    pub fn target(&self) -> TargetSize {
+        self.target
+    }
+
+    /// The pixels sampled in a frame taken at attitude (roll, pitch).
+    pub fn pixels(
+        &self,
+        camera: &SphericalCamera,
+        mount: &CameraMount,
+        roll_rad: f64,
+        pitch_rad: f64,
+    ) -> Vec<SamplePixel> {
+        let r = level_to_camera(mount, roll_rad, pitch_rad);
+        let mut out = Vec::with_capacity(self.rays.len() / 2);
+        for (ray, row) in &self.rays {
+            let c = r * ray;
+            if c.z <= 0.0 {
+                continue;
+            }
+            if let Some(p) = camera.pixel(&c)
+                && camera.contains(p)
+            {
+                out.push(SamplePixel {
+                    u: p.u as u32,
+                    v: p.v as u32,
+                    row: *row,
+                });
+            }
+        }
+        out
+    }
+}
+
+/// R_c^L: the camera's level frame into camera axes at attitude (roll, pitch). The level frame
+/// is the camera's axes at zero attitude, R_L^n = (R_b^c)ᵀ at zero yaw, so R_c^L =
+/// R_b^c R_n^b(φ, θ, 0) (R_b^c)ᵀ.
+pub fn level_to_camera(mount: &CameraMount, roll_rad: f64, pitch_rad: f64) -> Matrix3<f64> {
+    let r_nb = crate::kinematics::ned_from_body(roll_rad, pitch_rad, 0.0);
+    mount.rotation_cb * r_nb.transpose() * mount.rotation_cb.transpose()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    fn wide() -> SphericalCamera {
+        SphericalCamera::with_fov(1280, 720, 110f64.to_radians())
+    }
+
+    const TARGET: TargetSize = TargetSize {
+        width_m: 0.35,
+        height_m: 0.3,
+    };
+
+    fn pattern() -> SamplePattern {
+        SamplePattern::new(&wide(), 1.2, TARGET, 40.0, 10f64.to_radians())
+    }
+
+    #[test]
+    fn the_pattern_samples_under_one_percent_of_the_pixels() {
+        let cam = wide();
+        let mount = CameraMount::looking(0.0, Vector3::new(0.0, 0.0, -1.2));
+        let px = pattern().pixels(&cam, &mount, 0.0, 0.0);
+        let fraction = px.len() as f64 / f64::from(cam.width * cam.height);
+        assert!(fraction < 0.01, "{fraction}");
+        assert!(px.len() > 500, "{}", px.len());
+    }
+
+    proptest! {
+        /// A target-sized box standing on the water anywhere in range and in view, at any
+        /// attitude within the margin, is hit by at least four sampled pixels.
+        #[test]
+        fn every_target_in_view_is_sampled_at_least_four_times(
+            range in 2.5f64..40.0,
+            azimuth_share in -1.0f64..1.0,
+            roll_deg in -10.0f64..10.0,
+            pitch_deg in -10.0f64..10.0,
+        ) {
+            let cam = wide();
+            let mount = CameraMount::looking(0.0, Vector3::new(0.0, 0.0, -1.2));
+            let p = pattern();
+            let h = 1.2;
+            // The box's extent in the level frame: azimuths and declinations.
+            let half_az = (TARGET.width_m / 2.0 / range).atan();
+            let az = azimuth_share * (55f64.to_radians() - half_az);
+            let (bottom, top) = ((h / range).atan(), ((h - TARGET.height_m) / range).atan());
+            // Only boxes wholly on the image count as in view.
+            let r = level_to_camera(&mount, roll_deg.to_radians(), pitch_deg.to_radians());
+            let on_image = |a: f64, d: f64| {
+                let ray = Vector3::new(d.cos() * a.sin(), d.sin(), d.cos() * a.cos());
+                cam.pixel(&(r * ray)).is_some_and(|q| cam.contains(q))
+            };
+            prop_assume!([(az - half_az, bottom), (az + half_az, bottom), (az - half_az, top), (az + half_az, top)]
+                .iter()
+                .all(|&(a, d)| on_image(a, d)));
+            let hits = p
+                .level_rays()
+                .iter()
+                .filter(|(ray, _)| {
+                    let d = ray.y.asin();
+                    let a = ray.x.atan2(ray.z);
+                    (a - az).abs() <= half_az && d <= bottom && d >= top && on_image(a, d)
+                })
+                .count();
+            prop_assert!(hits >= 4, "{hits} hits at {range} m");
+        }
+    }
+}
