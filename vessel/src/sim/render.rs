@@ -75,8 +75,8 @@ impl Lighting {
         let low = (1.0 - (e / 0.5).min(1.0)).powi(2);
         let warm = V3::new(1.0, 1.0 - 0.45 * low, 1.0 - 0.75 * low);
         let strength = (e.sin() / 0.94).powf(0.6) * (1.0 - 0.8 * cloud);
-        let sun = warm * (1.9 * strength);
-        let sky_strength = 0.08 + 0.42 * (e.sin() / 0.94).powf(0.5);
+        let sun = warm * (1.3 * strength);
+        let sky_strength = 0.08 + 0.5 * (e.sin() / 0.94).powf(0.5);
         let sky_tint = V3::new(0.8, 0.9, 1.1).lerp(&V3::new(1.0, 0.85, 0.7), low);
         let ambient = sky_tint.lerp(&V3::new(0.95, 0.95, 0.95), cloud) * sky_strength;
         (sun, ambient)
@@ -598,7 +598,7 @@ impl Renderer {
                             Some((a, b, c, e)) => (a.min(i), b.min(j), c.max(i), e.max(j)),
                         });
                         let lambert = |alb: V3| {
-                            let diffuse = (-hit.normal.dot(&sun_dir)).max(0.0);
+                            let diffuse = hit.normal.dot(&sun_dir).max(0.0);
                             alb.component_mul(&(ambient + sun * diffuse))
                         };
                         match prims[k].material {

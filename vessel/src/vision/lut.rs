@@ -7,11 +7,13 @@
 //! read.
 //!
 //! A hint (a box around an object, or one pixel on it) labels every cell its pixels fall in, and
-//! the cells next to those (one step in each of Y, U, V): a box of a few hundred pixels covers
-//! the object's shading and the sensor's noise. Extension (§2.5.3) closes the loop with the
+//! the cells next to those (one step in each of Y, U, V; in Y only for white and black, whose
+//! neighbours in chroma are the sky and the water, and four steps in Y for white, whose
+//! brightness follows the way a board faces the sun): a box of a few hundred pixels covers the
+//! object's shading and the sensor's noise. Extension (§2.5.3) closes the loop with the
 //! shape detectors: pixels inside a fitted shape, away from its edge, that the table leaves
-//! unlabelled are labelled with the shape's colour when their cell is within
-//! [`ColourLut::EXTEND_REACH`] steps of a cell already carrying that colour. So the labelled
+//! unlabelled are labelled with the shape's colour when their cell is within two steps in Y and
+//! one in U and V of a cell already carrying that colour. So the labelled
 //! region follows a colour as the light drifts (noon to dusk), one small step per frame, while
 //! a colour far from anything labelled (the water behind a mis-fit) is never taken; cells of
 //! another colour are never relabelled.
@@ -80,8 +82,8 @@ fn cell_at(c: [i32; 3]) -> Option<usize> {
 pub enum Hint {
     /// Every pixel in the box (u0, v0, u1, v1), inclusive, is the colour.
     Box(u32, u32, u32, u32),
-    /// This pixel is the colour; so are its 4-connected neighbours within a small colour
-    /// distance, up to a few hundred pixels (a flood fill).
+    /// This pixel is the colour; so is the region around it that shades smoothly from it (a
+    /// flood fill that stops at edges).
     Pixel(u32, u32),
 }
 
@@ -106,8 +108,11 @@ impl Default for ColourLut {
 }
 
 impl ColourLut {
-    /// How far (cells, Chebyshev distance in Y, U, V) extension reaches from a labelled cell.
+    /// How far (cells) extension reaches from a labelled cell in Y: light changes brightness
+    /// most.
     pub const EXTEND_REACH: i32 = 2;
+    /// How far (cells) extension reaches in U and V.
+    pub const EXTEND_REACH_CHROMA: i32 = 1;
 
     /// An empty table: nothing is of interest.
     pub fn new() -> Self {
@@ -156,12 +161,18 @@ impl ColourLut {
         }
         seeded.sort_unstable();
         seeded.dedup();
+        // Neutral colours (white, black) sit next to the sky and the water in chroma: they
+        // are not widened in U and V.
+        let neutral = matches!(colour, Colour::White | Colour::Black);
+        let chroma = i32::from(!neutral);
+        // A white board's brightness follows the way it faces the sun: widen it in Y.
+        let luma = if colour == Colour::White { 4 } else { 1 };
         let mut count = 0;
         for &c in &seeded {
             let [y, u, v] = cell_coords(c);
-            for dy in -1..=1 {
-                for du in -1..=1 {
-                    for dv in -1..=1 {
+            for dy in -luma..=luma {
+                for du in -chroma..=chroma {
+                    for dv in -chroma..=chroma {
                         if let Some(n) = cell_at([y + dy, u + du, v + dv])
                             && self.labels[n] == 0
                         {
@@ -187,10 +198,10 @@ impl ColourLut {
                 continue;
             }
             let [y, u, v] = cell_coords(c);
-            let r = Self::EXTEND_REACH;
-            let near = (-r..=r).any(|dy| {
-                (-r..=r).any(|du| {
-                    (-r..=r).any(|dv| {
+            let (ry, rc) = (Self::EXTEND_REACH, Self::EXTEND_REACH_CHROMA);
+            let near = (-ry..=ry).any(|dy| {
+                (-rc..=rc).any(|du| {
+                    (-rc..=rc).any(|dv| {
                         cell_at([y + dy, u + du, v + dv]).is_some_and(|n| self.labels[n] == label)
                     })
                 })
@@ -204,24 +215,23 @@ impl ColourLut {
     }
 }
 
-/// The pixels 4-connected to (u, v) whose colour is within a small YUV distance of it, at
-/// most 4096.
+/// The pixels 4-connected to (u, v) through neighbours of similar colour (a step of at most
+/// 12 in Y and 6 in U and V, so a shading gradient is followed and an edge is not), whose
+/// chroma stays within 24 of the hint's, at most 4096.
 fn flood(image: &RgbImage, u: u32, v: u32) -> Vec<[u8; 3]> {
     let (w, h) = image.dimensions();
     if u >= w || v >= h {
         return Vec::new();
     }
     let seed = yuv(image.get_pixel(u, v).0);
-    let close = |p: [u8; 3]| {
-        let q = yuv(p);
-        (0..3).all(|k| (i32::from(q[k]) - i32::from(seed[k])).abs() <= if k == 0 { 40 } else { 14 })
-    };
+    let diff = |a: [u8; 3], b: [u8; 3], k: usize| (i32::from(a[k]) - i32::from(b[k])).abs();
     let mut seen = vec![false; (w * h) as usize];
     let mut stack = vec![(u, v)];
     let mut out = Vec::new();
     seen[(v * w + u) as usize] = true;
     while let Some((x, y)) = stack.pop() {
         let p = image.get_pixel(x, y).0;
+        let here = yuv(p);
         out.push(p);
         if out.len() >= 4096 {
             break;
@@ -234,8 +244,11 @@ fn flood(image: &RgbImage, u: u32, v: u32) -> Vec<[u8; 3]> {
         ];
         for (nx, ny) in neighbours {
             if nx < w && ny < h && !seen[(ny * w + nx) as usize] {
-                seen[(ny * w + nx) as usize] = true;
-                if close(image.get_pixel(nx, ny).0) {
+                let q = yuv(image.get_pixel(nx, ny).0);
+                let step = diff(q, here, 0) <= 12 && diff(q, here, 1) <= 6 && diff(q, here, 2) <= 6;
+                let near_seed = diff(q, seed, 1) <= 24 && diff(q, seed, 2) <= 24;
+                if step && near_seed {
+                    seen[(ny * w + nx) as usize] = true;
                     stack.push((nx, ny));
                 }
             }

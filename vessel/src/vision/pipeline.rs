@@ -71,6 +71,8 @@ pub struct VisionConfig {
     pub lamp_radius_m: f64,
     /// The light buoy's lamp top above the water, m.
     pub lamp_top_m: f64,
+    /// Detections whose shape explains fewer of their edge points are dropped.
+    pub min_confidence: f64,
     /// Whether shapes extend the LUT.
     pub extend_lut: bool,
 }
@@ -95,6 +97,7 @@ impl Default for VisionConfig {
             placard_top_m: 2.0,
             lamp_radius_m: 0.2,
             lamp_top_m: 2.0,
+            min_confidence: 0.6,
             extend_lut: true,
         }
     }
@@ -213,6 +216,8 @@ struct Blob {
     symbols: Vec<(Label, Segment)>,
     /// Where a lamp's post ends below it, per column that showed the pattern (v).
     post_bottoms: Vec<f64>,
+    /// What else the scan covered (a lamp's post), so its samples do not seed again.
+    covers: Option<(f64, f64, f64, f64)>,
 }
 
 impl Blob {
@@ -231,6 +236,30 @@ impl Blob {
             ),
             |(a, b, c, d), p| (a.min(p.x), b.min(p.y), c.max(p.x), d.max(p.y)),
         )
+    }
+}
+
+/// A frame rotated about `centre` by `angle` so that the world's vertical is the image's.
+#[derive(Debug, Clone, Copy)]
+struct Upright {
+    centre: Point,
+    /// The vertical's tilt in the image, clockwise, rad.
+    angle: f64,
+}
+
+impl Upright {
+    fn rotate(&self, p: &Point, angle: f64) -> Point {
+        let (s, c) = angle.sin_cos();
+        let d = p - self.centre;
+        self.centre + Point::new(c * d.x - s * d.y, s * d.x + c * d.y)
+    }
+
+    fn to_upright(&self, p: &Point) -> Point {
+        self.rotate(p, -self.angle)
+    }
+
+    fn to_image(&self, p: &Point) -> Point {
+        self.rotate(p, self.angle)
     }
 }
 
@@ -392,6 +421,7 @@ impl CameraVision {
             .into_iter()
             .filter_map(|b| self.detect(&b, &r_cl, &mut rng).map(|d| (d, b)))
             .collect();
+        found.retain(|(d, _)| d.confidence >= self.config.min_confidence);
         // A lit light buoy's post is its own black blob: it belongs to the lamp above it.
         let lamps: Vec<(f64, f64, f64)> = found
             .iter()
@@ -422,10 +452,12 @@ impl CameraVision {
 
     fn inside_any(&self, blobs: &[Blob], u: i32, v: i32) -> bool {
         let (u, v) = (f64::from(u), f64::from(v));
-        blobs.iter().any(|b| {
-            let (u0, v0, u1, v1) = b.bbox();
+        let within = |(u0, v0, u1, v1): (f64, f64, f64, f64)| {
             u >= u0 - 2.0 && u <= u1 + 2.0 && v >= v0 - 2.0 && v <= v1 + 2.0
-        })
+        };
+        blobs
+            .iter()
+            .any(|b| within(b.bbox()) || b.covers.is_some_and(within))
     }
 
     /// Scan a line through `seed` (along u for a row, v for a column) until `gap` background
@@ -559,6 +591,13 @@ impl CameraVision {
         {
             return None;
         }
+        // A black post with a lamp on top: the lamp is above the horizon, where the pattern
+        // does not sample, so the post leads to it. Look just above the post's top row.
+        if label == label_of(Colour::Black)
+            && let Some(lamp) = self.lamp_above(c, &blob)
+        {
+            return Some(lamp);
+        }
         // Columns across the blob, each seeded at the middle of its row extent.
         let black = label_of(Colour::Black);
         for k in 1..=7 {
@@ -590,16 +629,67 @@ impl CameraVision {
                 b: Point::new(xm, f64::from(r.end())),
             });
             for m in self.filter.column_patterns(&line.runs) {
-                if m.kind == PatternKind::LampOnPost
-                    && m.first == line.target
-                    && line.runs[m.first + 1].label == black
-                {
+                if m.kind != PatternKind::LampOnPost {
+                    continue;
+                }
+                if m.first == line.target && line.runs[m.first + 1].label == black {
                     blob.post_bottoms
                         .push(f64::from(line.runs[m.first + 1].end()));
                 }
             }
         }
         Some(blob)
+    }
+
+    /// The lamp on top of a black post blob, scanned as its own blob, with the post's bottom
+    /// as its base; `None` when nothing red, green or blue sits on the post.
+    fn lamp_above(&self, c: &Classifier, post: &Blob) -> Option<Blob> {
+        let top = post.rows.iter().min_by(|a, b| a.a.y.total_cmp(&b.a.y))?;
+        let (_, _, _, bottom) = post.bbox();
+        let width = top.b.x - top.a.x;
+        let lamps = [Colour::Red, Colour::Green, Colour::Blue].map(label_of);
+        let w = c.image.width() as i32;
+        for dy in 1..=3 {
+            let y = top.a.y.floor() as i32 - dy;
+            if y < 0 {
+                break;
+            }
+            let (x0, x1) = ((top.a.x - 2.0) as i32, (top.b.x + 2.0) as i32);
+            for x in x0.max(0)..x1.min(w) {
+                let l = c.at(x, y);
+                if !lamps.contains(&l) {
+                    continue;
+                }
+                let mut lamp = self.scan_blob(c, x, y, l)?;
+                let (lu0, _, lu1, _) = lamp.bbox();
+                // A lamp is wider than its post, but not by much.
+                if lu1 - lu0 > 4.0 * width.max(2.0) {
+                    return None;
+                }
+                lamp.post_bottoms.push(bottom);
+                lamp.covers = Some(post.bbox());
+                return Some(lamp);
+            }
+        }
+        None
+    }
+
+    /// The upright frame at image point `p`: the direction the world's vertical takes there.
+    fn upright_at(&self, p: Point, r_cl: &Matrix3<f64>) -> Upright {
+        let level = r_cl.transpose() * self.camera.ray(PixelPoint { u: p.x, v: p.y });
+        let declination = level.y.clamp(-1.0, 1.0).asin();
+        let azimuth = level.x.atan2(level.z);
+        let higher = declination - 0.01;
+        let above = Vector3::new(
+            higher.cos() * azimuth.sin(),
+            higher.sin(),
+            higher.cos() * azimuth.cos(),
+        );
+        let angle = self
+            .camera
+            .pixel(&(r_cl * above))
+            .map_or(0.0, |q| (q.u - p.x).atan2(p.y - q.v));
+        Upright { centre: p, angle }
     }
 
     /// Fit, classify and range a blob.
@@ -610,6 +700,33 @@ impl CameraVision {
         rng: &mut ChaCha8Rng,
     ) -> Option<VisionDetection> {
         let colour = colour_of(b.label)?;
+        // Fit in a frame where the world's vertical is the image's: the roll (and, for a
+        // side camera, the pitch) tilts upright edges.
+        let up = {
+            let (u0, v0, u1, v1) = b.bbox();
+            self.upright_at(Point::new((u0 + u1) / 2.0, (v0 + v1) / 2.0), r_cl)
+        };
+        let turn = |s: &Segment| Segment {
+            a: up.to_upright(&s.a),
+            b: up.to_upright(&s.b),
+        };
+        let rows: Vec<Segment> = b.rows.iter().map(turn).collect();
+        let columns: Vec<Segment> = b.columns.iter().map(turn).collect();
+        let b = &Blob {
+            label: b.label,
+            rows,
+            columns,
+            symbols: b.symbols.iter().map(|(l, s)| (*l, turn(s))).collect(),
+            post_bottoms: b
+                .post_bottoms
+                .iter()
+                .map(|v| {
+                    let (u0, _, u1, _) = b.bbox();
+                    up.to_upright(&Point::new((u0 + u1) / 2.0, *v)).y
+                })
+                .collect(),
+            covers: b.covers,
+        };
         let (u0, v0, u1, v1) = b.bbox();
         let d = self.config.inlier_px;
         let iters = self.config.ransac_iterations;
@@ -637,6 +754,7 @@ impl CameraVision {
                 Point::new((m.left + m.right) / 2.0, (m.top + m.bottom) / 2.0),
                 m.bottom,
                 r_cl,
+                &up,
             );
         }
         if !b.post_bottoms.is_empty()
@@ -658,6 +776,7 @@ impl CameraVision {
                 Point::new((m.left + m.right) / 2.0, (m.top + m.bottom) / 2.0),
                 post,
                 r_cl,
+                &up,
             );
         }
         // A buoy shows 2r wide by 1.5r tall; a totem about 1.0 m by 0.46 m.
@@ -704,7 +823,7 @@ impl CameraVision {
             }
         }?;
         self.finish_detection(
-            class, colour, None, confidence, edges, centre, edges.3, r_cl,
+            class, colour, None, confidence, edges, centre, edges.3, r_cl, &up,
         )
     }
 
@@ -719,8 +838,24 @@ impl CameraVision {
         centre: Point,
         base_v: f64,
         r_cl: &Matrix3<f64>,
+        up: &Upright,
     ) -> Option<VisionDetection> {
-        let ray = |u: f64, v: f64| self.camera.ray(PixelPoint { u, v });
+        // Measurement points are in the upright frame; rays come from the image.
+        let ray = |u: f64, v: f64| {
+            let p = up.to_image(&Point::new(u, v));
+            self.camera.ray(PixelPoint { u: p.x, v: p.y })
+        };
+        let corners = [(left, top), (right, top), (left, bottom), (right, bottom)]
+            .map(|(u, v)| up.to_image(&Point::new(u, v)));
+        let image_box = corners.iter().fold(
+            (
+                f64::INFINITY,
+                f64::INFINITY,
+                f64::NEG_INFINITY,
+                f64::NEG_INFINITY,
+            ),
+            |(a, b, c, d), p| (a.min(p.x), b.min(p.y), c.max(p.x), d.max(p.y)),
+        );
         let angle = |a: Vector3<f64>, b: Vector3<f64>| a.dot(&b).clamp(-1.0, 1.0).acos();
         let cy = centre.y;
         let width = angle(ray(left, cy), ray(right, cy));
@@ -754,7 +889,7 @@ impl CameraVision {
             angular_width_rad: width,
             angular_height_rad: height,
             range,
-            bbox: (left, top, right, bottom),
+            bbox: image_box,
             confidence,
         })
     }

@@ -1,0 +1,57 @@
+//! Debug one object: `cargo run -p vessel --example vision_one -- KIND RANGE`.
+
+use nalgebra::Vector3;
+use shared::messages::{Colour, Symbol};
+use vessel::sim::camera_scenes::{CameraScene, calibrated_lut, light_buoy, placard, totem};
+use vessel::sim::render::{Lighting, Renderer};
+use vessel::sim::world::WorldObject;
+use vessel::vision::camera::default_rig;
+use vessel::vision::pipeline::{CameraVision, VisionConfig};
+
+fn main() -> anyhow::Result<()> {
+    let args: Vec<String> = std::env::args().collect();
+    let kind = args.get(1).cloned().unwrap_or_else(|| "placard".into());
+    let range: f64 = args.get(2).map_or(Ok(12.0), |s| s.parse())?;
+    let facing: f64 = args.get(3).map_or(Ok(0.0), |s| s.parse())?;
+    let roll: f64 = args.get(4).map_or(Ok(0.0), |s| s.parse())?;
+    let rig = default_rig();
+    let cam = &rig[0];
+    let o = match kind.as_str() {
+        "placard" => placard(Colour::Red, Symbol::Cross, range, 0.0, 180.0 + facing),
+        "light" => light_buoy(vec![Colour::Blue, Colour::Red, Colour::Green], range, 0.0),
+        "totem" => totem(Colour::Yellow, range, 0.0),
+        _ => WorldObject::buoy(Colour::Blue, range, 0.0, 0.5),
+    };
+    let scene = CameraScene {
+        objects: vec![o],
+        vessels: vec![],
+        position_ned_m: Vector3::zeros(),
+        rpy_rad: [roll.to_radians(), 0.0, 0.0],
+        time_s: 0.2,
+        lighting: Lighting::noon(),
+    };
+    let mut lut = calibrated_lut(cam);
+    let frame = Renderer::new(cam.model()).render(&scene.scene(), &scene.camera_pose(cam), 1);
+    frame.image.save("/tmp/one.png")?;
+    println!("truth {:?}", frame.objects);
+    let v = CameraVision::new(cam, &VisionConfig::default());
+    let r = v.process(&frame.image, &mut lut, roll.to_radians(), 0.0);
+    for d in &r.detections {
+        println!(
+            "{:?} {:?} {:?} conf {:.2} bbox {:?} range {:?}",
+            d.class, d.colour, d.symbol, d.confidence, d.bbox, d.range
+        );
+    }
+    if let Some((u0, v0, u1, v1)) = frame.objects[0].bbox {
+        for y in (v0..=v1).step_by(((v1 - v0) / 12).max(1) as usize) {
+            let row: String = (u0..=u1)
+                .map(|x| {
+                    let l = lut.classify(frame.image.get_pixel(x, y).0);
+                    char::from(b'.' + if l == 0 { 0 } else { l + 18 })
+                })
+                .collect();
+            println!("{y:4} {row}");
+        }
+    }
+    Ok(())
+}

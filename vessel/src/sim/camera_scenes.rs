@@ -1,0 +1,411 @@
+//! Seeded camera scenes with ground truth, for scoring the vision pipeline: random buoys,
+//! totems, placards, light buoys and vessels in front of one camera of the rig, at random
+//! ranges, attitudes and light; the operator's colour hints on a calibration frame; and the
+//! matching of detections to the truth.
+//!
+//! An object counts (must be found) when it is within range, at least 70% unoccluded, wholly
+//! on the image, and (for the light buoy) lit. Objects that exist but do not count — too far,
+//! hidden, cut by the image edge, a dark lamp — are "don't care": a detection of one is neither
+//! right nor wrong. Everything else a detection lands on, or empty water, is a false positive.
+
+use nalgebra::Vector3;
+use rand::seq::IndexedRandom;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use shared::messages::{Colour, ObjectClass, Symbol};
+
+use super::render::{
+    CameraPose, Lighting, ObjectPixels, RenderedFrame, Renderer, Scene, VesselShape,
+};
+use super::world::{ObjectKind, WorldObject};
+use crate::vision::camera::{CameraConfig, PixelPoint};
+use crate::vision::lut::{ColourLut, Hint};
+use crate::vision::pipeline::VisionDetection;
+
+/// A scene in front of one camera.
+#[derive(Debug, Clone)]
+pub struct CameraScene {
+    /// Objects (NED about the vessel's start).
+    pub objects: Vec<WorldObject>,
+    /// Other vessels.
+    pub vessels: Vec<VesselShape>,
+    /// Vessel position, NED m.
+    pub position_ned_m: Vector3<f64>,
+    /// Vessel roll, pitch, yaw, rad.
+    pub rpy_rad: [f64; 3],
+    /// Time (the light buoy's phase, the waves), s.
+    pub time_s: f64,
+    /// The light.
+    pub lighting: Lighting,
+}
+
+impl CameraScene {
+    /// The scene as the renderer takes it.
+    pub fn scene(&self) -> Scene<'_> {
+        Scene {
+            objects: &self.objects,
+            vessels: &self.vessels,
+            time_s: self.time_s,
+            lighting: self.lighting,
+        }
+    }
+
+    /// The camera's pose in this scene.
+    pub fn camera_pose(&self, camera: &CameraConfig) -> CameraPose {
+        CameraPose::of(&camera.mount(), self.position_ned_m, self.rpy_rad)
+    }
+}
+
+/// Buoy colours and radii the scenes draw from (the RobotX obstacle and gate buoys).
+const BUOY_COLOURS: [Colour; 6] = [
+    Colour::Red,
+    Colour::Green,
+    Colour::Blue,
+    Colour::Yellow,
+    Colour::Black,
+    Colour::Orange,
+];
+const BUOY_RADII: [f64; 4] = [0.25, 0.4, 0.5, 0.75];
+const TOTEM_COLOURS: [Colour; 5] = [
+    Colour::Red,
+    Colour::Green,
+    Colour::Blue,
+    Colour::Yellow,
+    Colour::Black,
+];
+const SIGNAL_COLOURS: [Colour; 3] = [Colour::Red, Colour::Green, Colour::Blue];
+
+/// A placard: a white board facing `facing_deg` with a symbol of `colour`.
+pub fn placard(
+    colour: Colour,
+    symbol: Symbol,
+    north_m: f64,
+    east_m: f64,
+    facing_deg: f64,
+) -> WorldObject {
+    WorldObject {
+        kind: ObjectKind::Placard,
+        radius_m: 0.6,
+        height_m: Some(2.0),
+        symbol: Some(symbol),
+        facing_deg: Some(facing_deg),
+        ..WorldObject::buoy(colour, north_m, east_m, 0.6)
+    }
+}
+
+/// A totem of `colour`.
+pub fn totem(colour: Colour, north_m: f64, east_m: f64) -> WorldObject {
+    WorldObject {
+        kind: ObjectKind::Totem,
+        height_m: Some(1.0),
+        ..WorldObject::buoy(colour, north_m, east_m, 0.23)
+    }
+}
+
+/// The light buoy showing `sequence`.
+pub fn light_buoy(sequence: Vec<Colour>, north_m: f64, east_m: f64) -> WorldObject {
+    WorldObject {
+        kind: ObjectKind::LightBuoy,
+        height_m: Some(2.0),
+        sequence,
+        ..WorldObject::buoy(Colour::Black, north_m, east_m, 0.2)
+    }
+}
+
+/// A random scene in front of `camera`: 3-7 objects at 3-50 m spread across its field of view,
+/// sometimes a vessel, the boat at a random heading, roll and pitch within ±5°.
+pub fn random_scene(seed: u64, camera: &CameraConfig, lighting: Lighting) -> CameraScene {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let yaw = rng.random_range(-std::f64::consts::PI..std::f64::consts::PI);
+    let look = yaw + camera.yaw_deg.to_radians();
+    let half = camera.horizontal_fov_deg.to_radians() / 2.0 * 0.9;
+    let n = rng.random_range(3..=7);
+    let mut objects: Vec<WorldObject> = Vec::new();
+    let mut taken: Vec<(f64, f64)> = Vec::new();
+    let cam_ne = {
+        let p = camera.position_m;
+        (
+            p[0] * yaw.cos() - p[1] * yaw.sin(),
+            p[0] * yaw.sin() + p[1] * yaw.cos(),
+        )
+    };
+    let mut tries = 0;
+    while objects.len() < n && tries < 200 {
+        tries += 1;
+        let range: f64 = rng.random_range(3.0f64..50.0);
+        let bearing = look + rng.random_range(-half..half);
+        // Keep objects a couple of metres apart in bearing at their range, so most are seen.
+        if taken
+            .iter()
+            .any(|&(r, b)| (b - bearing).abs() * r.min(range) < 2.5 && (r - range).abs() < 15.0)
+        {
+            continue;
+        }
+        taken.push((range, bearing));
+        let north = cam_ne.0 + range * bearing.cos();
+        let east = cam_ne.1 + range * bearing.sin();
+        let kind: f64 = rng.random();
+        let o = if kind < 0.45 {
+            let colour = *BUOY_COLOURS.choose(&mut rng).unwrap_or(&Colour::Red);
+            let radius = *BUOY_RADII.choose(&mut rng).unwrap_or(&0.5);
+            WorldObject::buoy(colour, north, east, radius)
+        } else if kind < 0.7 {
+            totem(
+                *TOTEM_COLOURS.choose(&mut rng).unwrap_or(&Colour::Red),
+                north,
+                east,
+            )
+        } else if kind < 0.88 {
+            let colour = *SIGNAL_COLOURS.choose(&mut rng).unwrap_or(&Colour::Red);
+            let symbol = *[Symbol::Circle, Symbol::Triangle, Symbol::Cross]
+                .choose(&mut rng)
+                .unwrap_or(&Symbol::Circle);
+            // Facing the camera, give or take 25°.
+            let facing =
+                (bearing + std::f64::consts::PI).to_degrees() + rng.random_range(-25.0..25.0);
+            placard(colour, symbol, north, east, facing)
+        } else {
+            let mut seq: Vec<Colour> = SIGNAL_COLOURS.to_vec();
+            seq.rotate_left(rng.random_range(0..3));
+            light_buoy(seq, north, east)
+        };
+        objects.push(o);
+    }
+    let mut vessels = Vec::new();
+    if rng.random_bool(0.3) {
+        let range = rng.random_range(8.0..40.0);
+        let bearing = look + rng.random_range(-half..half);
+        vessels.push(VesselShape {
+            north_m: cam_ne.0 + range * bearing.cos(),
+            east_m: cam_ne.1 + range * bearing.sin(),
+            yaw_rad: rng.random_range(-3.0..3.0),
+        });
+    }
+    CameraScene {
+        objects,
+        vessels,
+        position_ned_m: Vector3::new(0.0, 0.0, rng.random_range(-0.08..0.08)),
+        rpy_rad: [
+            rng.random_range(-5f64..5.0).to_radians(),
+            rng.random_range(-5f64..5.0).to_radians(),
+            yaw,
+        ],
+        time_s: rng.random_range(0.0..100.0),
+        lighting,
+    }
+}
+
+/// What a detection should have said about an object.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TruthObject {
+    /// Its class.
+    pub class: ObjectClass,
+    /// Its colour as vision names it (a placard's symbol, a lamp's current colour).
+    pub colour: Option<Colour>,
+    /// A placard's symbol.
+    pub symbol: Option<Symbol>,
+    /// Horizontal distance from the camera to its axis, m.
+    pub range_m: f64,
+    /// Whether it must be found.
+    pub counts: bool,
+    /// What it looks like in the frame.
+    pub pixels: ObjectPixels,
+}
+
+/// The truth for one rendered frame: each object, whether it counts.
+pub fn truth(
+    scene: &CameraScene,
+    camera: &CameraConfig,
+    frame: &RenderedFrame,
+    max_range_m: f64,
+) -> Vec<TruthObject> {
+    let pose = scene.camera_pose(camera);
+    scene
+        .objects
+        .iter()
+        .zip(&frame.objects)
+        .map(|(o, px)| {
+            let (class, colour) = match o.kind {
+                ObjectKind::Buoy => (ObjectClass::Buoy, Some(o.colour)),
+                ObjectKind::Totem => (ObjectClass::Totem, Some(o.colour)),
+                ObjectKind::Placard => (ObjectClass::Placard, Some(o.colour)),
+                ObjectKind::LightBuoy => (ObjectClass::LightBuoy, o.lamp_colour(scene.time_s)),
+            };
+            let range_m =
+                (o.north_m - pose.position_ned_m.x).hypot(o.east_m - pose.position_ned_m.y);
+            let on_image = px.bbox.is_some_and(|(u0, v0, u1, v1)| {
+                u0 > 1 && v0 > 1 && u1 + 2 < camera.width && v1 + 2 < camera.height
+            });
+            let unoccluded =
+                px.silhouette > 0 && f64::from(px.visible) >= 0.7 * f64::from(px.silhouette);
+            TruthObject {
+                class,
+                colour,
+                symbol: o.symbol,
+                range_m,
+                counts: range_m <= max_range_m && on_image && unoccluded && colour.is_some(),
+                pixels: *px,
+            }
+        })
+        .collect()
+}
+
+/// What a detection was.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Verdict {
+    /// It found a counted object, with the right class, colour and symbol.
+    Right,
+    /// Wrong, a duplicate, or of nothing.
+    Wrong,
+    /// Of a don't-care object.
+    DontCare,
+}
+
+/// How one frame scored.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct FrameScore {
+    /// Per counted object: the class and whether a detection found it.
+    pub found: Vec<(ObjectClass, bool)>,
+    /// Per detection, in order: its class and verdict.
+    pub claimed: Vec<(ObjectClass, Verdict)>,
+    /// (truth range, detected range) for every correct, ranged detection.
+    pub ranges: Vec<(f64, f64)>,
+}
+
+/// Match detections to the truth: a detection is of an object when its centre falls in the
+/// object's visible box (grown by 3 px); it is right when class, colour and symbol agree.
+pub fn score(
+    camera: &CameraConfig,
+    truth: &[TruthObject],
+    detections: &[VisionDetection],
+) -> FrameScore {
+    let model = camera.model();
+    let mut used = vec![false; truth.len()];
+    let mut s = FrameScore::default();
+    for d in detections {
+        let p = model
+            .pixel(&d.ray_camera)
+            .unwrap_or(PixelPoint { u: -1.0, v: -1.0 });
+        let on = |t: &TruthObject| {
+            t.pixels.bbox.is_some_and(|(u0, v0, u1, v1)| {
+                p.u >= f64::from(u0) - 3.0
+                    && p.u <= f64::from(u1) + 4.0
+                    && p.v >= f64::from(v0) - 3.0
+                    && p.v <= f64::from(v1) + 4.0
+            })
+        };
+        let right = |t: &TruthObject| {
+            t.class == d.class
+                && t.colour == Some(d.colour)
+                && (t.class != ObjectClass::Placard || t.symbol == d.symbol)
+        };
+        let hit = truth
+            .iter()
+            .enumerate()
+            .find(|(k, t)| t.counts && !used[*k] && on(t) && right(t));
+        match hit {
+            Some((k, t)) => {
+                used[k] = true;
+                s.claimed.push((d.class, Verdict::Right));
+                if let Some(r) = &d.range {
+                    s.ranges.push((t.range_m, r.range_m));
+                }
+            }
+            None => {
+                let dont_care = truth.iter().any(|t| !t.counts && on(t));
+                let verdict = if dont_care {
+                    Verdict::DontCare
+                } else {
+                    Verdict::Wrong
+                };
+                s.claimed.push((d.class, verdict));
+            }
+        }
+    }
+    for (k, t) in truth.iter().enumerate() {
+        if t.counts {
+            s.found.push((t.class, used[k]));
+        }
+    }
+    s
+}
+
+/// The operator's hints: noon calibration frames from `camera` with one object of each
+/// colour about ten metres out (then the light buoy showing each of its colours), and one pixel
+/// hint per object (the middle of each; for white, the board above a placard's symbol).
+pub fn calibrated_lut(camera: &CameraConfig) -> ColourLut {
+    let look = camera.yaw_deg.to_radians();
+    let fov = camera.horizontal_fov_deg.to_radians() * 0.8;
+    let layout = |kinds: Vec<Box<dyn Fn(f64, f64, f64) -> WorldObject>>| {
+        let n = kinds.len();
+        let bearing = |k: usize| look - fov / 2.0 + fov * (k as f64 + 0.5) / n as f64;
+        // Ten metres out, or nearer for a narrow lens so that neighbours do not overlap.
+        let range = (6.0 / (fov / n as f64)).min(10.0);
+        kinds
+            .iter()
+            .enumerate()
+            .map(|(k, make)| {
+                let b = bearing(k);
+                make(
+                    range * b.cos(),
+                    range * b.sin(),
+                    (b + std::f64::consts::PI).to_degrees(),
+                )
+            })
+            .collect::<Vec<_>>()
+    };
+    let mut first: Vec<Box<dyn Fn(f64, f64, f64) -> WorldObject>> = [
+        Colour::Red,
+        Colour::Green,
+        Colour::Blue,
+        Colour::Yellow,
+        Colour::Black,
+        Colour::Orange,
+    ]
+    .into_iter()
+    .map(|c| {
+        Box::new(move |n, e, _| WorldObject::buoy(c, n, e, 0.5))
+            as Box<dyn Fn(f64, f64, f64) -> WorldObject>
+    })
+    .collect();
+    first.push(Box::new(|n, e, facing| {
+        placard(Colour::Blue, Symbol::Circle, n, e, facing)
+    }));
+    let lamps: Vec<Box<dyn Fn(f64, f64, f64) -> WorldObject>> = SIGNAL_COLOURS
+        .into_iter()
+        .map(|c| {
+            Box::new(move |n, e, _| light_buoy(vec![c], n, e))
+                as Box<dyn Fn(f64, f64, f64) -> WorldObject>
+        })
+        .collect();
+    let renderer = Renderer::new(camera.model());
+    let mut lut = ColourLut::new();
+    for objects in [layout(first), layout(lamps)] {
+        let scene = CameraScene {
+            objects,
+            vessels: Vec::new(),
+            position_ned_m: Vector3::zeros(),
+            rpy_rad: [0.0; 3],
+            time_s: 0.0,
+            lighting: Lighting::noon(),
+        };
+        let frame = renderer.render(&scene.scene(), &scene.camera_pose(camera), 7);
+        for (o, px) in scene.objects.iter().zip(&frame.objects) {
+            let Some((u0, v0, u1, v1)) = px.bbox else {
+                continue;
+            };
+            let (w, h) = (u1 - u0, v1 - v0);
+            let (hint, colour) = match o.kind {
+                ObjectKind::Placard => (Hint::Pixel(u0 + w / 2, v0 + h / 12), Colour::White),
+                // The lamp is the top of the light buoy, as wide as the box and as tall.
+                ObjectKind::LightBuoy => (
+                    Hint::Pixel(u0 + w / 2, v0 + w / 2),
+                    o.lamp_colour(0.0).unwrap_or(Colour::Red),
+                ),
+                _ => (Hint::Pixel(u0 + w / 2, v0 + h / 2), o.colour),
+            };
+            lut.seed(&frame.image, hint, colour);
+        }
+    }
+    lut
+}
