@@ -14,10 +14,20 @@ fn main() -> anyhow::Result<()> {
     let range: f64 = args.get(2).map_or(Ok(12.0), |s| s.parse())?;
     let facing: f64 = args.get(3).map_or(Ok(0.0), |s| s.parse())?;
     let roll: f64 = args.get(4).map_or(Ok(0.0), |s| s.parse())?;
+    let yaw: f64 = args
+        .get(5)
+        .map_or(Ok(0.0), |s| s.parse::<f64>())?
+        .to_radians();
     let rig = default_rig();
     let cam = &rig[0];
     let o = match kind.as_str() {
-        "placard" => placard(Colour::Red, Symbol::Cross, range, 0.0, 180.0 + facing),
+        "placard" => placard(
+            Colour::Red,
+            Symbol::Cross,
+            range * yaw.cos(),
+            range * yaw.sin(),
+            yaw.to_degrees() + 180.0 + facing,
+        ),
         "light" => light_buoy(vec![Colour::Blue, Colour::Red, Colour::Green], range, 0.0),
         "totem" => totem(Colour::Yellow, range, 0.0),
         _ => WorldObject::buoy(Colour::Blue, range, 0.0, 0.5),
@@ -26,7 +36,7 @@ fn main() -> anyhow::Result<()> {
         objects: vec![o],
         vessels: vec![],
         position_ned_m: Vector3::zeros(),
-        rpy_rad: [roll.to_radians(), 0.0, 0.0],
+        rpy_rad: [roll.to_radians(), 0.0, yaw],
         time_s: 0.2,
         lighting: Lighting::noon(),
     };

@@ -603,6 +603,77 @@ pub fn ukf_rows(passes: usize) -> anyhow::Result<[Row; 2]> {
     ])
 }
 
+/// The sparse vision pipeline per 1280×720 frame against the dense baseline (every pixel
+/// classified, connected components, the same scan and fit), on the same rendered frames.
+pub fn vision_row(frames: u64) -> anyhow::Result<Row> {
+    use crate::sim::camera_scenes::{calibrated_lut, random_scene, score, truth};
+    use crate::sim::render::{Lighting, Renderer};
+    use crate::vision::pipeline::{CameraVision, VisionConfig};
+    let rig = crate::vision::camera::default_rig();
+    let camera = rig
+        .iter()
+        .find(|c| c.name == "starboard-bow")
+        .context("the default rig has a starboard-bow camera")?;
+    let config = VisionConfig {
+        // Both paths see the same table: no learning between them.
+        extend_lut: false,
+        ..VisionConfig::default()
+    };
+    let vision = CameraVision::new(camera, &config);
+    let renderer = Renderer::new(camera.model());
+    let lut = calibrated_lut(camera);
+    let (mut sparse_ms, mut dense_ms) = (Vec::new(), Vec::new());
+    let (mut sampled, mut classified, mut pixels) = (0usize, 0usize, 0usize);
+    let (mut found_sparse, mut found_dense, mut counted) = (0usize, 0usize, 0usize);
+    for f in 0..frames {
+        let scene = random_scene(1000 + f, camera, Lighting::noon());
+        let frame = renderer.render(&scene.scene(), &scene.camera_pose(camera), f);
+        let t = truth(&scene, camera, &frame, 40.0);
+        let (roll, pitch) = (scene.rpy_rad[0], scene.rpy_rad[1]);
+        let mut l = lut.clone();
+        let start = Instant::now();
+        let sparse = vision.process(&frame.image, &mut l, roll, pitch);
+        sparse_ms.push(start.elapsed().as_secs_f64() * 1e3);
+        let mut l = lut.clone();
+        let start = Instant::now();
+        let dense = vision.process_dense(&frame.image, &mut l, roll, pitch);
+        dense_ms.push(start.elapsed().as_secs_f64() * 1e3);
+        sampled += sparse.sampled_px;
+        classified += sparse.classified_px;
+        pixels += (camera.width * camera.height) as usize;
+        let found = |d: &[crate::vision::pipeline::VisionDetection]| {
+            score(camera, &t, d)
+                .found
+                .iter()
+                .filter(|(_, f)| *f)
+                .count()
+        };
+        found_sparse += found(&sparse.detections);
+        found_dense += found(&dense.detections);
+        counted += t.iter().filter(|o| o.counts).count();
+    }
+    let (sm, sp) = timed_percentiles(sparse_ms);
+    let (dm, dp) = timed_percentiles(dense_ms);
+    let recall = |n: usize| n as f64 / counted.max(1) as f64;
+    Ok(Row {
+        name: "vision_sparse_frame_1280x720",
+        figures: vec![
+            ("median_ms", sm),
+            ("p99_ms", sp),
+            ("pixel_fraction", sampled as f64 / pixels as f64),
+            ("classified_fraction", classified as f64 / pixels as f64),
+            ("recall", recall(found_sparse)),
+        ],
+        baseline: "dense_classify_components_same_fit",
+        baseline_figures: vec![
+            ("median_ms", dm),
+            ("p99_ms", dp),
+            ("recall", recall(found_dense)),
+        ],
+        ratio: dm / sm,
+    })
+}
+
 fn print_row(row: &Row, json: bool) {
     if json {
         println!("{}", row.to_json());
@@ -643,6 +714,7 @@ pub async fn run(args: BenchArgs) -> anyhow::Result<()> {
     for row in ukf_rows(5)? {
         print_row(&row, args.json);
     }
+    print_row(&vision_row(20)?, args.json);
     print_row(&sim_fleet_row(args.sim_seconds).await?, args.json);
     print_row(&latency_row(&gs, args.samples).await?, args.json);
     Ok(())
@@ -693,6 +765,17 @@ mod tests {
             (tau - nalgebra::Vector3::new(120.0, 30.0, -50.0)).norm() < 1e-9,
             "{tau}"
         );
+    }
+
+    #[test]
+    fn vision_row_times_both_paths_on_the_same_frames() {
+        let row = vision_row(2).expect("runs");
+        let j = row.to_json();
+        assert!(j["median_ms"].as_f64().expect("median") > 0.0);
+        let fraction = j["pixel_fraction"].as_f64().expect("fraction");
+        assert!(fraction > 0.0 && fraction < 0.01, "{fraction}");
+        assert!(j["baseline"]["median_ms"].as_f64().expect("dense") > 0.0);
+        assert!(j["ratio"].as_f64().expect("ratio").is_finite());
     }
 
     #[test]

@@ -334,9 +334,23 @@ pub fn score(
 /// colour about ten metres out (then the light buoy showing each of its colours), and one pixel
 /// hint per object (the middle of each; for white, the board above a placard's symbol).
 pub fn calibrated_lut(camera: &CameraConfig) -> ColourLut {
-    let look = camera.yaw_deg.to_radians();
+    let renderer = Renderer::new(camera.model());
+    let mut lut = ColourLut::new();
+    // Two hints per colour: one frame looking towards the noon sun (the near sides in shade)
+    // and one looking away from it (lit).
+    for look in [0.0, std::f64::consts::PI] {
+        calibrate(&renderer, camera, look, &mut lut);
+    }
+    lut
+}
+
+/// Makes an object at (north, east) facing a bearing (degrees).
+type Place = Box<dyn Fn(f64, f64, f64) -> WorldObject>;
+
+fn calibrate(renderer: &Renderer, camera: &CameraConfig, look: f64, lut: &mut ColourLut) {
+    let yaw = look - camera.yaw_deg.to_radians();
     let fov = camera.horizontal_fov_deg.to_radians() * 0.8;
-    let layout = |kinds: Vec<Box<dyn Fn(f64, f64, f64) -> WorldObject>>| {
+    let layout = |kinds: &[Place]| {
         let n = kinds.len();
         let bearing = |k: usize| look - fov / 2.0 + fov * (k as f64 + 0.5) / n as f64;
         // Ten metres out, or nearer for a narrow lens so that neighbours do not overlap.
@@ -354,7 +368,7 @@ pub fn calibrated_lut(camera: &CameraConfig) -> ColourLut {
             })
             .collect::<Vec<_>>()
     };
-    let mut first: Vec<Box<dyn Fn(f64, f64, f64) -> WorldObject>> = [
+    let mut first: Vec<Place> = [
         Colour::Red,
         Colour::Green,
         Colour::Blue,
@@ -363,29 +377,21 @@ pub fn calibrated_lut(camera: &CameraConfig) -> ColourLut {
         Colour::Orange,
     ]
     .into_iter()
-    .map(|c| {
-        Box::new(move |n, e, _| WorldObject::buoy(c, n, e, 0.5))
-            as Box<dyn Fn(f64, f64, f64) -> WorldObject>
-    })
+    .map(|c| Box::new(move |n, e, _| WorldObject::buoy(c, n, e, 0.5)) as Place)
     .collect();
     first.push(Box::new(|n, e, facing| {
         placard(Colour::Blue, Symbol::Circle, n, e, facing)
     }));
-    let lamps: Vec<Box<dyn Fn(f64, f64, f64) -> WorldObject>> = SIGNAL_COLOURS
+    let lamps: Vec<Place> = SIGNAL_COLOURS
         .into_iter()
-        .map(|c| {
-            Box::new(move |n, e, _| light_buoy(vec![c], n, e))
-                as Box<dyn Fn(f64, f64, f64) -> WorldObject>
-        })
+        .map(|c| Box::new(move |n, e, _| light_buoy(vec![c], n, e)) as Place)
         .collect();
-    let renderer = Renderer::new(camera.model());
-    let mut lut = ColourLut::new();
-    for objects in [layout(first), layout(lamps)] {
+    for objects in [layout(&first), layout(&lamps)] {
         let scene = CameraScene {
             objects,
             vessels: Vec::new(),
             position_ned_m: Vector3::zeros(),
-            rpy_rad: [0.0; 3],
+            rpy_rad: [0.0, 0.0, yaw],
             time_s: 0.0,
             lighting: Lighting::noon(),
         };
@@ -407,5 +413,105 @@ pub fn calibrated_lut(camera: &CameraConfig) -> ColourLut {
             lut.seed(&frame.image, hint, colour);
         }
     }
-    lut
+}
+
+/// Counts over many frames, per class.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Evaluation {
+    /// Per class: (found, counted objects).
+    pub recall: std::collections::BTreeMap<String, (usize, usize)>,
+    /// Per class: (right, detections that were not of don't-care objects).
+    pub precision: std::collections::BTreeMap<String, (usize, usize)>,
+    /// (truth range, detected range) of every right, ranged detection.
+    pub ranges: Vec<(f64, f64)>,
+    /// Pixels classified, summed over frames.
+    pub classified_px: usize,
+    /// Pixels sampled by the sparse pass, summed over frames.
+    pub sampled_px: usize,
+    /// Frames run.
+    pub frames: usize,
+}
+
+impl Evaluation {
+    /// Add one frame's score.
+    pub fn add(&mut self, s: &FrameScore) {
+        for (class, found) in &s.found {
+            let e = self.recall.entry(format!("{class:?}")).or_default();
+            e.0 += usize::from(*found);
+            e.1 += 1;
+        }
+        for (class, verdict) in &s.claimed {
+            if *verdict == Verdict::DontCare {
+                continue;
+            }
+            let e = self.precision.entry(format!("{class:?}")).or_default();
+            e.0 += usize::from(*verdict == Verdict::Right);
+            e.1 += 1;
+        }
+        self.ranges.extend_from_slice(&s.ranges);
+        self.frames += 1;
+    }
+
+    /// Recall over all classes.
+    pub fn overall_recall(&self) -> f64 {
+        let (a, b) = self
+            .recall
+            .values()
+            .fold((0, 0), |(a, b), (x, y)| (a + x, b + y));
+        a as f64 / b.max(1) as f64
+    }
+
+    /// Precision over all classes.
+    pub fn overall_precision(&self) -> f64 {
+        let (a, b) = self
+            .precision
+            .values()
+            .fold((0, 0), |(a, b), (x, y)| (a + x, b + y));
+        if b == 0 { 1.0 } else { a as f64 / b as f64 }
+    }
+
+    /// RMS relative range error of the right detections whose truth range is in `window`.
+    pub fn range_rms(&self, window: std::ops::Range<f64>) -> Option<f64> {
+        let e: Vec<f64> = self
+            .ranges
+            .iter()
+            .filter(|(t, _)| window.contains(t))
+            .map(|(t, d)| (d - t) / t)
+            .collect();
+        (!e.is_empty()).then(|| (e.iter().map(|x| x * x).sum::<f64>() / e.len() as f64).sqrt())
+    }
+}
+
+/// Run the sparse pipeline of every camera of `rig` over `frames` seeded random scenes (frame
+/// k from camera k mod 4, lit by `light(k)`), each camera keeping its own LUT from its
+/// calibration hints across the frames, as it would on the water.
+pub fn evaluate(
+    rig: &[CameraConfig],
+    config: &crate::vision::pipeline::VisionConfig,
+    frames: u64,
+    light: impl Fn(u64) -> Lighting,
+    max_range_m: f64,
+) -> Evaluation {
+    use crate::vision::pipeline::CameraVision;
+    let mut luts: Vec<ColourLut> = rig.iter().map(calibrated_lut).collect();
+    let visions: Vec<CameraVision> = rig.iter().map(|c| CameraVision::new(c, config)).collect();
+    let renderers: Vec<Renderer> = rig.iter().map(|c| Renderer::new(c.model())).collect();
+    let mut eval = Evaluation::default();
+    for f in 0..frames {
+        let k = (f % rig.len() as u64) as usize;
+        let camera = &rig[k];
+        let scene = random_scene(f, camera, light(f));
+        let frame = renderers[k].render(&scene.scene(), &scene.camera_pose(camera), f);
+        let t = truth(&scene, camera, &frame, max_range_m);
+        let r = visions[k].process(
+            &frame.image,
+            &mut luts[k],
+            scene.rpy_rad[0],
+            scene.rpy_rad[1],
+        );
+        eval.classified_px += r.classified_px;
+        eval.sampled_px += r.sampled_px;
+        eval.add(&score(camera, &t, &r.detections));
+    }
+    eval
 }

@@ -362,7 +362,7 @@ fn on_symbol(symbol: Symbol, along: f32, up: f32) -> bool {
     let y = (up - 0.5) / 0.3;
     match symbol {
         Symbol::Circle => x * x + y * y <= 1.0,
-        Symbol::Triangle => y >= -1.0 && y <= 1.0 && x.abs() <= (1.0 - y) / 2.0 * 1.0,
+        Symbol::Triangle => (-1.0..=1.0).contains(&y) && x.abs() <= (1.0 - y) / 2.0,
         Symbol::Cross => (x.abs() <= 1.0 && y.abs() <= 0.3) || (x.abs() <= 0.3 && y.abs() <= 1.0),
     }
 }

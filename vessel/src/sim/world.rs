@@ -107,7 +107,7 @@ impl WorldObject {
             .chain(self.height_m.iter())
             .chain(self.facing_deg.iter())
             .all(|v| v.is_finite());
-        if !finite || !(self.radius_m > 0.0 && self.radius_m <= 5.0) {
+        if !(finite && self.radius_m > 0.0 && self.radius_m <= 5.0) {
             return Err(format!("object {self:?} has a bad position or radius"));
         }
         if !(self.height() > 0.0 && self.height() <= 10.0) {

@@ -77,7 +77,7 @@ impl SphericalCamera {
     /// [`Self::contains`].
     pub fn pixel(&self, c: &Vector3<f64>) -> Option<PixelPoint> {
         let n = c.norm();
-        if !(n > 0.0) || !n.is_finite() {
+        if n <= 0.0 || !n.is_finite() {
             return None;
         }
         let c = c / n;

@@ -248,17 +248,17 @@ struct Upright {
 }
 
 impl Upright {
-    fn rotate(&self, p: &Point, angle: f64) -> Point {
+    fn rotate(self, p: &Point, angle: f64) -> Point {
         let (s, c) = angle.sin_cos();
         let d = p - self.centre;
         self.centre + Point::new(c * d.x - s * d.y, s * d.x + c * d.y)
     }
 
-    fn to_upright(&self, p: &Point) -> Point {
+    fn upright(self, p: &Point) -> Point {
         self.rotate(p, -self.angle)
     }
 
-    fn to_image(&self, p: &Point) -> Point {
+    fn image(self, p: &Point) -> Point {
         self.rotate(p, self.angle)
     }
 }
@@ -569,7 +569,9 @@ impl CameraVision {
             let mut y = v + dir;
             while y >= 0 && y < h && blob.rows.len() < 2000 {
                 let mid = (a + b) / 2;
-                let tries = [mid, a + 1, b - 2];
+                // The middle, or (where a symbol or a glint is there) nearer the edges.
+                let eighth = (b - a) / 8;
+                let tries = [mid, a + eighth, b - 1 - eighth, a + 2, b - 3];
                 let line = tries.iter().filter(|x| **x >= 0 && **x < w).find_map(|&x| {
                     (c.at(x, y) == label)
                         .then(|| self.scan_line(c, y, x, true, label))
@@ -707,8 +709,8 @@ impl CameraVision {
             self.upright_at(Point::new((u0 + u1) / 2.0, (v0 + v1) / 2.0), r_cl)
         };
         let turn = |s: &Segment| Segment {
-            a: up.to_upright(&s.a),
-            b: up.to_upright(&s.b),
+            a: up.upright(&s.a),
+            b: up.upright(&s.b),
         };
         let rows: Vec<Segment> = b.rows.iter().map(turn).collect();
         let columns: Vec<Segment> = b.columns.iter().map(turn).collect();
@@ -722,7 +724,7 @@ impl CameraVision {
                 .iter()
                 .map(|v| {
                     let (u0, _, u1, _) = b.bbox();
-                    up.to_upright(&Point::new((u0 + u1) / 2.0, *v)).y
+                    up.upright(&Point::new((u0 + u1) / 2.0, *v)).y
                 })
                 .collect(),
             covers: b.covers,
@@ -842,11 +844,11 @@ impl CameraVision {
     ) -> Option<VisionDetection> {
         // Measurement points are in the upright frame; rays come from the image.
         let ray = |u: f64, v: f64| {
-            let p = up.to_image(&Point::new(u, v));
+            let p = up.image(&Point::new(u, v));
             self.camera.ray(PixelPoint { u: p.x, v: p.y })
         };
         let corners = [(left, top), (right, top), (left, bottom), (right, bottom)]
-            .map(|(u, v)| up.to_image(&Point::new(u, v)));
+            .map(|(u, v)| up.image(&Point::new(u, v)));
         let image_box = corners.iter().fold(
             (
                 f64::INFINITY,
@@ -984,7 +986,8 @@ fn symbol_shape(rows: &[Segment]) -> Symbol {
     let (y0, y1) = (first.0 - 0.5, last.0 + 0.5);
     let wmax = rows.iter().map(|r| r.1).fold(0.0, f64::max).max(1.0);
     let span = (y1 - y0).max(1.0);
-    let templates: [(Symbol, fn(f64) -> f64); 3] = [
+    type Profile = fn(f64) -> f64;
+    let templates: [(Symbol, Profile); 3] = [
         (Symbol::Circle, |t| {
             (1.0 - (2.0 * t - 1.0).powi(2)).max(0.0).sqrt()
         }),

@@ -1,0 +1,43 @@
+//! Per-class precision and recall: `cargo run --release -p vessel --example vision_stats -- FRAMES [HOUR_FROM HOUR_TO] [noextend]`.
+
+use vessel::sim::camera_scenes::evaluate;
+use vessel::sim::render::Lighting;
+use vessel::vision::camera::default_rig;
+use vessel::vision::pipeline::VisionConfig;
+
+fn main() -> anyhow::Result<()> {
+    let args: Vec<String> = std::env::args().collect();
+    let frames: u64 = args.get(1).map_or(Ok(200), |s| s.parse())?;
+    let from: f64 = args.get(2).map_or(Ok(10.0), |s| s.parse())?;
+    let to: f64 = args.get(3).map_or(Ok(14.0), |s| s.parse())?;
+    let config = VisionConfig {
+        extend_lut: args.get(4).is_none_or(|s| s != "noextend"),
+        ..VisionConfig::default()
+    };
+    let e = evaluate(
+        &default_rig(),
+        &config,
+        frames,
+        |f| Lighting {
+            time_of_day_h: from + (to - from) * f as f64 / frames as f64,
+            cloud: (f % 5) as f64 * 0.1,
+        },
+        40.0,
+    );
+    for (c, (a, b)) in &e.recall {
+        let (p, q) = e.precision.get(c).copied().unwrap_or((0, 0));
+        println!(
+            "{c:10} recall {a}/{b} = {:.3}  precision {p}/{q} = {:.3}",
+            *a as f64 / *b as f64,
+            p as f64 / q.max(1) as f64
+        );
+    }
+    println!(
+        "overall recall {:.3} precision {:.3}; 18-22 m range RMS {:?}; classified px/frame {}",
+        e.overall_recall(),
+        e.overall_precision(),
+        e.range_rms(18.0..22.0),
+        e.classified_px / e.frames
+    );
+    Ok(())
+}

@@ -1,0 +1,143 @@
+//! The vision pipeline on rendered frames with ground truth (paper §2.5): detection, ranging,
+//! and the sparse pass against the dense baseline. Frames are generated from fixed seeds at
+//! test time; nothing rendered is committed.
+
+use shared::messages::Colour;
+use vessel::sim::camera_scenes::{calibrated_lut, evaluate, random_scene, score, truth};
+use vessel::sim::render::{Lighting, Renderer};
+use vessel::vision::camera::default_rig;
+use vessel::vision::lut::label_of;
+use vessel::vision::pipeline::{CameraVision, VisionConfig};
+
+/// Forty frames across the four cameras at noon under light cloud. The floors here are what
+/// the pipeline reaches today (recall 0.86, precision 0.99, 1.2% range error at 20 m); the
+/// issue's goal is 0.95 per class, which it does not yet meet for placards (docs/vision.md).
+#[test]
+fn rendered_frames_at_noon_are_detected_and_ranged() {
+    let e = evaluate(
+        &default_rig(),
+        &VisionConfig::default(),
+        40,
+        |_| Lighting {
+            time_of_day_h: 12.0,
+            cloud: 0.2,
+        },
+        40.0,
+    );
+    for (class, (found, of)) in &e.recall {
+        let (right, claimed) = e.precision.get(class).copied().unwrap_or((0, 0));
+        eprintln!("{class}: recall {found}/{of}, precision {right}/{claimed}");
+    }
+    let (recall, precision) = (e.overall_recall(), e.overall_precision());
+    eprintln!("recall {recall:.3}, precision {precision:.3}");
+    assert!(recall >= 0.8, "recall {recall:.3}");
+    assert!(precision >= 0.95, "precision {precision:.3}");
+    for class in ["Buoy", "Totem", "LightBuoy"] {
+        let (found, of) = e.recall[class];
+        assert!(found as f64 >= 0.85 * of as f64, "{class}: {found}/{of}");
+    }
+    let rms = e.range_rms(17.0..23.0).expect("objects near 20 m");
+    assert!(rms <= 0.05, "range error at 20 m: {rms:.3} RMS");
+    // The sparse pass samples under 1% of the pixels.
+    let fraction = e.sampled_px as f64 / (e.frames as f64 * 1280.0 * 720.0);
+    assert!(fraction < 0.01, "sampled {fraction:.4} of the pixels");
+}
+
+/// The sparse pipeline finds what the dense baseline finds on the same frames.
+#[test]
+fn the_sparse_pass_finds_what_the_dense_baseline_finds() {
+    let rig = default_rig();
+    let camera = &rig[2];
+    let config = VisionConfig {
+        extend_lut: false,
+        ..VisionConfig::default()
+    };
+    let vision = CameraVision::new(camera, &config);
+    let renderer = Renderer::new(camera.model());
+    let lut = calibrated_lut(camera);
+    let (mut sparse_found, mut dense_found) = (0, 0);
+    for seed in 0..6 {
+        let scene = random_scene(500 + seed, camera, Lighting::noon());
+        let frame = renderer.render(&scene.scene(), &scene.camera_pose(camera), seed);
+        let t = truth(&scene, camera, &frame, 40.0);
+        let (roll, pitch) = (scene.rpy_rad[0], scene.rpy_rad[1]);
+        let sparse = vision.process(&frame.image, &mut lut.clone(), roll, pitch);
+        let dense = vision.process_dense(&frame.image, &mut lut.clone(), roll, pitch);
+        let found = |d| {
+            score(camera, &t, d)
+                .found
+                .iter()
+                .filter(|(_, f)| *f)
+                .count()
+        };
+        sparse_found += found(&sparse.detections);
+        dense_found += found(&dense.detections);
+        // The dense pass classifies every pixel; the sparse one a small share of them.
+        assert_eq!(dense.classified_px, 1280 * 720);
+        assert!(
+            sparse.classified_px < dense.classified_px / 4,
+            "{}",
+            sparse.classified_px
+        );
+    }
+    eprintln!("found: sparse {sparse_found}, dense {dense_found}");
+    assert!(
+        sparse_found + 1 >= dense_found,
+        "sparse {sparse_found} vs dense {dense_found}"
+    );
+}
+
+/// However the LUT extends itself over a run of frames, open water never takes a colour that
+/// makes a detection on its own. (Bright grazing reflections can take white, which only counts
+/// around a placard's symbol; that costs scanning, see docs/vision.md.)
+#[test]
+fn the_lut_never_takes_open_water_for_an_object_colour() {
+    let rig = default_rig();
+    let camera = &rig[0];
+    let vision = CameraVision::new(camera, &VisionConfig::default());
+    let renderer = Renderer::new(camera.model());
+    let mut lut = calibrated_lut(camera);
+    let before: usize = Colour::ALL.iter().map(|c| lut.cells_of(*c)).sum();
+    let mut added = 0;
+    let mut water = Vec::new();
+    for seed in 0..8 {
+        let light = Lighting {
+            time_of_day_h: 12.0 + 0.5 * seed as f64,
+            cloud: 0.3,
+        };
+        let scene = random_scene(900 + seed, camera, light);
+        let frame = renderer.render(&scene.scene(), &scene.camera_pose(camera), seed);
+        added += vision
+            .process(&frame.image, &mut lut, scene.rpy_rad[0], scene.rpy_rad[1])
+            .lut_cells_added;
+        // Open water along the bottom of the frame, away from every object.
+        let clear = |u: u32| {
+            frame.objects.iter().chain(&frame.vessels).all(|o| {
+                o.bbox.is_none_or(|(u0, v0, u1, v1)| {
+                    u + 3 < u0 || u > u1 + 3 || 700 + 3 < v0 || 700 > v1 + 3
+                })
+            })
+        };
+        water.extend(
+            (0..1280)
+                .step_by(7)
+                .filter(|u| clear(*u))
+                .map(|u| frame.image.get_pixel(u, 700).0),
+        );
+    }
+    let after: usize = Colour::ALL.iter().map(|c| lut.cells_of(*c)).sum();
+    eprintln!("cells {before} -> {after} ({added} added by extension)");
+    assert_eq!(after, before + added);
+    assert!(water.len() > 500);
+    let white = label_of(Colour::White);
+    let taken: Vec<_> = water
+        .iter()
+        .map(|p| lut.classify(*p))
+        .filter(|l| *l != 0 && *l != white)
+        .collect();
+    assert!(
+        taken.is_empty(),
+        "{} water pixels took {taken:?}",
+        taken.len()
+    );
+}
