@@ -32,6 +32,14 @@ fn main() -> anyhow::Result<()> {
             p as f64 / q.max(1) as f64
         );
     }
+    if std::env::var("MISSES").is_ok() {
+        for (f, o) in &e.misses {
+            println!(
+                "frame {f}: {:?} {:?} {:?} at {:.1} m, {:?}",
+                o.class, o.colour, o.symbol, o.range_m, o.pixels.bbox
+            );
+        }
+    }
     println!(
         "overall recall {:.3} precision {:.3}; 18-22 m range RMS {:?}; classified px/frame {}",
         e.overall_recall(),

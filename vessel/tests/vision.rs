@@ -9,9 +9,10 @@ use vessel::vision::camera::default_rig;
 use vessel::vision::lut::label_of;
 use vessel::vision::pipeline::{CameraVision, VisionConfig};
 
-/// Forty frames across the four cameras at noon under light cloud. The floors here are what
-/// the pipeline reaches today (recall 0.86, precision 0.99, 1.2% range error at 20 m); the
-/// issue's goal is 0.95 per class, which it does not yet meet for placards (docs/vision.md).
+/// Forty frames across the four cameras at noon under light cloud. The floors sit below what
+/// the pipeline reaches today (buoys and totems all found, light buoys 8 of 9, placards 11 of
+/// 25; precision 0.97; 2% range error at 20 m): the goal is 0.95 per class, which
+/// placards do not yet meet (docs/vision.md).
 #[test]
 fn rendered_frames_at_noon_are_detected_and_ranged() {
     let e = evaluate(

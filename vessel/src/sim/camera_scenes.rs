@@ -430,6 +430,8 @@ pub struct Evaluation {
     pub sampled_px: usize,
     /// Frames run.
     pub frames: usize,
+    /// Every counted object that was not found: (frame, the object).
+    pub misses: Vec<(u64, TruthObject)>,
 }
 
 impl Evaluation {
@@ -511,7 +513,15 @@ pub fn evaluate(
         );
         eval.classified_px += r.classified_px;
         eval.sampled_px += r.sampled_px;
-        eval.add(&score(camera, &t, &r.detections));
+        let s = score(camera, &t, &r.detections);
+        let counted = t.iter().filter(|o| o.counts);
+        eval.misses.extend(
+            counted
+                .zip(&s.found)
+                .filter(|(_, (_, found))| !found)
+                .map(|(o, _)| (f, *o)),
+        );
+        eval.add(&s);
     }
     eval
 }

@@ -154,19 +154,23 @@ impl ColourLut {
             Hint::Pixel(u, v) => flood(image, u, v),
         };
         let label = label_of(colour);
+        // Cells the hint's pixels fall in, but only those holding at least 0.2% of them (and
+        // two): the tails of the sensor noise would reach into the neighbours' colours.
+        let mut cells: Vec<usize> = pixels.into_iter().map(cell_of).collect();
+        cells.sort_unstable();
+        let floor = (cells.len() / 500).max(2);
         let mut seeded = Vec::new();
-        for rgb in pixels {
-            let c = cell_of(rgb);
-            seeded.push(c);
+        for run in cells.chunk_by(|a, b| a == b) {
+            if run.len() >= floor {
+                seeded.push(run[0]);
+            }
         }
-        seeded.sort_unstable();
-        seeded.dedup();
         // Neutral colours (white, black) sit next to the sky and the water in chroma: they
         // are not widened in U and V.
         let neutral = matches!(colour, Colour::White | Colour::Black);
         let chroma = i32::from(!neutral);
         // A white board's brightness follows the way it faces the sun: widen it in Y.
-        let luma = if colour == Colour::White { 4 } else { 1 };
+        let luma = if colour == Colour::White { 4 } else { 3 };
         let mut count = 0;
         for &c in &seeded {
             let [y, u, v] = cell_coords(c);

@@ -352,7 +352,7 @@ impl CameraVision {
             for s in &samples {
                 let (u, v) = (s.u as i32, s.v as i32);
                 let label = c.at(u, v);
-                if label == 0 || self.inside_any(&blobs, u, v) {
+                if label == 0 || self.inside_any(&blobs, u, v, label) {
                     continue;
                 }
                 if let Some(b) = self.scan_blob(&c, u, v, label) {
@@ -392,7 +392,7 @@ impl CameraVision {
             };
             let mut blobs: Vec<Blob> = Vec::new();
             for (u, v, label) in seeds {
-                if self.inside_any(&blobs, u, v) {
+                if self.inside_any(&blobs, u, v, label) {
                     continue;
                 }
                 if let Some(b) = self.scan_blob(&c, u, v, label) {
@@ -450,14 +450,17 @@ impl CameraVision {
         }
     }
 
-    fn inside_any(&self, blobs: &[Blob], u: i32, v: i32) -> bool {
+    /// Whether a blob of `label` already covers (u, v): a sample of another colour there
+    /// (a buoy in front of a board, a buoy on speckled water) is still scanned.
+    fn inside_any(&self, blobs: &[Blob], u: i32, v: i32, label: Label) -> bool {
         let (u, v) = (f64::from(u), f64::from(v));
         let within = |(u0, v0, u1, v1): (f64, f64, f64, f64)| {
             u >= u0 - 2.0 && u <= u1 + 2.0 && v >= v0 - 2.0 && v <= v1 + 2.0
         };
-        blobs
-            .iter()
-            .any(|b| within(b.bbox()) || b.covers.is_some_and(within))
+        blobs.iter().any(|b| {
+            (b.label == label || b.covers.is_some()) && within(b.bbox())
+                || b.covers.is_some_and(within)
+        })
     }
 
     /// Scan a line through `seed` (along u for a row, v for a column) until `gap` background
@@ -480,23 +483,28 @@ impl CameraVision {
                 c.at(fixed, k)
             }
         };
+        // The line goes on through the target and through what a pattern could pair it with
+        // (a symbol on a board, a lamp on its post), and stops after `gap` pixels of anything
+        // else, or at MAX_SCAN_PX from the seed.
         let gap = self.config.noise_run_px as i32 + 2;
+        let partners = partners(target);
+        let goes_on = |l: Label| l == target || partners.contains(&l);
         let mut lo = seed;
         let mut quiet = 0;
         let mut left: Vec<Label> = Vec::new();
-        while lo > 0 && quiet < gap {
+        while lo > 0 && quiet < gap && seed - lo < MAX_SCAN_PX {
             lo -= 1;
             let l = at(lo);
-            quiet = if l == 0 { quiet + 1 } else { 0 };
+            quiet = if goes_on(l) { 0 } else { quiet + 1 };
             left.push(l);
         }
         let mut hi = seed;
         let mut quiet = 0;
         let mut right: Vec<Label> = vec![at(seed)];
-        while hi < limit - 1 && quiet < gap {
+        while hi < limit - 1 && quiet < gap && hi - seed < MAX_SCAN_PX {
             hi += 1;
             let l = at(hi);
-            quiet = if l == 0 { quiet + 1 } else { 0 };
+            quiet = if goes_on(l) { 0 } else { quiet + 1 };
             right.push(l);
         }
         left.reverse();
@@ -955,6 +963,23 @@ impl CameraVision {
             }
             _ => lut.extend(pixels, d.colour),
         }
+    }
+}
+
+/// How far a scan line runs from its seed each way, pixels.
+const MAX_SCAN_PX: i32 = 600;
+
+/// The labels a pattern pairs with `target`: white with a symbol's colours and back, a lamp's
+/// colours with the black post and back.
+fn partners(target: Label) -> Vec<Label> {
+    let signal = [Colour::Red, Colour::Green, Colour::Blue].map(label_of);
+    let (white, black) = (label_of(Colour::White), label_of(Colour::Black));
+    if target == white || target == black {
+        signal.to_vec()
+    } else if signal.contains(&target) {
+        vec![white, black]
+    } else {
+        Vec::new()
     }
 }
 
