@@ -10,7 +10,7 @@ use vessel::vision::lut::label_of;
 use vessel::vision::pipeline::{CameraVision, VisionConfig};
 
 /// Forty frames across the four cameras at noon under light cloud. The floors sit below what
-/// the pipeline reaches today (buoys and totems all found, light buoys 8 of 9, placards 11 of
+/// the pipeline reaches today (buoys and totems all found, light buoys 8 of 9, placards 12 of
 /// 25; precision 0.97; 2% range error at 20 m): the goal is 0.95 per class, which
 /// placards do not yet meet (docs/vision.md).
 #[test]

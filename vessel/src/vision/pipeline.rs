@@ -932,7 +932,10 @@ impl CameraVision {
         }
         match d.class {
             ObjectClass::Placard => {
-                // The symbol's core extends the symbol colour; the board's rim, white.
+                // The symbol's core extends the symbol colour. White is not extended: it sits
+                // next to the sky and its reflection on the water, and extending it from the
+                // board's rim took those in (400 frames from noon to dusk: 238 misses in the
+                // first three quarters against 190 unextended; without white, 189).
                 let sym: Vec<[u8; 3]> = b
                     .symbols
                     .iter()
@@ -948,18 +951,7 @@ impl CameraVision {
                         p
                     })
                     .collect();
-                let rim: Vec<[u8; 3]> = b
-                    .rows
-                    .iter()
-                    .flat_map(|s| {
-                        let y = s.a.y as u32;
-                        [s.a.x + 1.5, s.b.x - 2.5]
-                            .into_iter()
-                            .filter(|x| *x >= 0.0 && *x < w)
-                            .map(move |x| image.get_pixel(x as u32, y).0)
-                    })
-                    .collect();
-                lut.extend(sym, d.colour) + lut.extend(rim, Colour::White)
+                lut.extend(sym, d.colour)
             }
             _ => lut.extend(pixels, d.colour),
         }
