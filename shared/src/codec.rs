@@ -267,11 +267,17 @@ mod tests {
         round_trip(Detections {
             camera: Some(2),
             objects: vec![Detection {
-                class: ObjectClass::Buoy,
-                colour: Some("red".into()),
+                class: ObjectClass::Placard,
+                colour: Colour::Red,
+                symbol: Some(Symbol::Cross),
+                camera: 2,
+                ray_camera: [0.1, 0.02, 0.99],
                 bearing_rad: 0.3,
-                elevation_rad: -0.01,
+                base_declination_rad: 0.01,
+                angular_width_rad: 0.06,
+                angular_height_rad: 0.05,
                 range_m: Some(20.0),
+                range_variance_m2: Some(0.3),
                 position: Some(NorthEast {
                     north_m: 1.0,
                     east_m: 2.0,

@@ -183,23 +183,36 @@ pub enum ObjectClass {
     Obstacle,
 }
 
-/// One detected object.
+/// One detected object, as the vision stage of paper §2.5 reports it.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct Detection {
     /// What it is.
     pub class: ObjectClass,
-    /// Its colour name (`red`, `green`, `white`, ...), if classified.
-    pub colour: Option<String>,
-    /// Bearing in the body frame, from the bow towards starboard.
+    /// Its colour (a placard's symbol, the light buoy's lamp).
+    pub colour: Colour,
+    /// A placard's symbol.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub symbol: Option<Symbol>,
+    /// Which camera saw it (the rig's order).
+    pub camera: u8,
+    /// Unit ray to the object's centre in the camera's axes (z forward, x right, y down).
+    pub ray_camera: [f64; 3],
+    /// Bearing in the horizontal plane from the bow, towards starboard.
     pub bearing_rad: f64,
-    /// Elevation above the body x-y plane.
-    pub elevation_rad: f64,
-    /// Range from the camera, if known.
+    /// Declination of the ray to the object's base, below the horizon positive.
+    pub base_declination_rad: f64,
+    /// Angular width.
+    pub angular_width_rad: f64,
+    /// Angular height.
+    pub angular_height_rad: f64,
+    /// Horizontal range from the camera to the object's axis (§2.5.5), if ranged.
     pub range_m: Option<f64>,
-    /// Position in the vessel's NED frame, if ranged.
+    /// Its variance, m².
+    pub range_variance_m2: Option<f64>,
+    /// Position in the vessel's NED frame, if ranged and the vessel's pose is known.
     pub position: Option<NorthEast>,
-    /// Detector confidence in [0, 1].
+    /// Share of the edge points the fitted shape explains, in [0, 1].
     pub confidence: f64,
 }
 

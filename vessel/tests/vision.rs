@@ -44,6 +44,52 @@ fn rendered_frames_at_noon_are_detected_and_ranged() {
     assert!(fraction < 0.01, "sampled {fraction:.4} of the pixels");
 }
 
+/// A detection goes on the wire as `fleet/{id}/detections` carries it, placed where the truth
+/// is, and survives the codec.
+#[test]
+fn detections_go_on_the_wire_placed_in_the_ned_frame() {
+    use shared::codec::{Envelope, decode, encode};
+    use shared::messages::{Detections, NorthEast};
+    let rig = default_rig();
+    let camera = &rig[0];
+    let buoy = vessel::sim::world::WorldObject::buoy(Colour::Red, 20.0, 3.0, 0.5);
+    let scene = vessel::sim::camera_scenes::CameraScene {
+        objects: vec![buoy],
+        vessels: Vec::new(),
+        position_ned_m: nalgebra::Vector3::zeros(),
+        rpy_rad: [0.0; 3],
+        time_s: 0.0,
+        lighting: Lighting::noon(),
+    };
+    let frame = Renderer::new(camera.model()).render(&scene.scene(), &scene.camera_pose(camera), 3);
+    let r = CameraVision::new(camera, &VisionConfig::default()).process(
+        &frame.image,
+        &mut calibrated_lut(camera),
+        0.0,
+        0.0,
+    );
+    assert_eq!(r.detections.len(), 1, "{:?}", r.detections);
+    // The forward camera sits 1.5 m ahead of the body origin; the vessel heads north.
+    let at = NorthEast {
+        north_m: 1.5,
+        east_m: 0.0,
+    };
+    let m = r.detections[0].to_message(0, Some((at, 0.0)));
+    let p = m.position.expect("ranged and placed");
+    assert!(
+        (p.north_m - 20.0).abs() < 0.6 && (p.east_m - 3.0).abs() < 0.3,
+        "{p:?}"
+    );
+    assert!(m.range_variance_m2.expect("variance") > 0.0);
+    let body = Detections {
+        camera: Some(0),
+        objects: vec![m.clone()],
+    };
+    let bytes = encode(&Envelope::new(1, 2, 3, body)).expect("encodes");
+    let back = decode::<Detections>(&bytes).expect("decodes");
+    assert_eq!(back.body.objects, vec![m]);
+}
+
 /// The sparse pipeline finds what the dense baseline finds on the same frames.
 #[test]
 fn the_sparse_pass_finds_what_the_dense_baseline_finds() {

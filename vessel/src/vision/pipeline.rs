@@ -193,6 +193,44 @@ pub struct VisionDetection {
     pub confidence: f64,
 }
 
+impl VisionDetection {
+    /// The wire form, for `fleet/{id}/detections`: seen by camera `camera`; placed in the
+    /// vessel's NED frame when the camera's position and the vessel's heading are given
+    /// (the bearing is from the bow, so the NED bearing is heading + bearing).
+    pub fn to_message(
+        &self,
+        camera: u8,
+        placed_from: Option<(shared::messages::NorthEast, f64)>,
+    ) -> shared::messages::Detection {
+        let range = self.range.as_ref();
+        let position = match (range, placed_from) {
+            (Some(r), Some((at, heading_rad))) => {
+                let b = heading_rad + self.bearing_rad;
+                Some(shared::messages::NorthEast {
+                    north_m: at.north_m + r.range_m * b.cos(),
+                    east_m: at.east_m + r.range_m * b.sin(),
+                })
+            }
+            _ => None,
+        };
+        shared::messages::Detection {
+            class: self.class,
+            colour: self.colour,
+            symbol: self.symbol,
+            camera,
+            ray_camera: [self.ray_camera.x, self.ray_camera.y, self.ray_camera.z],
+            bearing_rad: self.bearing_rad,
+            base_declination_rad: self.base_declination_rad,
+            angular_width_rad: self.angular_width_rad,
+            angular_height_rad: self.angular_height_rad,
+            range_m: range.map(|r| r.range_m),
+            range_variance_m2: range.map(|r| r.variance_m2),
+            position,
+            confidence: self.confidence,
+        }
+    }
+}
+
 /// What one frame gave.
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct FrameResult {
