@@ -239,22 +239,29 @@ fn scores_are_deterministic_and_meet_the_task() {
     assert!(pose_error(0.0, 0.0) == 0.0);
 }
 
+/// A scored run of `task` on the default world, steering by `navigation`.
+fn scored(
+    task: Task,
+    seed: u64,
+    navigation: vessel::config::NavigationSource,
+) -> vessel::score::ScoreReport {
+    let c = vessel::config::VesselConfig {
+        navigation,
+        ..Default::default()
+    };
+    vessel::score::run(
+        task,
+        seed,
+        WorldSpec::default_world(),
+        c.validate().expect("valid"),
+    )
+    .expect("runs")
+}
+
 #[test]
 fn steering_by_the_estimate_keeps_station_within_a_fifth_of_truth() {
     for seed in 1..=3 {
-        let run = |navigation| {
-            let c = vessel::config::VesselConfig {
-                navigation,
-                ..Default::default()
-            };
-            vessel::score::run(
-                Task::StationKeeping,
-                seed,
-                WorldSpec::default_world(),
-                c.validate().expect("valid"),
-            )
-            .expect("runs")
-        };
+        let run = |navigation| scored(Task::StationKeeping, seed, navigation);
         let truth = run(vessel::config::NavigationSource::Truth);
         let estimate = run(vessel::config::NavigationSource::Estimate);
         let change = (estimate.score - truth.score) / truth.score;
@@ -278,19 +285,7 @@ fn steering_by_the_estimate_keeps_station_within_a_fifth_of_truth() {
 /// within a fifth of the same five runs steering by truth, and every run still succeeds.
 #[test]
 fn steering_by_the_estimate_finds_the_way_within_a_fifth_of_truth_over_seeds() {
-    let run = |navigation, seed| {
-        let c = vessel::config::VesselConfig {
-            navigation,
-            ..Default::default()
-        };
-        vessel::score::run(
-            Task::Wayfinding,
-            seed,
-            WorldSpec::default_world(),
-            c.validate().expect("valid"),
-        )
-        .expect("runs")
-    };
+    let run = |navigation, seed| scored(Task::Wayfinding, seed, navigation);
     let (mut truth_sum, mut estimate_sum) = (0.0, 0.0);
     for seed in 1..=5 {
         let truth = run(vessel::config::NavigationSource::Truth, seed);

@@ -368,17 +368,11 @@ fn calibrate(renderer: &Renderer, camera: &CameraConfig, look: f64, lut: &mut Co
             })
             .collect::<Vec<_>>()
     };
-    let mut first: Vec<Place> = [
-        Colour::Red,
-        Colour::Green,
-        Colour::Blue,
-        Colour::Yellow,
-        Colour::Black,
-        Colour::Orange,
-    ]
-    .into_iter()
-    .map(|c| Box::new(move |n, e, _| WorldObject::buoy(c, n, e, 0.5)) as Place)
-    .collect();
+    // One buoy of every buoy colour, then a placard for white.
+    let mut first: Vec<Place> = BUOY_COLOURS
+        .into_iter()
+        .map(|c| Box::new(move |n, e, _| WorldObject::buoy(c, n, e, 0.5)) as Place)
+        .collect();
     first.push(Box::new(|n, e, facing| {
         placard(Colour::Blue, Symbol::Circle, n, e, facing)
     }));

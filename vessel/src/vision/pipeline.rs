@@ -765,14 +765,14 @@ impl CameraVision {
             rows,
             columns,
             symbols: b.symbols.iter().map(|(l, s)| (*l, turn(s))).collect(),
-            post_bottoms: b
-                .post_bottoms
-                .iter()
-                .map(|v| {
-                    let (u0, _, u1, _) = b.bbox();
-                    up.upright(&Point::new((u0 + u1) / 2.0, *v)).y
-                })
-                .collect(),
+            post_bottoms: {
+                let (u0, _, u1, _) = b.bbox();
+                let middle = (u0 + u1) / 2.0;
+                b.post_bottoms
+                    .iter()
+                    .map(|v| up.upright(&Point::new(middle, *v)).y)
+                    .collect()
+            },
             covers: b.covers,
         };
         let (u0, v0, u1, v1) = b.bbox();

@@ -312,16 +312,6 @@ pub fn fit_rect_segments(
     )
 }
 
-/// Upright rectangle from four random edge points (plain Algorithm 1).
-pub fn fit_rect_points(
-    points: &[Point],
-    d: f64,
-    iterations: usize,
-    rng: &mut impl Rng,
-) -> Option<Fit<Rect>> {
-    ransac(points, 4, Rect::bounding, points, d, iterations, rng)
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
