@@ -39,7 +39,7 @@ class LocalNed {
 const COLOURS = ['#3fa7ff', '#f0b429', '#2fbf71', '#e879f9', '#fb7185', '#22d3ee', '#a3e635', '#fdba74'];
 const TRAIL_POINTS = 600;
 const STALE_S = 2.0;
-const vessels = new Map();   // id -> { summary, state, health, mission, path, frame, trail: [[n,e]], colour }
+const vessels = new Map();   // id -> { summary, state, health, mission, path, detections, frame, trail: [[n,e]], colour }
 let origin = null;           // LocalNed
 let view = { north: 0, east: 0, pxPerM: 4 };
 let fitted = false;
@@ -88,6 +88,62 @@ function onTelemetry(frame) {
     v.mission = frame.msg.body;
   } else if (frame.topic === 'path') {
     v.path = frame.msg.body;
+  } else if (frame.topic === 'detections') {
+    v.detections = frame.msg.body.objects;
+    v.detectionsMs = Date.now();
+  } else if (frame.topic.startsWith('camera/')) {
+    showThumbnail(frame.vessel, frame.msg.body);
+  }
+}
+
+// ---- detections and camera thumbnails ----
+const DETECTION_STALE_MS = 2000;
+const DETECTION_COLOURS = { red: '#ff4d4d', green: '#35d07f', blue: '#4d8dff', yellow: '#ffd43b', white: '#f5f5f5', black: '#111111', orange: '#ff922b' };
+function detectionSummary(list) {
+  if (!list || !list.length) return 'none';
+  const counts = new Map();
+  for (const d of list) {
+    const what = d.class.replace('_', ' ');
+    counts.set(what, (counts.get(what) || 0) + 1);
+  }
+  return [...counts].map(([k, n]) => `${n} ${k}${n > 1 ? 's' : ''}`).join(', ');
+}
+function showThumbnail(id, cam) {
+  const el = document.querySelector(`#vessels [data-vessel="${id}"] .cameras`);
+  if (!el) return;
+  let img = el.querySelector(`img[data-camera="${cam.camera}"]`);
+  if (!img) {
+    const fig = document.createElement('figure');
+    fig.innerHTML = `<img class="thumb" data-camera="${cam.camera}" alt="camera ${cam.camera}"><figcaption>camera ${cam.camera}</figcaption>`;
+    const after = [...el.children].find((f) => Number(f.querySelector('img').dataset.camera) > cam.camera);
+    el.insertBefore(fig, after || null);
+    img = fig.querySelector('img');
+  }
+  img.width = cam.width_px; img.height = cam.height_px;
+  img.src = `data:image/jpeg;base64,${cam.jpeg}`;
+  img.dataset.receivedMs = Date.now();
+}
+// Detections placed by the vessel's estimate: a faint sight line from the vessel, and a marker
+// by class (buoy circle, totem square, placard diamond, light buoy triangle) in its colour.
+function drawDetections(v) {
+  if (!v.detections || Date.now() - v.detectionsMs > DETECTION_STALE_MS) return;
+  const dpr = devicePixelRatio;
+  const [vx, vy] = toScreen(v.north, v.east);
+  for (const d of v.detections) {
+    if (!d.position) continue;
+    const p = vesselToMap(v, d.position.north_m, d.position.east_m);
+    if (!p) continue;
+    const [x, y] = toScreen(p[0], p[1]);
+    ctx.strokeStyle = v.colour; ctx.globalAlpha = 0.25; ctx.lineWidth = 1 * dpr;
+    ctx.beginPath(); ctx.moveTo(vx, vy); ctx.lineTo(x, y); ctx.stroke(); ctx.globalAlpha = 1;
+    const r = 5 * dpr;
+    ctx.fillStyle = DETECTION_COLOURS[d.colour] || '#cccccc'; ctx.strokeStyle = '#0f1720'; ctx.lineWidth = 1.5 * dpr;
+    ctx.beginPath();
+    if (d.class === 'totem') ctx.rect(x - r, y - r, 2 * r, 2 * r);
+    else if (d.class === 'placard') { ctx.moveTo(x, y - r * 1.3); ctx.lineTo(x + r * 1.3, y); ctx.lineTo(x, y + r * 1.3); ctx.lineTo(x - r * 1.3, y); ctx.closePath(); }
+    else if (d.class === 'light_buoy') { ctx.moveTo(x, y - r * 1.3); ctx.lineTo(x + r * 1.2, y + r); ctx.lineTo(x - r * 1.2, y + r); ctx.closePath(); }
+    else ctx.arc(x, y, r, 0, 2 * Math.PI);
+    ctx.fill(); ctx.stroke();
   }
 }
 
@@ -149,7 +205,9 @@ function renderPanels() {
           <dt>state</dt><dd class="source"></dd>
           <dt>estimate σ</dt><dd class="sigma"></dd>
           <dt>mission</dt><dd class="mission"></dd>
+          <dt>detections</dt><dd class="detections"></dd>
         </dl>
+        <div class="cameras"></div>
         <div class="actions">
           <button class="arm" data-action="arm" data-vessel="${id}">Arm</button>
           <button class="estop" data-action="estop" data-vessel="${id}">E-STOP</button>
@@ -194,6 +252,8 @@ function renderPanels() {
       ? `<span class="alarm">STALE ${fmt(s.state_age_s, 1, ' s')}</span>`
       : (s.state_source || '—').replace('_', ' ');
     el.querySelector('.mission').innerHTML = missionText(s, v.mission);
+    const fresh = v.detections && Date.now() - v.detectionsMs < DETECTION_STALE_MS;
+    el.querySelector('.detections').textContent = fresh ? detectionSummary(v.detections) : '—';
     el.querySelector('.sigma').textContent = s.position_std_m === null || s.position_std_m === undefined
       ? '—' : `${s.position_std_m.toFixed(2)} m · steering by ${(s.steering_by || '—').replace('_', ' ')}`;
     const planningThis = planning && planning.vessel === id;
@@ -460,6 +520,7 @@ function frame() {
   ctx.clearRect(0, 0, canvas.width, canvas.height);
   drawGrid();
   for (const v of vessels.values()) drawMission(v);
+  for (const v of vessels.values()) if (v.north !== undefined) drawDetections(v);
   drawPlan();
   for (const [id, v] of vessels) if (v.north !== undefined) drawVessel(id, v);
   for (const v of vessels.values()) if (v.north !== undefined) drawUncertainty(v);

@@ -199,6 +199,30 @@ pub fn wall_clock_ns() -> i64 {
     i64::try_from(now.as_nanos()).unwrap_or(i64::MAX)
 }
 
+/// `x` rounded to `k` decimal places, for the wire: JSON writes the shortest decimal that
+/// reads back as the same `f64`, so `decimals(0.123456789, 4)` goes out as `0.1235` rather
+/// than seventeen digits. Telemetry is rounded to what its consumers can use (millimetres,
+/// microradians) to keep within the link budget. Non-finite values pass through.
+pub fn decimals(x: f64, k: i32) -> f64 {
+    let scale = 10f64.powi(k);
+    let r = (x * scale).round() / scale;
+    if r.is_finite() { r } else { x }
+}
+
+/// `x` rounded to `digits` significant digits (see [`decimals`]).
+pub fn significant(x: f64, digits: i32) -> f64 {
+    if x == 0.0 || !x.is_finite() {
+        return x;
+    }
+    let k = digits - 1 - x.abs().log10().floor() as i32;
+    if k >= 0 {
+        decimals(x, k)
+    } else {
+        let scale = 10f64.powi(-k);
+        (x / scale).round() * scale
+    }
+}
+
 /// serde adapter: `Vec<u8>` as a base64 string.
 pub mod base64_bytes {
     use base64::Engine as _;
@@ -221,6 +245,20 @@ pub mod base64_bytes {
 mod tests {
     use super::*;
     use crate::messages::*;
+
+    #[test]
+    fn rounded_values_go_out_short() {
+        let json = |x: f64| serde_json::to_string(&x).expect("json");
+        assert_eq!(json(decimals(0.123456789, 4)), "0.1235");
+        assert_eq!(json(decimals(103.856379750285, 9)), "103.85637975");
+        assert_eq!(json(decimals(-2.5e-7, 6)), "-0.0");
+        assert_eq!(json(significant(3.195490602976567e-6, 4)), "3.195e-6");
+        assert_eq!(json(significant(1234567.0, 3)), "1230000.0");
+        assert_eq!(json(significant(0.0013799305623380523, 4)), "0.00138");
+        assert!(decimals(f64::NAN, 3).is_nan());
+        assert_eq!(significant(f64::INFINITY, 3), f64::INFINITY);
+        assert_eq!(significant(0.0, 3), 0.0);
+    }
 
     fn state() -> VesselState {
         VesselState {

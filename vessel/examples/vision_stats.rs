@@ -1,6 +1,9 @@
 //! Per-class precision and recall: `cargo run --release -p vessel --example vision_stats -- FRAMES [HOUR_FROM HOUR_TO] [noextend]`.
+//! With `NOISE_MODEL=path` it also writes the `--vision detections` noise model measured on
+//! the frames (objects counted to 50 m, binned every 10 m) to `path`.
 
 use vessel::sim::camera_scenes::evaluate;
+use vessel::sim::detector::DetectionNoise;
 use vessel::sim::render::Lighting;
 use vessel::vision::camera::default_rig;
 use vessel::vision::pipeline::VisionConfig;
@@ -22,7 +25,11 @@ fn main() -> anyhow::Result<()> {
             time_of_day_h: from + (to - from) * f as f64 / frames as f64,
             cloud: (f % 5) as f64 * 0.1,
         },
-        40.0,
+        if std::env::var("NOISE_MODEL").is_ok() {
+            50.0
+        } else {
+            40.0
+        },
     );
     for (c, (a, b)) in &e.recall {
         let (p, q) = e.precision.get(c).copied().unwrap_or((0, 0));
@@ -47,5 +54,15 @@ fn main() -> anyhow::Result<()> {
         e.range_rms(18.0..22.0),
         e.classified_px / e.frames
     );
+    if let Ok(path) = std::env::var("NOISE_MODEL") {
+        let command = format!(
+            "NOISE_MODEL={path} cargo run --release -p vessel --example vision_stats -- {}",
+            args[1..].join(" ")
+        );
+        let model = DetectionNoise::measure(&e, &[10.0, 20.0, 30.0, 40.0, 50.0], &command);
+        model.check().map_err(anyhow::Error::msg)?;
+        std::fs::write(&path, serde_json::to_string_pretty(&model)? + "\n")?;
+        println!("wrote {path}");
+    }
     Ok(())
 }

@@ -196,6 +196,11 @@ impl VesselStack {
         })
     }
 
+    /// The validated configuration.
+    pub fn settings(&self) -> &VesselSettings {
+        &self.settings
+    }
+
     /// The vessel's id.
     pub fn id(&self) -> &VesselId {
         &self.id

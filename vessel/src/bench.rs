@@ -641,13 +641,7 @@ pub fn vision_row(frames: u64) -> anyhow::Result<Row> {
         sampled += sparse.sampled_px;
         classified += sparse.classified_px;
         pixels += (camera.width * camera.height) as usize;
-        let found = |d: &[crate::vision::pipeline::VisionDetection]| {
-            score(camera, &t, d)
-                .found
-                .iter()
-                .filter(|(_, f)| *f)
-                .count()
-        };
+        let found = |d: &[crate::vision::pipeline::VisionDetection]| score(camera, &t, d).found();
         found_sparse += found(&sparse.detections);
         found_dense += found(&dense.detections);
         counted += t.iter().filter(|o| o.counts).count();

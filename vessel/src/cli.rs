@@ -11,6 +11,7 @@ use shared::bus::ZenohArgs;
 
 use crate::config::{VesselConfig, VesselSettings};
 use crate::services::{FleetOptions, Warp, run_fleet};
+use crate::sim::cameras::VisionMode;
 use crate::sim::world::WorldSpec;
 
 /// The onboard stack of a RobotX WAM-V, and its simulator.
@@ -77,6 +78,11 @@ pub struct FleetArgs {
     /// Stop after this many simulated seconds.
     #[arg(long)]
     pub duration: Option<f64>,
+    /// How the simulated vessels see: `detections` (drawn from the world with the noise
+    /// measured on rendered frames), `render` (draw every camera frame and run the pixel
+    /// pipeline; tens of ms per frame) or `off`.
+    #[arg(long, default_value = "detections")]
+    pub vision: VisionMode,
 }
 
 impl FleetArgs {
@@ -109,6 +115,7 @@ impl FleetArgs {
             settings,
             zenoh,
             duration_s: self.duration,
+            vision: self.vision,
         })
     }
 }
@@ -141,6 +148,7 @@ pub async fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         VesselCommand::Sim(args) => {
             let options = args.fleet.fleet_options(1, args.zenoh.clone())?;
+            let vessels = options.vessels;
             tracing::info!(
                 "simulating {} vessel(s) in world {:?}, seed {}, warp {:?}",
                 options.vessels,
@@ -152,11 +160,12 @@ pub async fn run(cli: Cli) -> anyhow::Result<()> {
                 .await
                 .context("fleet simulation")?;
             tracing::info!(
-                "simulated {:.1} s in {:.1} s wall ({:.1}x), {} messages",
+                "simulated {:.1} s in {:.1} s wall ({:.1}x), {} messages, {:.1} kbit/s per vessel",
                 report.sim_time_s,
                 report.wall_time_s,
                 report.sim_time_s / report.wall_time_s.max(1e-9),
-                report.messages
+                report.messages,
+                report.bytes as f64 * 8e-3 / report.sim_time_s.max(1e-9) / vessels as f64
             );
             Ok(())
         }

@@ -1,4 +1,5 @@
-//! One vessel's configuration: hull, thrusters, safety, remote operation, rates. TOML with
+//! One vessel's configuration: hull, thrusters, safety, remote operation, rates, cameras and
+//! vision. TOML with
 //! unknown fields refused, every section defaulted to the WAM-V the simulator models; parsed
 //! with [`VesselConfig::from_toml`] and validated into [`VesselSettings`], which is all the
 //! services ever see.
@@ -16,6 +17,8 @@ use crate::safety::SafetyConfig;
 use crate::sim::hull::HullConfig;
 use crate::sim::sensors::SensorsConfig;
 use crate::sim::thruster::{Side, ThrusterConfig};
+use crate::vision::camera::{CameraConfig, default_rig};
+use crate::vision::pipeline::VisionConfig;
 
 /// RobotX remote operation.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -33,7 +36,7 @@ impl Default for RemoteConfig {
 
 /// Loop and telemetry rates, in the vessel's (possibly simulated) time.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(deny_unknown_fields, default)]
 pub struct RatesConfig {
     /// Control and actuator update rate, Hz.
     pub control_hz: f64,
@@ -41,6 +44,10 @@ pub struct RatesConfig {
     pub state_hz: f64,
     /// `health` publication rate, Hz (also sent at once on every arm/kill change).
     pub health_hz: f64,
+    /// Camera frames per camera through vision, and `detections` publications, Hz.
+    pub detections_hz: f64,
+    /// `camera/{n}` thumbnails, Hz over all cameras (they take turns).
+    pub thumbnail_hz: f64,
 }
 
 impl Default for RatesConfig {
@@ -49,6 +56,8 @@ impl Default for RatesConfig {
             control_hz: 20.0,
             state_hz: 10.0,
             health_hz: 1.0,
+            detections_hz: 5.0,
+            thumbnail_hz: 1.0,
         }
     }
 }
@@ -81,6 +90,10 @@ pub struct VesselConfig {
     pub estimator: EstimatorConfig,
     /// What the controller steers by.
     pub navigation: NavigationSource,
+    /// The camera rig, in `camera/{n}` order.
+    pub cameras: Vec<CameraConfig>,
+    /// The vision pipeline's settings.
+    pub vision: VisionConfig,
 }
 
 /// What the controller steers by.
@@ -112,6 +125,8 @@ impl Default for VesselConfig {
             sensors: SensorsConfig::default(),
             estimator: EstimatorConfig::default(),
             navigation: NavigationSource::default(),
+            cameras: default_rig(),
+            vision: VisionConfig::default(),
         }
     }
 }
@@ -141,6 +156,9 @@ pub enum ConfigError {
         /// The rule it breaks.
         why: &'static str,
     },
+    /// A section that breaks one of its rules.
+    #[error("vessel config: {0}")]
+    Section(String),
 }
 
 /// A validated [`VesselConfig`] (the defaults are valid, which a test checks).
@@ -253,6 +271,25 @@ impl VesselConfig {
         positive("rates.control_hz", self.rates.control_hz)?;
         positive("rates.state_hz", self.rates.state_hz)?;
         positive("rates.health_hz", self.rates.health_hz)?;
+        positive("rates.detections_hz", self.rates.detections_hz)?;
+        non_negative("rates.thumbnail_hz", self.rates.thumbnail_hz)?;
+        if self.rates.thumbnail_hz > 1.0 {
+            return Err(ConfigError::Invalid {
+                field: "rates.thumbnail_hz",
+                value: self.rates.thumbnail_hz,
+                why: "thumbnails go at most once a second (the link budget)",
+            });
+        }
+        if self.cameras.len() > usize::from(u8::MAX) {
+            return Err(ConfigError::Section(format!(
+                "{} cameras: at most 255",
+                self.cameras.len()
+            )));
+        }
+        for c in &self.cameras {
+            c.check().map_err(ConfigError::Section)?;
+        }
+        self.vision.check().map_err(ConfigError::Section)?;
         let w = &self.tracking;
         positive("tracking.position_weight", w.position_weight)?;
         positive("tracking.heading_weight", w.heading_weight)?;

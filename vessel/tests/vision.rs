@@ -2,8 +2,9 @@
 //! and the sparse pass against the dense baseline. Frames are generated from fixed seeds at
 //! test time; nothing rendered is committed.
 
-use shared::messages::Colour;
+use shared::messages::{Colour, ObjectClass};
 use vessel::sim::camera_scenes::{calibrated_lut, evaluate, random_scene, score, truth};
+use vessel::sim::detector::DetectionNoise;
 use vessel::sim::render::{Lighting, Renderer};
 use vessel::vision::camera::default_rig;
 use vessel::vision::lut::label_of;
@@ -42,6 +43,28 @@ fn rendered_frames_at_noon_are_detected_and_ranged() {
     // The sparse pass samples under 1% of the pixels.
     let fraction = e.sampled_px as f64 / (e.frames as f64 * 1280.0 * 720.0);
     assert!(fraction < 0.01, "sampled {fraction:.4} of the pixels");
+
+    // `--vision detections` draws from the committed model: it must still say what the
+    // pipeline does, class by class, at these objects' ranges.
+    let model = DetectionNoise::committed().expect("committed model");
+    for class in [ObjectClass::Buoy, ObjectClass::Totem, ObjectClass::Placard] {
+        let of: Vec<_> = e.outcomes.iter().filter(|o| o.class == class).collect();
+        let measured = of.iter().filter(|o| o.found.is_some()).count() as f64 / of.len() as f64;
+        let predicted = of
+            .iter()
+            .map(|o| model.recall_at(class, o.range_m).expect("in range"))
+            .sum::<f64>()
+            / of.len() as f64;
+        eprintln!(
+            "{class:?}: measured {measured:.2}, model {predicted:.2} over {}",
+            of.len()
+        );
+        assert!(
+            (measured - predicted).abs() <= 0.15,
+            "{class:?}: the model says {predicted:.2}, the pipeline found {measured:.2}: \
+             re-measure config/vision-noise.json (docs/vision.md)"
+        );
+    }
 }
 
 /// A detection goes on the wire as `fleet/{id}/detections` carries it, placed where the truth
@@ -110,13 +133,7 @@ fn the_sparse_pass_finds_what_the_dense_baseline_finds() {
         let (roll, pitch) = (scene.rpy_rad[0], scene.rpy_rad[1]);
         let sparse = vision.process(&frame.image, &mut lut.clone(), roll, pitch);
         let dense = vision.process_dense(&frame.image, &mut lut.clone(), roll, pitch);
-        let found = |d| {
-            score(camera, &t, d)
-                .found
-                .iter()
-                .filter(|(_, f)| *f)
-                .count()
-        };
+        let found = |d| score(camera, &t, d).found();
         sparse_found += found(&sparse.detections);
         dense_found += found(&dense.detections);
         // The dense pass classifies every pixel; the sparse one a small share of them.

@@ -1,7 +1,8 @@
 //! The dashboard in a real browser: headless Chromium through ChromeDriver loads the page
 //! served by a running station with a simulated fleet, sees the vessels appear, plans a
 //! mission by clicking the map (refused while disarmed, with the vessel's reason shown; sent
-//! once armed), and presses e-stop, one vessel's and then the all-vessels button.
+//! once armed), and presses e-stop, one vessel's and then the all-vessels button. On the way
+//! it checks that the vessels' camera thumbnails and detections reach the panel.
 
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -80,6 +81,30 @@ async fn dashboard_shows_the_fleet_and_its_estop_buttons_work() -> anyhow::Resul
                 .await?;
             assert!(panel.text().await?.contains(id));
         }
+
+        // The forward camera sees the start gate's buoys: a thumbnail shows, and the panel
+        // lists what was detected.
+        let thumb = "[data-vessel=\"wamv-1\"] .cameras img.thumb[data-camera=\"0\"]";
+        browser
+            .wait()
+            .at_most(Duration::from_secs(20))
+            .for_element(Locator::Css(thumb))
+            .await?;
+        let decoded = wait_for(Duration::from_secs(10), "thumbnail decoded", || async {
+            let js = format!("return document.querySelector('{thumb}').naturalWidth");
+            let w = browser.execute(&js, vec![]).await.ok()?.as_u64()?;
+            (w > 0).then_some(w)
+        })
+        .await?;
+        assert_eq!(decoded, 256, "thumbnails are 256 px wide");
+        wait_for(Duration::from_secs(10), "detections listed", || async {
+            let dd = browser
+                .find(Locator::Css("[data-vessel=\"wamv-1\"] .detections"))
+                .await
+                .ok()?;
+            dd.text().await.ok()?.contains("buoy").then_some(())
+        })
+        .await?;
 
         // Plan two waypoints north of the fleet by clicking the map.
         let button =

@@ -8,6 +8,9 @@
 //! world, and publish telemetry when due. `health` also goes out at once whenever a vessel's
 //! armed, killed or drive-mode state changes, `mission` whenever the plan or progress to the
 //! next waypoint changes, and `path` whenever the plan changes (and every 5 s for late joiners).
+//! Each detection period the vessel's simulated cameras (`--vision`) look at the world from
+//! its true pose and `detections` goes out, placed by the vessel's own estimate; each
+//! thumbnail period one camera's JPEG thumbnail goes out on `camera/{n}`.
 
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -19,7 +22,8 @@ use shared::codec::wall_clock_ns;
 use shared::geodesy::{Geodetic, LocalNed, Ned};
 use shared::keys::VesselId;
 use shared::messages::{
-    CommandReply, DriveMode, GeodeticPosition, PlannedPath, StateSource, TruePose, VesselState,
+    CommandReply, Detections, DriveMode, GeodeticPosition, NorthEast, PlannedPath, StateSource,
+    TruePose, VesselState,
 };
 
 use super::node::{Inbound, VesselNode, endpoint_for_vessel};
@@ -28,6 +32,8 @@ use crate::config::VesselSettings;
 use crate::estimation::models::{NavCovariance, NavState, rotation_nb};
 use crate::kinematics::wrap_angle;
 use crate::safety::SafetyState;
+use crate::sim::cameras::{SimulatedCameras, View, VisionMode};
+use crate::sim::render::VesselShape;
 use crate::sim::sensors::{SensorSuite, TrueMotion};
 use crate::sim::waves::WaveMotion;
 use crate::sim::world::{SimVessel, World, WorldSpec};
@@ -76,6 +82,8 @@ pub struct FleetOptions {
     pub zenoh: ZenohArgs,
     /// Stop after this much simulated time.
     pub duration_s: Option<f64>,
+    /// How the vessels see.
+    pub vision: VisionMode,
 }
 
 impl FleetOptions {
@@ -89,6 +97,7 @@ impl FleetOptions {
             settings: VesselSettings::default(),
             zenoh: ZenohArgs::default(),
             duration_s: None,
+            vision: VisionMode::default(),
         }
     }
 }
@@ -128,6 +137,8 @@ struct Schedule {
     state_every: u64,
     health_every: u64,
     path_every: u64,
+    detections_every: u64,
+    thumbnail_every: Option<u64>,
 }
 
 /// What, changed, makes the mission status go out at once rather than at the next period.
@@ -161,6 +172,8 @@ impl Schedule {
             state_every: every(r.state_hz),
             health_every: every(r.health_hz),
             path_every: every(1.0 / PATH_REPEAT_S),
+            detections_every: every(r.detections_hz),
+            thumbnail_every: (r.thumbnail_hz > 0.0).then(|| every(r.thumbnail_hz)),
         }
     }
 }
@@ -193,6 +206,19 @@ pub async fn run_fleet(
     let waves: Vec<WaveMotion> = (0..options.vessels)
         .map(|i| WaveMotion::new(&spec.file().waves, vessel_seed(i)))
         .collect();
+    let mut cameras = (0..options.vessels)
+        .map(|i| {
+            SimulatedCameras::new(
+                options.vision,
+                &config.cameras,
+                &config.vision,
+                vessel_seed(i),
+            )
+            .map_err(anyhow::Error::msg)
+        })
+        .collect::<anyhow::Result<Vec<_>>>()?;
+    let mut seen: Vec<Vec<(u8, crate::vision::pipeline::VisionDetection)>> =
+        vec![Vec::new(); options.vessels];
     // Sessions open concurrently, each in its own task: each may wait out Zenoh's scouting
     // delay, and that wait blocks the task it runs in.
     let site = Site::simulated(&spec);
@@ -323,6 +349,80 @@ pub async fn run_fleet(
         world.step(PHYSICS_DT_S);
         step += 1;
 
+        if step.is_multiple_of(schedule.detections_every) {
+            let stamp_ns = epoch_ns + (world.time_s() * 1e9) as i64;
+            let thumbnails_due = schedule
+                .thumbnail_every
+                .is_some_and(|e| step.is_multiple_of(e));
+            let time_s = world.time_s();
+            let lighting = world.spec().file().lighting.after(time_s);
+            let shapes: Vec<VesselShape> = world
+                .vessels()
+                .iter()
+                .map(|v| {
+                    let p = v.pose();
+                    VesselShape {
+                        north_m: p.north_m,
+                        east_m: p.east_m,
+                        yaw_rad: p.yaw_rad,
+                    }
+                })
+                .collect();
+            for (i, node) in nodes.iter_mut().enumerate() {
+                if !cameras[i].enabled() {
+                    continue;
+                }
+                let pose = world.vessels()[i].pose();
+                let w = waves[i].at(time_s);
+                let others: Vec<VesselShape> = shapes
+                    .iter()
+                    .enumerate()
+                    .filter(|(k, _)| *k != i)
+                    .map(|(_, s)| *s)
+                    .collect();
+                let view = View {
+                    objects: &world.spec().file().objects,
+                    others: &others,
+                    position_ned_m: nalgebra::Vector3::new(pose.north_m, pose.east_m, w.heave.0),
+                    rpy_rad: [w.roll.0, w.pitch.0, pose.yaw_rad],
+                    time_s,
+                    lighting,
+                };
+                seen[i] = cameras[i].frames(&view);
+                // Placed by what the vessel believes of its pose, as a real boat must.
+                let (north_m, east_m, heading) = match node.stack.navigator().estimate() {
+                    Some((x, _)) => (x[0], x[1], x[5]),
+                    None => (pose.north_m, pose.east_m, pose.yaw_rad),
+                };
+                let cfg = node.stack.settings().get();
+                let objects = seen[i]
+                    .iter()
+                    .map(|(k, d)| {
+                        let m = cfg.cameras[usize::from(*k)].position_m;
+                        let (sh, ch) = heading.sin_cos();
+                        let at = NorthEast {
+                            north_m: north_m + ch * m[0] - sh * m[1],
+                            east_m: east_m + sh * m[0] + ch * m[1],
+                        };
+                        d.to_message(*k, Some((at, heading)))
+                    })
+                    .collect();
+                let msg = Detections {
+                    camera: None,
+                    objects,
+                };
+                report.bytes += node.detections.put(stamp_ns, msg).await? as u64;
+                report.messages += 1;
+                if thumbnails_due && let Some(frame) = cameras[i].thumbnail(&view, &seen[i]) {
+                    let k = usize::from(frame.camera);
+                    if let Some(publisher) = node.cameras.get_mut(k) {
+                        report.bytes += publisher.put(stamp_ns, frame).await? as u64;
+                        report.messages += 1;
+                    }
+                }
+            }
+        }
+
         if step.is_multiple_of(schedule.state_every) {
             let stamp_ns = epoch_ns + (world.time_s() * 1e9) as i64;
             let current = world.environment().current_ned();
@@ -367,7 +467,7 @@ pub fn state_message(sim: &SimVessel, current_ned: (f64, f64), frame: &LocalNed)
         c * nu.surge_mps - s * nu.sway_mps,
         s * nu.surge_mps + c * nu.sway_mps,
     );
-    VesselState {
+    rounded(VesselState {
         source: StateSource::SimulatedTruth,
         position: GeodeticPosition::from(geo),
         north_m: pose.north_m,
@@ -387,7 +487,7 @@ pub fn state_message(sim: &SimVessel, current_ned: (f64, f64), frame: &LocalNed)
         covariance_diagonal: None,
         horizontal_covariance_m2: None,
         truth: None,
-    }
+    })
 }
 
 fn course(vn: f64, ve: f64, yaw_rad: f64) -> f64 {
@@ -412,7 +512,7 @@ pub fn estimate_message(
         down_m: x[2],
     });
     let v_ned = rotation_nb(x) * nalgebra::Vector3::new(x[6], x[7], x[8]);
-    VesselState {
+    rounded(VesselState {
         source: StateSource::Estimate,
         position: GeodeticPosition::from(geo),
         north_m: x[0],
@@ -432,6 +532,47 @@ pub fn estimate_message(
         covariance_diagonal: Some(p.diagonal().iter().copied().collect()),
         horizontal_covariance_m2: Some([p[(0, 0)], p[(0, 1)], p[(1, 1)]]),
         truth,
+    })
+}
+
+/// A state message rounded to what the shore can use (0.1 mm in latitude and longitude,
+/// millimetres, microradians, 0.1 mm/s, four significant digits of covariance): about half the
+/// bytes of seventeen-digit JSON, at 10 Hz the largest share of the link.
+fn rounded(s: VesselState) -> VesselState {
+    use shared::codec::{decimals, significant};
+    let (m, rad, mps) = (|x| decimals(x, 3), |x| decimals(x, 6), |x| decimals(x, 4));
+    VesselState {
+        position: GeodeticPosition {
+            lat_deg: decimals(s.position.lat_deg, 9),
+            lon_deg: decimals(s.position.lon_deg, 9),
+            height_m: m(s.position.height_m),
+        },
+        north_m: m(s.north_m),
+        east_m: m(s.east_m),
+        down_m: m(s.down_m),
+        roll_rad: rad(s.roll_rad),
+        pitch_rad: rad(s.pitch_rad),
+        yaw_rad: rad(s.yaw_rad),
+        surge_mps: mps(s.surge_mps),
+        sway_mps: mps(s.sway_mps),
+        heave_mps: mps(s.heave_mps),
+        roll_rate_radps: rad(s.roll_rate_radps),
+        pitch_rate_radps: rad(s.pitch_rate_radps),
+        yaw_rate_radps: rad(s.yaw_rate_radps),
+        speed_mps: mps(s.speed_mps),
+        course_rad: rad(s.course_rad),
+        covariance_diagonal: s
+            .covariance_diagonal
+            .map(|d| d.into_iter().map(|x| significant(x, 4)).collect()),
+        horizontal_covariance_m2: s
+            .horizontal_covariance_m2
+            .map(|c| c.map(|x| significant(x, 4))),
+        truth: s.truth.map(|t| TruePose {
+            north_m: m(t.north_m),
+            east_m: m(t.east_m),
+            yaw_rad: rad(t.yaw_rad),
+        }),
+        ..s
     }
 }
 

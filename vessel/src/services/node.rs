@@ -10,7 +10,9 @@ use anyhow::{Context, anyhow};
 use shared::bus::{Qos, TypedPublisher, encoding};
 use shared::codec::{Envelope, Sequencer, decode, encode, wall_clock_ns};
 use shared::keys::{self, ParsedKey, Topic};
-use shared::messages::{Command, CommandReply, Health, Heartbeat, PlannedPath, VesselState};
+use shared::messages::{
+    CameraFrame, Command, CommandReply, Detections, Health, Heartbeat, PlannedPath, VesselState,
+};
 use shared::mission::MissionStatus;
 use tokio::sync::{mpsc, oneshot};
 
@@ -66,6 +68,10 @@ pub struct VesselNode {
     pub mission: TypedPublisher<MissionStatus>,
     /// `fleet/{id}/path`.
     pub path: TypedPublisher<PlannedPath>,
+    /// `fleet/{id}/detections`.
+    pub detections: TypedPublisher<Detections>,
+    /// `fleet/{id}/camera/{n}`, per camera of the rig.
+    pub cameras: Vec<TypedPublisher<CameraFrame>>,
     /// What could not be decoded.
     pub errors: Arc<InboundErrors>,
     session: zenoh::Session,
@@ -130,6 +136,24 @@ impl VesselNode {
         let path =
             TypedPublisher::declare(&session, keys::telemetry(&id, Topic::Path), Qos::TELEMETRY)
                 .await?;
+        let detections = TypedPublisher::declare(
+            &session,
+            keys::telemetry(&id, Topic::Detections),
+            Qos::TELEMETRY,
+        )
+        .await?;
+        let mut cameras = Vec::new();
+        for n in 0..stack.settings().get().cameras.len() {
+            let n = u8::try_from(n).context("camera index")?;
+            cameras.push(
+                TypedPublisher::declare(
+                    &session,
+                    keys::telemetry(&id, Topic::Camera(n)),
+                    Qos::BACKGROUND,
+                )
+                .await?,
+            );
+        }
         let alive = session
             .liveliness()
             .declare_token(keys::alive(&id))
@@ -144,6 +168,8 @@ impl VesselNode {
             health,
             mission,
             path,
+            detections,
+            cameras,
             errors,
             session,
             _alive: alive,

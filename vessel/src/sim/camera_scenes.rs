@@ -206,6 +206,8 @@ pub struct TruthObject {
     pub symbol: Option<Symbol>,
     /// Horizontal distance from the camera to its axis, m.
     pub range_m: f64,
+    /// Bearing from the camera in the horizontal plane, from the bow towards starboard, rad.
+    pub bearing_rad: f64,
     /// Whether it must be found.
     pub counts: bool,
     /// What it looks like in the frame.
@@ -231,8 +233,12 @@ pub fn truth(
                 ObjectKind::Placard => (ObjectClass::Placard, Some(o.colour)),
                 ObjectKind::LightBuoy => (ObjectClass::LightBuoy, o.lamp_colour(scene.time_s)),
             };
-            let range_m =
-                (o.north_m - pose.position_ned_m.x).hypot(o.east_m - pose.position_ned_m.y);
+            let (dn, de) = (
+                o.north_m - pose.position_ned_m.x,
+                o.east_m - pose.position_ned_m.y,
+            );
+            let range_m = dn.hypot(de);
+            let bearing_rad = crate::kinematics::wrap_angle(de.atan2(dn) - scene.rpy_rad[2]);
             let on_image = px.bbox.is_some_and(|(u0, v0, u1, v1)| {
                 u0 > 1 && v0 > 1 && u1 + 2 < camera.width && v1 + 2 < camera.height
             });
@@ -243,6 +249,7 @@ pub fn truth(
                 colour,
                 symbol: o.symbol,
                 range_m,
+                bearing_rad,
                 counts: range_m <= max_range_m && on_image && unoccluded && colour.is_some(),
                 pixels: *px,
             }
@@ -261,15 +268,40 @@ pub enum Verdict {
     DontCare,
 }
 
+/// What became of one counted object.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Outcome {
+    /// Its class.
+    pub class: ObjectClass,
+    /// Its true range, m.
+    pub range_m: f64,
+    /// The right detection of it, if there was one.
+    pub found: Option<Found>,
+}
+
+/// How far a right detection was from the truth.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Found {
+    /// Detected minus true bearing, rad.
+    pub bearing_error_rad: f64,
+    /// The detected range, when ranged, m.
+    pub range_m: Option<f64>,
+}
+
 /// How one frame scored.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct FrameScore {
-    /// Per counted object: the class and whether a detection found it.
-    pub found: Vec<(ObjectClass, bool)>,
+    /// Per counted object, in the truth's order.
+    pub objects: Vec<Outcome>,
     /// Per detection, in order: its class and verdict.
     pub claimed: Vec<(ObjectClass, Verdict)>,
-    /// (truth range, detected range) for every correct, ranged detection.
-    pub ranges: Vec<(f64, f64)>,
+}
+
+impl FrameScore {
+    /// How many counted objects were found.
+    pub fn found(&self) -> usize {
+        self.objects.iter().filter(|o| o.found.is_some()).count()
+    }
 }
 
 /// Match detections to the truth: a detection is of an object when its centre falls in the
@@ -280,7 +312,7 @@ pub fn score(
     detections: &[VisionDetection],
 ) -> FrameScore {
     let model = camera.model();
-    let mut used = vec![false; truth.len()];
+    let mut used: Vec<Option<Found>> = vec![None; truth.len()];
     let mut s = FrameScore::default();
     for d in detections {
         let p = model
@@ -302,14 +334,14 @@ pub fn score(
         let hit = truth
             .iter()
             .enumerate()
-            .find(|(k, t)| t.counts && !used[*k] && on(t) && right(t));
+            .find(|(k, t)| t.counts && used[*k].is_none() && on(t) && right(t));
         match hit {
             Some((k, t)) => {
-                used[k] = true;
+                used[k] = Some(Found {
+                    bearing_error_rad: crate::kinematics::wrap_angle(d.bearing_rad - t.bearing_rad),
+                    range_m: d.range.as_ref().map(|r| r.range_m),
+                });
                 s.claimed.push((d.class, Verdict::Right));
-                if let Some(r) = &d.range {
-                    s.ranges.push((t.range_m, r.range_m));
-                }
             }
             None => {
                 let dont_care = truth.iter().any(|t| !t.counts && on(t));
@@ -324,7 +356,11 @@ pub fn score(
     }
     for (k, t) in truth.iter().enumerate() {
         if t.counts {
-            s.found.push((t.class, used[k]));
+            s.objects.push(Outcome {
+                class: t.class,
+                range_m: t.range_m,
+                found: used[k],
+            });
         }
     }
     s
@@ -416,8 +452,8 @@ pub struct Evaluation {
     pub recall: std::collections::BTreeMap<String, (usize, usize)>,
     /// Per class: (right, detections that were not of don't-care objects).
     pub precision: std::collections::BTreeMap<String, (usize, usize)>,
-    /// (truth range, detected range) of every right, ranged detection.
-    pub ranges: Vec<(f64, f64)>,
+    /// What became of every counted object.
+    pub outcomes: Vec<Outcome>,
     /// Pixels classified, summed over frames.
     pub classified_px: usize,
     /// Pixels sampled by the sparse pass, summed over frames.
@@ -431,9 +467,9 @@ pub struct Evaluation {
 impl Evaluation {
     /// Add one frame's score.
     pub fn add(&mut self, s: &FrameScore) {
-        for (class, found) in &s.found {
-            let e = self.recall.entry(format!("{class:?}")).or_default();
-            e.0 += usize::from(*found);
+        for o in &s.objects {
+            let e = self.recall.entry(format!("{:?}", o.class)).or_default();
+            e.0 += usize::from(o.found.is_some());
             e.1 += 1;
         }
         for (class, verdict) in &s.claimed {
@@ -444,7 +480,7 @@ impl Evaluation {
             e.0 += usize::from(*verdict == Verdict::Right);
             e.1 += 1;
         }
-        self.ranges.extend_from_slice(&s.ranges);
+        self.outcomes.extend_from_slice(&s.objects);
         self.frames += 1;
     }
 
@@ -469,10 +505,10 @@ impl Evaluation {
     /// RMS relative range error of the right detections whose truth range is in `window`.
     pub fn range_rms(&self, window: std::ops::Range<f64>) -> Option<f64> {
         let e: Vec<f64> = self
-            .ranges
+            .outcomes
             .iter()
-            .filter(|(t, _)| window.contains(t))
-            .map(|(t, d)| (d - t) / t)
+            .filter(|o| window.contains(&o.range_m))
+            .filter_map(|o| o.found?.range_m.map(|d| (d - o.range_m) / o.range_m))
             .collect();
         (!e.is_empty()).then(|| (e.iter().map(|x| x * x).sum::<f64>() / e.len() as f64).sqrt())
     }
@@ -511,8 +547,8 @@ pub fn evaluate(
         let counted = t.iter().filter(|o| o.counts);
         eval.misses.extend(
             counted
-                .zip(&s.found)
-                .filter(|(_, (_, found))| !found)
+                .zip(&s.objects)
+                .filter(|(_, o)| o.found.is_none())
                 .map(|(o, _)| (f, *o)),
         );
         eval.add(&s);

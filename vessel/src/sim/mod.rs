@@ -4,6 +4,8 @@
 //! and randomness comes from the world's seeded generator.
 
 pub mod camera_scenes;
+pub mod cameras;
+pub mod detector;
 pub mod environment;
 pub mod headless;
 pub mod hull;

@@ -29,13 +29,20 @@ use crate::vision::camera::{CameraMount, PixelPoint, SphericalCamera};
 type V3 = Vector3<f32>;
 
 /// Light on the scene: the time of day (hours, local solar time) and the cloud cover (0 clear,
-/// 1 overcast).
-#[derive(Debug, Clone, Copy, PartialEq)]
+/// 1 overcast). A world file's `[lighting]` gives it at the start of a run.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Lighting {
     /// Local solar time, h (sunrise about 6:30, sunset about 18:30).
     pub time_of_day_h: f64,
     /// Cloud cover in [0, 1].
     pub cloud: f64,
+}
+
+impl Default for Lighting {
+    fn default() -> Self {
+        Self::noon()
+    }
 }
 
 impl Lighting {
@@ -45,6 +52,28 @@ impl Lighting {
             time_of_day_h: 12.0,
             cloud: 0.0,
         }
+    }
+
+    /// The light `elapsed_s` later (the clock moves on; the cloud stays).
+    pub fn after(&self, elapsed_s: f64) -> Self {
+        Self {
+            time_of_day_h: (self.time_of_day_h + elapsed_s / 3600.0).rem_euclid(24.0),
+            cloud: self.cloud,
+        }
+    }
+
+    /// Why this light cannot be drawn, if it cannot.
+    pub fn check(&self) -> Result<(), String> {
+        if !(self.time_of_day_h.is_finite() && (0.0..24.0).contains(&self.time_of_day_h)) {
+            return Err(format!(
+                "time_of_day_h {} must be in [0, 24)",
+                self.time_of_day_h
+            ));
+        }
+        if !(self.cloud.is_finite() && (0.0..=1.0).contains(&self.cloud)) {
+            return Err(format!("cloud {} must be in [0, 1]", self.cloud));
+        }
+        Ok(())
     }
 
     /// The sun's elevation, rad (negative after sunset).

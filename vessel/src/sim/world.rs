@@ -158,6 +158,9 @@ pub struct WorldFile {
     /// Weather.
     #[serde(default)]
     pub environment: EnvironmentConfig,
+    /// The light at the start (the time of day moves on with simulated time).
+    #[serde(default)]
+    pub lighting: super::render::Lighting,
     /// The operating area, a simple polygon in NED (at least 3 vertices).
     pub geofence: Vec<NorthEast>,
     /// Objects on the water.
@@ -250,6 +253,9 @@ impl WorldSpec {
         {
             return Err(bad(format!("datum {d:?} is not a position on Earth")));
         }
+        file.lighting
+            .check()
+            .map_err(|e| bad(format!("lighting: {e}")))?;
         if file.geofence.len() < 3 {
             return Err(bad("the geofence needs at least 3 vertices".into()));
         }

@@ -213,20 +213,27 @@ impl VisionDetection {
             }
             _ => None,
         };
+        // Rounded for the link: 10 µrad is a fiftieth of a long-focus pixel, and ranges to a
+        // millimetre.
+        use shared::codec::{decimals, significant};
+        let rad = |x| decimals(x, 5);
         shared::messages::Detection {
             class: self.class,
             colour: self.colour,
             symbol: self.symbol,
             camera,
-            ray_camera: [self.ray_camera.x, self.ray_camera.y, self.ray_camera.z],
-            bearing_rad: self.bearing_rad,
-            base_declination_rad: self.base_declination_rad,
-            angular_width_rad: self.angular_width_rad,
-            angular_height_rad: self.angular_height_rad,
-            range_m: range.map(|r| r.range_m),
-            range_variance_m2: range.map(|r| r.variance_m2),
-            position,
-            confidence: self.confidence,
+            ray_camera: [self.ray_camera.x, self.ray_camera.y, self.ray_camera.z].map(rad),
+            bearing_rad: rad(self.bearing_rad),
+            base_declination_rad: rad(self.base_declination_rad),
+            angular_width_rad: rad(self.angular_width_rad),
+            angular_height_rad: rad(self.angular_height_rad),
+            range_m: range.map(|r| decimals(r.range_m, 3)),
+            range_variance_m2: range.map(|r| significant(r.variance_m2, 3)),
+            position: position.map(|p| shared::messages::NorthEast {
+                north_m: decimals(p.north_m, 3),
+                east_m: decimals(p.east_m, 3),
+            }),
+            confidence: decimals(self.confidence, 3),
         }
     }
 }
