@@ -11,9 +11,9 @@ use vessel::vision::lut::label_of;
 use vessel::vision::pipeline::{CameraVision, VisionConfig};
 
 /// Forty frames across the four cameras at noon under light cloud. The floors sit below what
-/// the pipeline reaches today (buoys and totems all found, light buoys 8 of 9, placards 12 of
-/// 25; precision 0.97; 2% range error at 20 m): the goal is 0.95 per class, which
-/// placards do not yet meet (docs/vision.md).
+/// the pipeline reaches today (buoys and totems all found, light buoys 8 of 9, placards 21 of
+/// 25; precision 0.97; 2-4% range error at 20 m): the goal is 0.95 per class, which
+/// placards and light buoys do not yet meet (docs/vision.md).
 #[test]
 fn rendered_frames_at_noon_are_detected_and_ranged() {
     let e = evaluate(
@@ -32,11 +32,16 @@ fn rendered_frames_at_noon_are_detected_and_ranged() {
     }
     let (recall, precision) = (e.overall_recall(), e.overall_precision());
     eprintln!("recall {recall:.3}, precision {precision:.3}");
-    assert!(recall >= 0.8, "recall {recall:.3}");
+    assert!(recall >= 0.9, "recall {recall:.3}");
     assert!(precision >= 0.95, "precision {precision:.3}");
-    for class in ["Buoy", "Totem", "LightBuoy"] {
+    for (class, floor) in [
+        ("Buoy", 0.85),
+        ("Totem", 0.85),
+        ("LightBuoy", 0.85),
+        ("Placard", 0.7),
+    ] {
         let (found, of) = e.recall[class];
-        assert!(found as f64 >= 0.85 * of as f64, "{class}: {found}/{of}");
+        assert!(found as f64 >= floor * of as f64, "{class}: {found}/{of}");
     }
     let rms = e.range_rms(17.0..23.0).expect("objects near 20 m");
     assert!(rms <= 0.05, "range error at 20 m: {rms:.3} RMS");

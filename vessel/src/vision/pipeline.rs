@@ -31,7 +31,10 @@ use super::lut::{ColourLut, Label, colour_of, label_of};
 use super::range::{self, Geometry, Observation, RangeEstimate};
 use super::ransac::{self, Point, Segment};
 use super::runs::{PatternKind, Run, RunFilter, encode};
-use super::sampling::{SamplePattern, TargetSize, level_to_camera};
+use super::sampling::{RowKind, SamplePattern, TargetSize, level_to_camera};
+
+/// Rows of the sample pattern about the horizon for placards' boards.
+const BOARD_ROWS: usize = 4;
 
 /// Vision settings (the `[vision]` table of the vessel config).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -363,6 +366,13 @@ impl CameraVision {
             },
             config.max_range_m,
             config.attitude_margin_deg.to_radians(),
+        )
+        .with_board_band(
+            config.placard_top_m - 2.0 * config.placard_half_width_m,
+            config.placard_top_m,
+            2.0 * config.placard_half_width_m,
+            config.max_range_m,
+            BOARD_ROWS,
         );
         Self {
             camera: model,
@@ -394,10 +404,16 @@ impl CameraVision {
                 count: std::cell::Cell::new(0),
             };
             let mut blobs: Vec<Blob> = Vec::new();
+            let white = label_of(Colour::White);
             for s in &samples {
                 let (u, v) = (s.u as i32, s.v as i32);
                 let label = c.at(u, v);
                 if label == 0 || self.inside_any(&blobs, u, v, label) {
+                    continue;
+                }
+                // Board rows look for boards' white; what else they cross (a lamp, the top
+                // of a buoy, a symbol) the ground rows or the board's scan find.
+                if self.pattern.rows[usize::from(s.row)].kind == RowKind::Board && label != white {
                     continue;
                 }
                 if let Some(b) = self.scan_blob(&c, u, v, label) {

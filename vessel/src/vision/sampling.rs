@@ -21,6 +21,16 @@
 //! range. That is the guarantee (checked as a property): every target of the chosen size within
 //! range and in view is sampled at least four times.
 //!
+//! A dock placard is not standing on the water: its board floats from `bottom` to `top` above
+//! it, and a camera mounted between the two sees every board straddle the horizon. The ground
+//! rows, all below the horizon, miss boards beyond a few metres (the board's bottom edge is
+//! then above the farthest ground row). [`SamplePattern::with_board_band`] adds rows for them:
+//! N rows at the elevations that cross heights bottom + (j + ½)(top − bottom)/N at the
+//! maximum range. At a nearer range R a row crosses the board at cam + (h_j − cam)·R/R_max,
+//! nearer the camera's height and so still inside the band: every row crosses every board in
+//! range. Along these rows the azimuth step is half the board's angular width at the maximum
+//! range, so each row meets each board at least twice.
+//!
 //! Each frame the fixed rays are rotated by the attitude (roll and pitch; the level frame
 //! already carries the camera's mount yaw) into camera axes and projected through the inverse
 //! of eq. 20; those that land on the image are the pixels sampled.
@@ -38,10 +48,21 @@ pub struct TargetSize {
     pub height_m: f64,
 }
 
+/// What a row is for.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum RowKind {
+    /// Objects standing on the water.
+    Ground,
+    /// Boards held above the water (placards), about the horizon.
+    Board,
+}
+
 /// One row of the pattern.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SampleRow {
-    /// Declination below the horizon, rad.
+    /// What it is for.
+    pub kind: RowKind,
+    /// Declination below the horizon, rad (negative above it).
     pub declination_rad: f64,
     /// Where its rays meet the water, m.
     pub ground_m: f64,
@@ -69,6 +90,7 @@ pub struct SamplePattern {
     rays: Vec<(Vector3<f64>, u16)>,
     camera_height_m: f64,
     target: TargetSize,
+    half_azimuth_rad: f64,
 }
 
 impl SamplePattern {
@@ -92,6 +114,7 @@ impl SamplePattern {
         while beyond < 2 && delta > 1e-4 {
             let d = ground(delta);
             rows.push(SampleRow {
+                kind: RowKind::Ground,
                 declination_rad: delta,
                 ground_m: d,
                 azimuth_step_rad: (target.width_m / (2.0 * d)).atan(),
@@ -106,23 +129,58 @@ impl SamplePattern {
             }
             delta = next;
         }
-        let half_az = (hfov / 2.0 + attitude_margin_rad).min(std::f64::consts::PI);
-        let mut rays = Vec::new();
-        for (k, row) in rows.iter().enumerate() {
-            let n = (half_az / row.azimuth_step_rad).ceil() as i64;
-            let (sd, cd) = row.declination_rad.sin_cos();
-            for i in -n..=n {
-                let a = i as f64 * row.azimuth_step_rad;
-                let (sa, ca) = a.sin_cos();
-                rays.push((Vector3::new(cd * sa, sd, cd * ca), k as u16));
-            }
-        }
-        Self {
-            rows,
-            rays,
+        let mut pattern = Self {
+            rows: Vec::new(),
+            rays: Vec::new(),
             camera_height_m: h,
             target,
+            half_azimuth_rad: (hfov / 2.0 + attitude_margin_rad).min(std::f64::consts::PI),
+        };
+        for row in rows {
+            pattern.push_row(row);
         }
+        pattern
+    }
+
+    /// Add `n` board rows (see the module docs) for boards `width_m` wide from `bottom_m` to
+    /// `top_m` above the water, up to `max_range_m`. Nothing is added unless the camera is
+    /// between the board's bottom and top.
+    pub fn with_board_band(
+        mut self,
+        bottom_m: f64,
+        top_m: f64,
+        width_m: f64,
+        max_range_m: f64,
+        n: usize,
+    ) -> Self {
+        let h = self.camera_height_m;
+        if !(bottom_m < h && h < top_m && width_m > 0.0 && max_range_m > 0.0) {
+            return self;
+        }
+        let step = (width_m / (2.0 * max_range_m)).atan();
+        for j in 0..n {
+            let height = bottom_m + (j as f64 + 0.5) * (top_m - bottom_m) / n as f64;
+            let declination = ((h - height) / max_range_m).atan();
+            self.push_row(SampleRow {
+                kind: RowKind::Board,
+                declination_rad: declination,
+                ground_m: f64::INFINITY,
+                azimuth_step_rad: step,
+            });
+        }
+        self
+    }
+
+    fn push_row(&mut self, row: SampleRow) {
+        let k = self.rows.len() as u16;
+        let n = (self.half_azimuth_rad / row.azimuth_step_rad).ceil() as i64;
+        let (sd, cd) = row.declination_rad.sin_cos();
+        for i in -n..=n {
+            let a = i as f64 * row.azimuth_step_rad;
+            let (sa, ca) = a.sin_cos();
+            self.rays.push((Vector3::new(cd * sa, sd, cd * ca), k));
+        }
+        self.rows.push(row);
     }
 
     /// Every ray in the level frame and its row.
@@ -243,5 +301,60 @@ mod tests {
                 .count();
             prop_assert!(hits >= 4, "{hits} hits at {range} m");
         }
+
+        /// A placard's board (1.2 m wide, 0.8-2.0 m above the water) anywhere in range and in
+        /// view is crossed by every board row at least twice: eight hits from four rows.
+        #[test]
+        fn every_board_in_view_is_crossed_by_every_board_row(
+            range in 2.5f64..40.0,
+            azimuth_share in -1.0f64..1.0,
+            roll_deg in -10.0f64..10.0,
+            pitch_deg in -10.0f64..10.0,
+        ) {
+            let cam = wide();
+            let mount = CameraMount::looking(0.0, Vector3::new(0.0, 0.0, -1.2));
+            let p = pattern().with_board_band(0.8, 2.0, 1.2, 40.0, 4);
+            let h = 1.2;
+            let half_az = (0.6 / range).atan();
+            let az = azimuth_share * (55f64.to_radians() - half_az);
+            let (bottom, top) = (((h - 0.8) / range).atan(), ((h - 2.0) / range).atan());
+            let r = level_to_camera(&mount, roll_deg.to_radians(), pitch_deg.to_radians());
+            let on_image = |a: f64, d: f64| {
+                let ray = Vector3::new(d.cos() * a.sin(), d.sin(), d.cos() * a.cos());
+                cam.pixel(&(r * ray)).is_some_and(|q| cam.contains(q))
+            };
+            prop_assume!([(az - half_az, bottom), (az + half_az, bottom), (az - half_az, top), (az + half_az, top)]
+                .iter()
+                .all(|&(a, d)| on_image(a, d)));
+            let board_rows: Vec<usize> = (0..p.rows.len()).filter(|&k| p.rows[k].kind == RowKind::Board).collect();
+            prop_assert_eq!(board_rows.len(), 4);
+            for k in board_rows {
+                let hits = p
+                    .level_rays()
+                    .iter()
+                    .filter(|(ray, row)| {
+                        let d = ray.y.asin();
+                        let a = ray.x.atan2(ray.z);
+                        usize::from(*row) == k && (a - az).abs() <= half_az && d <= bottom && d >= top
+                    })
+                    .count();
+                prop_assert!(hits >= 2, "board row {k}: {hits} hits at {range} m");
+            }
+        }
+    }
+
+    #[test]
+    fn no_board_rows_when_the_camera_is_not_between_a_boards_edges() {
+        let rows = |bottom, top| {
+            pattern()
+                .with_board_band(bottom, top, 1.2, 40.0, 4)
+                .rows
+                .iter()
+                .filter(|r| r.kind == RowKind::Board)
+                .count()
+        };
+        assert_eq!(rows(0.8, 2.0), 4);
+        assert_eq!(rows(1.5, 2.5), 0);
+        assert_eq!(rows(0.2, 1.0), 0);
     }
 }
