@@ -10,7 +10,8 @@
 //! next waypoint changes, and `path` whenever the plan changes (and every 5 s for late joiners).
 //! Each detection period the vessel's simulated cameras (`--vision`) look at the world from
 //! its true pose and `detections` goes out, placed by the vessel's own estimate; each
-//! thumbnail period one camera's JPEG thumbnail goes out on `camera/{n}`.
+//! thumbnail period one camera's JPEG thumbnail goes out on `camera/{n}` (no more often than
+//! that on the wall clock either, so a fleet run faster than real time keeps to the budget).
 
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -219,6 +220,7 @@ pub async fn run_fleet(
         .collect::<anyhow::Result<Vec<_>>>()?;
     let mut seen: Vec<Vec<(u8, crate::vision::pipeline::VisionDetection)>> =
         vec![Vec::new(); options.vessels];
+    let mut last_thumbnail: Vec<Option<f64>> = vec![None; options.vessels];
     // Sessions open concurrently, each in its own task: each may wait out Zenoh's scouting
     // delay, and that wait blocks the task it runs in.
     let site = Site::simulated(&spec);
@@ -413,7 +415,17 @@ pub async fn run_fleet(
                 };
                 report.bytes += node.detections.put(stamp_ns, msg).await? as u64;
                 report.messages += 1;
-                if thumbnails_due && let Some(frame) = cameras[i].thumbnail(&view, &seen[i]) {
+                // Thumbnails are paced on the link clock as well: faster than real time, the
+                // link still carries at most `thumbnail_hz` of them (and none are drawn that
+                // would not be sent).
+                let link_now = link_s(Instant::now());
+                let link_due = last_thumbnail[i]
+                    .is_none_or(|t| link_now - t >= 1.0 / config.rates.thumbnail_hz - 1e-3);
+                if thumbnails_due
+                    && link_due
+                    && let Some(frame) = cameras[i].thumbnail(&view, &seen[i])
+                {
+                    last_thumbnail[i] = Some(link_now);
                     let k = usize::from(frame.camera);
                     if let Some(publisher) = node.cameras.get_mut(k) {
                         report.bytes += publisher.put(stamp_ns, frame).await? as u64;
