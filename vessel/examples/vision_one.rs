@@ -30,7 +30,17 @@ fn main() -> anyhow::Result<()> {
         ),
         "light" => light_buoy(vec![Colour::Blue, Colour::Red, Colour::Green], range, 0.0),
         "totem" => totem(Colour::Yellow, range, 0.0),
-        _ => WorldObject::buoy(Colour::Blue, range, 0.0, 0.5),
+        _ => WorldObject::buoy(
+            std::env::var("COLOUR").map_or(Colour::Blue, |c| {
+                Colour::ALL
+                    .into_iter()
+                    .find(|x| x.name() == c)
+                    .unwrap_or(Colour::Blue)
+            }),
+            range,
+            0.0,
+            0.5,
+        ),
     };
     let scene = CameraScene {
         objects: vec![o],
@@ -38,7 +48,10 @@ fn main() -> anyhow::Result<()> {
         position_ned_m: Vector3::zeros(),
         rpy_rad: [roll.to_radians(), 0.0, yaw],
         time_s: 0.2,
-        lighting: Lighting::noon(),
+        lighting: Lighting {
+            time_of_day_h: std::env::var("HOUR").map_or(Ok(12.0), |h| h.parse())?,
+            cloud: 0.0,
+        },
     };
     let mut lut = calibrated_lut(cam);
     let frame = Renderer::new(cam.model()).render(&scene.scene(), &scene.camera_pose(cam), 1);

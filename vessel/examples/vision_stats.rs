@@ -1,5 +1,6 @@
 //! Per-class precision and recall: `cargo run --release -p vessel --example vision_stats -- FRAMES [HOUR_FROM HOUR_TO] [noextend]`.
-//! With `NOISE_MODEL=path` it also writes the `--vision detections` noise model measured on
+//! `CALIBRATE_AT_H=18` takes the operator's hints at 18:00 instead of noon (what a LUT that
+//! had followed the drift perfectly could do). With `NOISE_MODEL=path` it also writes the `--vision detections` noise model measured on
 //! the frames (objects counted to 50 m, binned every 10 m) to `path`.
 
 use vessel::sim::camera_scenes::evaluate;
@@ -25,6 +26,11 @@ fn main() -> anyhow::Result<()> {
             time_of_day_h: from + (to - from) * f as f64 / frames as f64,
             cloud: (f % 5) as f64 * 0.1,
         },
+        // The operator's hints at noon, or (to see what the drift costs) at CALIBRATE_AT_H.
+        Lighting {
+            time_of_day_h: std::env::var("CALIBRATE_AT_H").map_or(Ok(12.0), |h| h.parse())?,
+            cloud: 0.0,
+        },
         if std::env::var("NOISE_MODEL").is_ok() {
             50.0
         } else {
@@ -47,6 +53,14 @@ fn main() -> anyhow::Result<()> {
             );
         }
     }
+    let q = e.frames / 4;
+    println!(
+        "recall by quarter: {:.3} {:.3} {:.3} {:.3}",
+        e.recall_over(0..q),
+        e.recall_over(q..2 * q),
+        e.recall_over(2 * q..3 * q),
+        e.recall_over(3 * q..e.frames)
+    );
     println!(
         "overall recall {:.3} precision {:.3}; 18-22 m range RMS {:?}; classified px/frame {}",
         e.overall_recall(),

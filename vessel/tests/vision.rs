@@ -24,6 +24,7 @@ fn rendered_frames_at_noon_are_detected_and_ranged() {
             time_of_day_h: 12.0,
             cloud: 0.2,
         },
+        Lighting::noon(),
         40.0,
     );
     for (class, (found, of)) in &e.recall {

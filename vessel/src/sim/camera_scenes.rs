@@ -370,12 +370,17 @@ pub fn score(
 /// colour about ten metres out (then the light buoy showing each of its colours), and one pixel
 /// hint per object (the middle of each; for white, the board above a placard's symbol).
 pub fn calibrated_lut(camera: &CameraConfig) -> ColourLut {
+    calibrated_lut_in(camera, Lighting::noon())
+}
+
+/// [`calibrated_lut`] with the calibration frames taken in `lighting`.
+pub fn calibrated_lut_in(camera: &CameraConfig, lighting: Lighting) -> ColourLut {
     let renderer = Renderer::new(camera.model());
     let mut lut = ColourLut::new();
     // Two hints per colour: one frame looking towards the noon sun (the near sides in shade)
     // and one looking away from it (lit).
     for look in [0.0, std::f64::consts::PI] {
-        calibrate(&renderer, camera, look, &mut lut);
+        calibrate(&renderer, camera, look, lighting, &mut lut);
     }
     lut
 }
@@ -383,7 +388,13 @@ pub fn calibrated_lut(camera: &CameraConfig) -> ColourLut {
 /// Makes an object at (north, east) facing a bearing (degrees).
 type Place = Box<dyn Fn(f64, f64, f64) -> WorldObject>;
 
-fn calibrate(renderer: &Renderer, camera: &CameraConfig, look: f64, lut: &mut ColourLut) {
+fn calibrate(
+    renderer: &Renderer,
+    camera: &CameraConfig,
+    look: f64,
+    lighting: Lighting,
+    lut: &mut ColourLut,
+) {
     let yaw = look - camera.yaw_deg.to_radians();
     let fov = camera.horizontal_fov_deg.to_radians() * 0.8;
     let layout = |kinds: &[Place]| {
@@ -423,7 +434,7 @@ fn calibrate(renderer: &Renderer, camera: &CameraConfig, look: f64, lut: &mut Co
             position_ned_m: Vector3::zeros(),
             rpy_rad: [0.0, 0.0, yaw],
             time_s: 0.0,
-            lighting: Lighting::noon(),
+            lighting,
         };
         let frame = renderer.render(&scene.scene(), &scene.camera_pose(camera), 7);
         for (o, px) in scene.objects.iter().zip(&frame.objects) {
@@ -462,6 +473,8 @@ pub struct Evaluation {
     pub frames: usize,
     /// Every counted object that was not found: (frame, the object).
     pub misses: Vec<(u64, TruthObject)>,
+    /// Per frame, in order: (objects found, objects counted).
+    pub per_frame: Vec<(usize, usize)>,
 }
 
 impl Evaluation {
@@ -481,7 +494,17 @@ impl Evaluation {
             e.1 += 1;
         }
         self.outcomes.extend_from_slice(&s.objects);
+        self.per_frame.push((s.found(), s.objects.len()));
         self.frames += 1;
+    }
+
+    /// Recall over the frames in `frames`.
+    pub fn recall_over(&self, frames: std::ops::Range<usize>) -> f64 {
+        let (a, b) = self.per_frame
+            [frames.start.min(self.per_frame.len())..frames.end.min(self.per_frame.len())]
+            .iter()
+            .fold((0, 0), |(a, b), (x, y)| (a + x, b + y));
+        a as f64 / b.max(1) as f64
     }
 
     /// Recall over all classes.
@@ -516,16 +539,20 @@ impl Evaluation {
 
 /// Run the sparse pipeline of every camera of `rig` over `frames` seeded random scenes (frame
 /// k from camera k mod 4, lit by `light(k)`), each camera keeping its own LUT from its
-/// calibration hints across the frames, as it would on the water.
+/// calibration hints (taken in `calibration`) across the frames, as it would on the water.
 pub fn evaluate(
     rig: &[CameraConfig],
     config: &crate::vision::pipeline::VisionConfig,
     frames: u64,
     light: impl Fn(u64) -> Lighting,
+    calibration: Lighting,
     max_range_m: f64,
 ) -> Evaluation {
     use crate::vision::pipeline::CameraVision;
-    let mut luts: Vec<ColourLut> = rig.iter().map(calibrated_lut).collect();
+    let mut luts: Vec<ColourLut> = rig
+        .iter()
+        .map(|c| calibrated_lut_in(c, calibration))
+        .collect();
     let visions: Vec<CameraVision> = rig.iter().map(|c| CameraVision::new(c, config)).collect();
     let renderers: Vec<Renderer> = rig.iter().map(|c| Renderer::new(c.model())).collect();
     let mut eval = Evaluation::default();
