@@ -11,9 +11,9 @@ use vessel::vision::lut::label_of;
 use vessel::vision::pipeline::{CameraVision, VisionConfig};
 
 /// Forty frames across the four cameras at noon under light cloud. The floors sit below what
-/// the pipeline reaches today (buoys and totems all found, light buoys 8 of 9, placards 21 of
-/// 25; precision 0.97; 2-4% range error at 20 m): the goal is 0.95 per class, which
-/// placards and light buoys do not yet meet (docs/vision.md).
+/// the pipeline reaches today (buoys, totems and light buoys all found, placards 21 of 25;
+/// precision 0.98; 2-3% range error at 20 m): the goal is 0.95 per class, which
+/// placards do not yet meet (docs/vision.md).
 #[test]
 fn rendered_frames_at_noon_are_detected_and_ranged() {
     let e = evaluate(
@@ -38,7 +38,7 @@ fn rendered_frames_at_noon_are_detected_and_ranged() {
     for (class, floor) in [
         ("Buoy", 0.85),
         ("Totem", 0.85),
-        ("LightBuoy", 0.85),
+        ("LightBuoy", 0.88),
         ("Placard", 0.7),
     ] {
         let (found, of) = e.recall[class];

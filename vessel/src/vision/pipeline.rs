@@ -717,7 +717,12 @@ impl CameraVision {
     fn lamp_above(&self, c: &Classifier, post: &Blob) -> Option<Blob> {
         let top = post.rows.iter().min_by(|a, b| a.a.y.total_cmp(&b.a.y))?;
         let (_, _, _, bottom) = post.bbox();
-        let width = top.b.x - top.a.x;
+        // The post's width: the median row (its top row can be clipped by the lamp's edge).
+        let width = {
+            let mut w: Vec<f64> = post.rows.iter().map(|r| r.b.x - r.a.x).collect();
+            w.sort_by(f64::total_cmp);
+            w[w.len() / 2]
+        };
         let lamps = [Colour::Red, Colour::Green, Colour::Blue].map(label_of);
         let w = c.image.width() as i32;
         for dy in 1..=3 {
