@@ -34,10 +34,11 @@ use crate::estimation::models::{NavCovariance, NavState, rotation_nb};
 use crate::kinematics::wrap_angle;
 use crate::safety::SafetyState;
 use crate::sim::cameras::{SimulatedCameras, View, VisionMode};
-use crate::sim::render::VesselShape;
+use crate::sim::render::{CameraPose, VesselShape};
 use crate::sim::sensors::{SensorSuite, TrueMotion};
 use crate::sim::waves::WaveMotion;
 use crate::sim::world::{SimVessel, World, WorldSpec};
+use crate::vision::pipeline::VisionDetection;
 
 /// Simulated seconds per wall second.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -218,8 +219,6 @@ pub async fn run_fleet(
             .map_err(anyhow::Error::msg)
         })
         .collect::<anyhow::Result<Vec<_>>>()?;
-    let mut seen: Vec<Vec<(u8, crate::vision::pipeline::VisionDetection)>> =
-        vec![Vec::new(); options.vessels];
     let mut last_thumbnail: Vec<Option<f64>> = vec![None; options.vessels];
     // Sessions open concurrently, each in its own task: each may wait out Zenoh's scouting
     // delay, and that wait blocks the task it runs in.
@@ -390,29 +389,8 @@ pub async fn run_fleet(
                     time_s,
                     lighting,
                 };
-                seen[i] = cameras[i].frames(&view);
-                // Placed by what the vessel believes of its pose, as a real boat must.
-                let (north_m, east_m, heading) = match node.stack.navigator().estimate() {
-                    Some((x, _)) => (x[0], x[1], x[5]),
-                    None => (pose.north_m, pose.east_m, pose.yaw_rad),
-                };
-                let cfg = node.stack.settings().get();
-                let objects = seen[i]
-                    .iter()
-                    .map(|(k, d)| {
-                        let m = cfg.cameras[usize::from(*k)].position_m;
-                        let (sh, ch) = heading.sin_cos();
-                        let at = NorthEast {
-                            north_m: north_m + ch * m[0] - sh * m[1],
-                            east_m: east_m + sh * m[0] + ch * m[1],
-                        };
-                        d.to_message(*k, Some((at, heading)))
-                    })
-                    .collect();
-                let msg = Detections {
-                    camera: None,
-                    objects,
-                };
+                let seen = cameras[i].frames(&view);
+                let msg = detections_message(&node.stack, &seen, &pose);
                 report.bytes += node.detections.put(stamp_ns, msg).await? as u64;
                 report.messages += 1;
                 // Thumbnails are paced on the link clock as well: faster than real time, the
@@ -423,7 +401,7 @@ pub async fn run_fleet(
                     .is_none_or(|t| link_now - t >= 1.0 / config.rates.thumbnail_hz - 1e-3);
                 if thumbnails_due
                     && link_due
-                    && let Some(frame) = cameras[i].thumbnail(&view, &seen[i])
+                    && let Some(frame) = cameras[i].thumbnail(&view, &seen)
                 {
                     last_thumbnail[i] = Some(link_now);
                     let k = usize::from(frame.camera);
@@ -463,6 +441,39 @@ pub async fn run_fleet(
         node.close().await;
     }
     Ok(report)
+}
+
+/// The `detections` message for what a vessel's cameras saw: each object placed from its
+/// camera's optical centre by the vessel's own estimate of its pose, as a real boat must (by
+/// `truth` until it has an estimate).
+fn detections_message(
+    stack: &VesselStack,
+    seen: &[(u8, VisionDetection)],
+    truth: &crate::kinematics::Pose,
+) -> Detections {
+    let (north_m, east_m, heading) = match stack.navigator().estimate() {
+        Some((x, _)) => (x[0], x[1], x[5]),
+        None => (truth.north_m, truth.east_m, truth.yaw_rad),
+    };
+    let cameras = &stack.settings().get().cameras;
+    let at = nalgebra::Vector3::new(north_m, east_m, 0.0);
+    let objects = seen
+        .iter()
+        .map(|(k, d)| {
+            let centre = cameras.get(usize::from(*k)).map_or(at, |c| {
+                CameraPose::of(&c.mount(), at, [0.0, 0.0, heading]).position_ned_m
+            });
+            let placed = NorthEast {
+                north_m: centre.x,
+                east_m: centre.y,
+            };
+            d.to_message(*k, Some((placed, heading)))
+        })
+        .collect();
+    Detections {
+        camera: None,
+        objects,
+    }
 }
 
 /// The `state` message for a simulated vessel: its true pose and velocity (marked as truth).

@@ -227,11 +227,10 @@ pub fn truth(
         .iter()
         .zip(&frame.objects)
         .map(|(o, px)| {
-            let (class, colour) = match o.kind {
-                ObjectKind::Buoy => (ObjectClass::Buoy, Some(o.colour)),
-                ObjectKind::Totem => (ObjectClass::Totem, Some(o.colour)),
-                ObjectKind::Placard => (ObjectClass::Placard, Some(o.colour)),
-                ObjectKind::LightBuoy => (ObjectClass::LightBuoy, o.lamp_colour(scene.time_s)),
+            let class = o.kind.class();
+            let colour = match o.kind {
+                ObjectKind::LightBuoy => o.lamp_colour(scene.time_s),
+                _ => Some(o.colour),
             };
             let (dn, de) = (
                 o.north_m - pose.position_ned_m.x,

@@ -202,16 +202,6 @@ fn extent(o: &WorldObject) -> (f64, f64, f64) {
     }
 }
 
-/// The class vision gives an object kind.
-pub fn class_of(kind: ObjectKind) -> ObjectClass {
-    match kind {
-        ObjectKind::Buoy => ObjectClass::Buoy,
-        ObjectKind::Totem => ObjectClass::Totem,
-        ObjectKind::Placard => ObjectClass::Placard,
-        ObjectKind::LightBuoy => ObjectClass::LightBuoy,
-    }
-}
-
 /// One object as a camera sees it, before noise.
 struct Sighting<'a> {
     object: &'a WorldObject,
@@ -289,7 +279,7 @@ impl SimulatedDetector {
         let rng = &mut self.rng;
         let mut out = Vec::new();
         for s in &seen {
-            let class = class_of(s.object.kind);
+            let class = s.object.kind.class();
             let (Some(noise), Some(bin)) = (self.noise.class(class), self.noise.bin(s.range_m))
             else {
                 continue;
@@ -408,10 +398,9 @@ fn detection(
     // Bearing from the bow: the NED azimuth less the heading.
     let bearing_rad = crate::kinematics::wrap_angle(centre.y.atan2(centre.x) - yaw_rad);
     let camera_height_m = -c.z;
-    let angular = |a: f64, b: f64| (a - b).abs();
     let (u0, v0, u1, v1) = s.bbox;
-    let width = angular(u1, u0) * model.pitch_rad[0];
-    let height = angular(v1, v0) * model.pitch_rad[1];
+    let width = (u1 - u0) * model.pitch_rad[0];
+    let height = (v1 - v0) * model.pitch_rad[1];
     Some(VisionDetection {
         class,
         colour,

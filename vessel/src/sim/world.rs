@@ -8,7 +8,7 @@ use nalgebra::Vector3;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
-use shared::messages::{Colour, GeodeticPosition, NorthEast, Symbol};
+use shared::messages::{Colour, GeodeticPosition, NorthEast, ObjectClass, Symbol};
 
 use super::environment::{Environment, EnvironmentConfig};
 use super::hull::{HullConfig, HullModel, PlanarState};
@@ -31,6 +31,18 @@ pub enum ObjectKind {
     Placard,
     /// The light buoy.
     LightBuoy,
+}
+
+impl ObjectKind {
+    /// The class vision reports an object of this kind as.
+    pub fn class(self) -> ObjectClass {
+        match self {
+            ObjectKind::Buoy => ObjectClass::Buoy,
+            ObjectKind::Totem => ObjectClass::Totem,
+            ObjectKind::Placard => ObjectClass::Placard,
+            ObjectKind::LightBuoy => ObjectClass::LightBuoy,
+        }
+    }
 }
 
 /// An object on the water.

@@ -253,6 +253,33 @@ mod tests {
         SamplePattern::new(&wide(), 1.2, TARGET, 40.0, 10f64.to_radians())
     }
 
+    /// Whether the level-frame ray at azimuth `a` and declination `d` lands on the image of
+    /// `cam` through R_c^L `r`.
+    fn on_image(cam: &SphericalCamera, r: &Matrix3<f64>, a: f64, d: f64) -> bool {
+        let ray = Vector3::new(d.cos() * a.sin(), d.sin(), d.cos() * a.cos());
+        cam.pixel(&(r * ray)).is_some_and(|q| cam.contains(q))
+    }
+
+    /// Whether a box az ± half_az wide from declination `bottom` up to `top` is wholly on the
+    /// image (its corners are).
+    fn corners_on_image(
+        cam: &SphericalCamera,
+        r: &Matrix3<f64>,
+        az: f64,
+        half_az: f64,
+        bottom: f64,
+        top: f64,
+    ) -> bool {
+        [
+            (az - half_az, bottom),
+            (az + half_az, bottom),
+            (az - half_az, top),
+            (az + half_az, top),
+        ]
+        .iter()
+        .all(|&(a, d)| on_image(cam, r, a, d))
+    }
+
     #[test]
     fn the_pattern_samples_under_one_percent_of_the_pixels() {
         let cam = wide();
@@ -283,13 +310,8 @@ mod tests {
             let (bottom, top) = ((h / range).atan(), ((h - TARGET.height_m) / range).atan());
             // Only boxes wholly on the image count as in view.
             let r = level_to_camera(&mount, roll_deg.to_radians(), pitch_deg.to_radians());
-            let on_image = |a: f64, d: f64| {
-                let ray = Vector3::new(d.cos() * a.sin(), d.sin(), d.cos() * a.cos());
-                cam.pixel(&(r * ray)).is_some_and(|q| cam.contains(q))
-            };
-            prop_assume!([(az - half_az, bottom), (az + half_az, bottom), (az - half_az, top), (az + half_az, top)]
-                .iter()
-                .all(|&(a, d)| on_image(a, d)));
+            let on_image = |a: f64, d: f64| on_image(&cam, &r, a, d);
+            prop_assume!(corners_on_image(&cam, &r, az, half_az, bottom, top));
             let hits = p
                 .level_rays()
                 .iter()
@@ -319,13 +341,7 @@ mod tests {
             let az = azimuth_share * (55f64.to_radians() - half_az);
             let (bottom, top) = (((h - 0.8) / range).atan(), ((h - 2.0) / range).atan());
             let r = level_to_camera(&mount, roll_deg.to_radians(), pitch_deg.to_radians());
-            let on_image = |a: f64, d: f64| {
-                let ray = Vector3::new(d.cos() * a.sin(), d.sin(), d.cos() * a.cos());
-                cam.pixel(&(r * ray)).is_some_and(|q| cam.contains(q))
-            };
-            prop_assume!([(az - half_az, bottom), (az + half_az, bottom), (az - half_az, top), (az + half_az, top)]
-                .iter()
-                .all(|&(a, d)| on_image(a, d)));
+            prop_assume!(corners_on_image(&cam, &r, az, half_az, bottom, top));
             let board_rows: Vec<usize> = (0..p.rows.len()).filter(|&k| p.rows[k].kind == RowKind::Board).collect();
             prop_assert_eq!(board_rows.len(), 4);
             for k in board_rows {
