@@ -94,6 +94,31 @@ impl SphericalCamera {
         })
     }
 
+    /// [`Self::pixel`] for a ray in front of the camera (c_z > 0), in single precision with
+    /// θ = atan(s / c_z) from [`atan_unit`]: within 0.01 px of the exact projection for any
+    /// camera of at least 0.2 mrad per pixel (checked as a property). The sample pattern
+    /// projects thousands of rays a frame, and `atan2` and `hypot` were a third of its cost.
+    /// `None` behind the camera's plane.
+    #[inline]
+    pub fn pixel_fast(&self, c: [f32; 3]) -> Option<(f32, f32)> {
+        if !(c[2] > 0.0) {
+            return None;
+        }
+        let k = self.fast_scales();
+        Some(project_fast(c, k))
+    }
+
+    /// The constants of [`project_fast`] for this camera: 1 / d and the image centre.
+    #[inline]
+    pub fn fast_scales(&self) -> [f32; 4] {
+        [
+            (1.0 / self.pitch_rad[0]) as f32,
+            (1.0 / self.pitch_rad[1]) as f32,
+            self.width as f32 / 2.0,
+            self.height as f32 / 2.0,
+        ]
+    }
+
     /// Whether `p` falls on the image.
     pub fn contains(&self, p: PixelPoint) -> bool {
         p.u >= 0.0 && p.v >= 0.0 && p.u < f64::from(self.width) && p.v < f64::from(self.height)
@@ -114,6 +139,47 @@ impl SphericalCamera {
         }
         rays
     }
+}
+
+/// The inverse of eq. 20 for a ray with c_z > 0, without branches (so a loop of them
+/// vectorises): `k` from [`SphericalCamera::fast_scales`].
+#[inline]
+pub fn project_fast(c: [f32; 3], k: [f32; 4]) -> (f32, f32) {
+    let [x, y, z] = c;
+    let s = (x * x + y * y).sqrt();
+    // θ = atan2(s, z) for z > 0, from atan of the smaller of s / z and z / s.
+    let (num, den) = if s <= z { (s, z) } else { (z, s) };
+    let a = atan_unit(num / den);
+    let theta = if s <= z {
+        a
+    } else {
+        std::f32::consts::FRAC_PI_2 - a
+    };
+    // θ / s → 1 / z on the axis.
+    let scale = if s > 1e-12 { theta / s } else { 1.0 / z };
+    (x * scale * k[0] + k[2], y * scale * k[1] + k[3])
+}
+
+/// atan t for t in [0, 1], within 1.7e-6 rad: the odd minimax polynomial of degree 11
+/// (Abramowitz and Stegun 4.4.49 form), evaluated by Horner's rule.
+#[inline]
+fn atan_unit(t: f32) -> f32 {
+    const C: [f32; 6] = [
+        0.999_977_26,
+        -0.332_623_47,
+        0.193_543_46,
+        -0.116_432_87,
+        0.052_653_32,
+        -0.011_721_2,
+    ];
+    let t2 = t * t;
+    let p = C[5];
+    let p = p * t2 + C[4];
+    let p = p * t2 + C[3];
+    let p = p * t2 + C[2];
+    let p = p * t2 + C[1];
+    let p = p * t2 + C[0];
+    t * p
 }
 
 /// Where a camera sits on the hull: its axes {c} (R_b^c) and its optical centre r_{C/B}^b.
@@ -264,6 +330,21 @@ mod tests {
         }
 
         #[test]
+        fn the_fast_projection_agrees_with_the_exact_one(
+            x in -1.0f64..1.0, y in -1.0f64..1.0, z in 0.02f64..1.0, fov in 15.0f64..170.0,
+        ) {
+            // The narrowest camera here: 15° over 1280 px, 0.2 mrad per pixel.
+            let c = SphericalCamera::with_fov(1280, 720, fov.to_radians());
+            let r = Vector3::new(x, y, z);
+            let exact = c.pixel(&r).expect("non-zero");
+            let (u, v) = c.pixel_fast([x as f32, y as f32, z as f32]).expect("in front");
+            prop_assert!(
+                (f64::from(u) - exact.u).abs() < 0.01 && (f64::from(v) - exact.v).abs() < 0.01,
+                "{u} {v} against {exact:?}"
+            );
+        }
+
+        #[test]
         fn ray_to_pixel_to_ray_round_trips(
             x in -1.0f64..1.0, y in -1.0f64..1.0, z in 0.05f64..1.0,
         ) {
@@ -272,6 +353,21 @@ mod tests {
             let back = c.ray(c.pixel(&r).expect("non-zero"));
             prop_assert!((back - r).norm() < 1e-9);
         }
+    }
+
+    #[test]
+    fn the_fast_arctangent_is_within_its_bound_and_the_fast_projection_refuses_rays_behind() {
+        let worst = (0..=100_000)
+            .map(|i| {
+                let t = i as f32 / 100_000.0;
+                (f64::from(atan_unit(t)) - f64::from(t).atan()).abs()
+            })
+            .fold(0.0, f64::max);
+        assert!(worst < 2e-6, "{worst}");
+        let c = wide();
+        assert_eq!(c.pixel_fast([0.1, 0.0, 0.0]), None);
+        assert_eq!(c.pixel_fast([0.1, 0.0, -1.0]), None);
+        assert_eq!(c.pixel_fast([0.0, 0.0, 1.0]), Some((640.0, 360.0)));
     }
 
     #[test]

@@ -633,25 +633,30 @@ impl CameraVision {
         };
         let first = self.scan_line(c, v, u, true, label)?;
         let (u0, u1) = push_row(&mut blob, &first, v);
+        // The run through row y that overlaps [a, b), seeded at the middle or (where a symbol
+        // or a glint is there) nearer the edges.
+        let row_at = |y: i32, a: i32, b: i32| -> Option<Line> {
+            let eighth = (b - a) / 8;
+            let tries = [(a + b) / 2, a + eighth, b - 1 - eighth, a + 2, b - 3];
+            let line = tries
+                .iter()
+                .filter(|x| **x >= 0 && **x < w)
+                .find_map(|&x| {
+                    (c.at(x, y) == label)
+                        .then(|| self.scan_line(c, y, x, true, label))
+                        .flatten()
+                })?;
+            let r = line.runs[line.target];
+            ((r.end() as i32) > a && (r.start as i32) < b).then_some(line)
+        };
+        // Every row: scanning every k-th row of wide blobs (with single rows where the stride
+        // overshot, so the top and bottom stay exact) saved 15% of the classified pixels but
+        // lost 4-7 of 333 buoys over 200 frames.
         for dir in [-1i32, 1] {
             let (mut a, mut b) = (u0, u1);
             let mut y = v + dir;
             while y >= 0 && y < h && blob.rows.len() < 2000 {
-                let mid = (a + b) / 2;
-                // The middle, or (where a symbol or a glint is there) nearer the edges.
-                let eighth = (b - a) / 8;
-                let tries = [mid, a + eighth, b - 1 - eighth, a + 2, b - 3];
-                let line = tries.iter().filter(|x| **x >= 0 && **x < w).find_map(|&x| {
-                    (c.at(x, y) == label)
-                        .then(|| self.scan_line(c, y, x, true, label))
-                        .flatten()
-                });
-                let Some(line) = line else { break };
-                let r = line.runs[line.target];
-                // It must overlap the row before.
-                if (r.end() as i32) <= a || (r.start as i32) >= b {
-                    break;
-                }
+                let Some(line) = row_at(y, a, b) else { break };
                 (a, b) = push_row(&mut blob, &line, y);
                 y += dir;
             }

@@ -33,11 +33,12 @@
 //!
 //! Each frame the fixed rays are rotated by the attitude (roll and pitch; the level frame
 //! already carries the camera's mount yaw) into camera axes and projected through the inverse
-//! of eq. 20; those that land on the image are the pixels sampled.
+//! of eq. 20 (in single precision, [`SphericalCamera::pixel_fast`]); those that land on the
+//! image are the pixels sampled.
 
 use nalgebra::{Matrix3, Vector3};
 
-use super::camera::{CameraMount, SphericalCamera};
+use super::camera::{CameraMount, SphericalCamera, project_fast};
 
 /// The smallest object the pattern must not miss.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -88,6 +89,8 @@ pub struct SamplePattern {
     pub rows: Vec<SampleRow>,
     /// Every ray in the level frame, with its row index.
     rays: Vec<(Vector3<f64>, u16)>,
+    /// The same rays in single precision, one array per axis, for the per-frame projection.
+    fast: [Vec<f32>; 3],
     camera_height_m: f64,
     target: TargetSize,
     half_azimuth_rad: f64,
@@ -132,6 +135,7 @@ impl SamplePattern {
         let mut pattern = Self {
             rows: Vec::new(),
             rays: Vec::new(),
+            fast: [Vec::new(), Vec::new(), Vec::new()],
             camera_height_m: h,
             target,
             half_azimuth_rad: (hfov / 2.0 + attitude_margin_rad).min(std::f64::consts::PI),
@@ -178,7 +182,11 @@ impl SamplePattern {
         for i in -n..=n {
             let a = i as f64 * row.azimuth_step_rad;
             let (sa, ca) = a.sin_cos();
-            self.rays.push((Vector3::new(cd * sa, sd, cd * ca), k));
+            let ray = Vector3::new(cd * sa, sd, cd * ca);
+            for (axis, v) in self.fast.iter_mut().zip(ray.iter()) {
+                axis.push(*v as f32);
+            }
+            self.rays.push((ray, k));
         }
         self.rows.push(row);
     }
@@ -206,24 +214,35 @@ impl SamplePattern {
         roll_rad: f64,
         pitch_rad: f64,
     ) -> Vec<SamplePixel> {
-        let r = level_to_camera(mount, roll_rad, pitch_rad);
-        let mut out = Vec::with_capacity(self.rays.len() / 2);
-        for (ray, row) in &self.rays {
-            let c = r * ray;
-            if c.z <= 0.0 {
-                continue;
-            }
-            if let Some(p) = camera.pixel(&c)
-                && camera.contains(p)
-            {
-                out.push(SamplePixel {
-                    u: p.u as u32,
-                    v: p.v as u32,
-                    row: *row,
-                });
-            }
-        }
-        out
+        let r = level_to_camera(mount, roll_rad, pitch_rad).cast::<f32>();
+        let (w, h) = (camera.width as f32, camera.height as f32);
+        let k = camera.fast_scales();
+        let [xs, ys, zs] = &self.fast;
+        // Project every ray in one branch-free pass (it vectorises), then keep those that land.
+        let projected: Vec<(f32, f32, bool)> = xs
+            .iter()
+            .zip(ys)
+            .zip(zs)
+            .map(|((&x, &y), &z)| {
+                let c = [
+                    r.m11 * x + r.m12 * y + r.m13 * z,
+                    r.m21 * x + r.m22 * y + r.m23 * z,
+                    r.m31 * x + r.m32 * y + r.m33 * z,
+                ];
+                let (u, v) = project_fast(c, k);
+                (u, v, c[2] > 0.0)
+            })
+            .collect();
+        projected
+            .iter()
+            .zip(&self.rays)
+            .filter(|((u, v, front), _)| *front && *u >= 0.0 && *v >= 0.0 && *u < w && *v < h)
+            .map(|((u, v, _), (_, row))| SamplePixel {
+                u: *u as u32,
+                v: *v as u32,
+                row: *row,
+            })
+            .collect()
     }
 }
 
