@@ -168,7 +168,7 @@ fn the_lut_never_takes_open_water_for_an_object_colour() {
     let renderer = Renderer::new(camera.model());
     let mut lut = calibrated_lut(camera);
     let before: usize = Colour::ALL.iter().map(|c| lut.cells_of(*c)).sum();
-    let mut added = 0;
+    let (mut added, mut removed) = (0, 0);
     let mut water = Vec::new();
     for seed in 0..8 {
         let light = Lighting {
@@ -177,9 +177,9 @@ fn the_lut_never_takes_open_water_for_an_object_colour() {
         };
         let scene = random_scene(900 + seed, camera, light);
         let frame = renderer.render(&scene.scene(), &scene.camera_pose(camera), seed);
-        added += vision
-            .process(&frame.image, &mut lut, scene.rpy_rad[0], scene.rpy_rad[1])
-            .lut_cells_added;
+        let r = vision.process(&frame.image, &mut lut, scene.rpy_rad[0], scene.rpy_rad[1]);
+        added += r.lut_cells_added;
+        removed += r.lut_cells_removed;
         // Open water along the bottom of the frame, away from every object.
         let clear = |u: u32| {
             frame.objects.iter().chain(&frame.vessels).all(|o| {
@@ -196,8 +196,8 @@ fn the_lut_never_takes_open_water_for_an_object_colour() {
         );
     }
     let after: usize = Colour::ALL.iter().map(|c| lut.cells_of(*c)).sum();
-    eprintln!("cells {before} -> {after} ({added} added by extension)");
-    assert_eq!(after, before + added);
+    eprintln!("cells {before} -> {after} ({added} added by extension, {removed} given back)");
+    assert_eq!(after + removed, before + added);
     assert!(water.len() > 500);
     let white = label_of(Colour::White);
     let taken: Vec<_> = water

@@ -101,11 +101,7 @@ impl SphericalCamera {
     /// `None` behind the camera's plane.
     #[inline]
     pub fn pixel_fast(&self, c: [f32; 3]) -> Option<(f32, f32)> {
-        if !(c[2] > 0.0) {
-            return None;
-        }
-        let k = self.fast_scales();
-        Some(project_fast(c, k))
+        (c[2] > 0.0).then(|| project_fast(c, self.fast_scales()))
     }
 
     /// The constants of [`project_fast`] for this camera: 1 / d and the image centre.

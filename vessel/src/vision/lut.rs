@@ -8,15 +8,22 @@
 //!
 //! A hint (a box around an object, or one pixel on it) labels every cell its pixels fall in, and
 //! the cells next to those (one step in each of Y, U, V; in Y only for white and black, whose
-//! neighbours in chroma are the sky and the water, and four steps in Y for white, whose
-//! brightness follows the way a board faces the sun): a box of a few hundred pixels covers the
-//! object's shading and the sensor's noise. Extension (§2.5.3) closes the loop with the
-//! shape detectors: pixels inside a fitted shape, away from its edge, that the table leaves
-//! unlabelled are labelled with the shape's colour when their cell is within two steps in Y and
-//! one in U and V of a cell already carrying that colour. So the labelled
-//! region follows a colour as the light drifts (noon to dusk), one small step per frame, while
-//! a colour far from anything labelled (the water behind a mis-fit) is never taken; cells of
-//! another colour are never relabelled.
+//! neighbours in chroma are the sky and the water). White is widened four steps down in Y and
+//! all the way up: a board's brightness follows the way it faces the sun, and a board turned
+//! further towards it than the hint's is brighter at the same chroma until the sensor clips.
+//!
+//! Learning (§2.5.3) closes the loop with the shape detectors, in both directions. Each cell
+//! keeps two counts: pixels seen inside fitted shapes (and in hints), and pixels seen in a band
+//! just outside them, where only background can be. Pixels inside a fitted shape, away from its
+//! edge, label their unlabelled cell with the shape's colour when the cell is within two steps
+//! in Y and one in U and V of a cell already carrying that colour and has not been seen as
+//! background as often as a quarter of its object sightings; a labelled cell seen outside
+//! shapes twelve times, and four times as often as inside them, loses its label. So the
+//! labelled region follows a colour as the light drifts (one small step per frame), gives back
+//! the cells a widened hint took from the sky and the glare (a white board is as bright as
+//! both), and a colour far from anything labelled (the water behind a mis-fit) is never taken;
+//! cells of another colour are never relabelled. The counts halve every 200 learning steps, so
+//! the table follows the light rather than its history.
 
 use image::RgbImage;
 use shared::messages::Colour;
@@ -87,10 +94,25 @@ pub enum Hint {
     Pixel(u32, u32),
 }
 
-/// The look-up table.
+/// The look-up table, with the evidence it learns from.
 #[derive(Clone)]
 pub struct ColourLut {
     labels: Vec<Label>,
+    /// Per cell: pixels seen inside fitted shapes (and in hints), aged.
+    object: Vec<u16>,
+    /// Per cell: pixels seen just outside fitted shapes, where only background can be, aged.
+    background: Vec<u16>,
+    /// Learning steps since the evidence last aged.
+    since_aged: u32,
+}
+
+/// What one learning step changed.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Learned {
+    /// Cells that took the shape's colour.
+    pub added: usize,
+    /// Cells that lost their label to the background.
+    pub removed: usize,
 }
 
 impl std::fmt::Debug for ColourLut {
@@ -114,10 +136,20 @@ impl ColourLut {
     /// How far (cells) extension reaches in U and V.
     pub const EXTEND_REACH_CHROMA: i32 = 1;
 
+    /// How much more often a cell must be seen as one thing than the other for it to count.
+    pub const ODDS: u32 = 4;
+    /// Sightings outside shapes before a labelled cell can be forgotten.
+    pub const FORGET_AFTER: u32 = 12;
+    /// Learning steps over which evidence halves.
+    pub const HALF_LIFE: u32 = 200;
+
     /// An empty table: nothing is of interest.
     pub fn new() -> Self {
         Self {
             labels: vec![0; CELLS],
+            object: vec![0; CELLS],
+            background: vec![0; CELLS],
+            since_aged: 0,
         }
     }
 
@@ -163,18 +195,29 @@ impl ColourLut {
         for run in cells.chunk_by(|a, b| a == b) {
             if run.len() >= floor {
                 seeded.push(run[0]);
+                // The hint is evidence, as much as the pixels it labelled; the cells it is
+                // widened to below are not seen, and the background can take them back.
+                let n = u16::try_from(run.len()).unwrap_or(u16::MAX);
+                self.object[run[0]] = self.object[run[0]].saturating_add(n);
             }
         }
         // Neutral colours (white, black) sit next to the sky and the water in chroma: they
         // are not widened in U and V.
         let neutral = matches!(colour, Colour::White | Colour::Black);
         let chroma = i32::from(!neutral);
-        // A white board's brightness follows the way it faces the sun: widen it in Y.
+        // A white board's brightness follows the way it faces the sun: widen it in Y, and
+        // up to the top, since a board turned further towards the sun than the hint's is
+        // brighter at the same chroma until the sensor clips.
         let luma = if colour == Colour::White { 4 } else { 3 };
         let mut count = 0;
         for &c in &seeded {
             let [y, u, v] = cell_coords(c);
-            for dy in -luma..=luma {
+            let top = if colour == Colour::White {
+                SIDE as i32 - 1 - y
+            } else {
+                luma
+            };
+            for dy in -luma..=top {
                 for du in -chroma..=chroma {
                     for dv in -chroma..=chroma {
                         if let Some(n) = cell_at([y + dy, u + du, v + dv])
@@ -190,32 +233,70 @@ impl ColourLut {
         count
     }
 
-    /// Extend `colour` from pixels known (by a fitted shape) to be that colour: each pixel's
-    /// unlabelled cell within [`Self::EXTEND_REACH`] of a `colour` cell takes the label.
-    /// Returns the cells added.
+    /// Extend `colour` from pixels known (by a fitted shape) to be that colour, with no
+    /// background seen: [`Self::learn`] with nothing outside. Returns the cells added.
     pub fn extend(&mut self, pixels: impl IntoIterator<Item = [u8; 3]>, colour: Colour) -> usize {
+        let inside: Vec<[u8; 3]> = pixels.into_iter().collect();
+        self.learn(&inside, colour, &[]).added
+    }
+
+    /// One learning step from a fitted shape of `colour`: `inside` are pixels within it, away
+    /// from its edge; `outside` pixels of a band just beyond its edge, where only background
+    /// can be. Every pixel adds to its cell's evidence; then
+    ///
+    /// - an unlabelled cell seen inside, within [`Self::EXTEND_REACH`] of a `colour` cell,
+    ///   takes `colour` unless its background evidence is at least 1/[`Self::ODDS`] of its
+    ///   object evidence;
+    /// - a labelled cell seen outside at least [`Self::FORGET_AFTER`] times, and
+    ///   [`Self::ODDS`] times more often than inside shapes and hints, loses its label.
+    ///
+    /// Cells of another colour are never relabelled. Evidence halves every
+    /// [`Self::HALF_LIFE`] steps, so the table follows the light rather than its history.
+    pub fn learn(&mut self, inside: &[[u8; 3]], colour: Colour, outside: &[[u8; 3]]) -> Learned {
         let label = label_of(colour);
-        let mut added = 0;
-        for rgb in pixels {
+        let mut out = Learned::default();
+        for &rgb in outside {
             let c = cell_of(rgb);
+            self.background[c] = self.background[c].saturating_add(1);
+            let (b, o) = (u32::from(self.background[c]), u32::from(self.object[c]));
+            if self.labels[c] != 0 && b >= Self::FORGET_AFTER && b >= Self::ODDS * o {
+                self.labels[c] = 0;
+                out.removed += 1;
+            }
+        }
+        for &rgb in inside {
+            let c = cell_of(rgb);
+            self.object[c] = self.object[c].saturating_add(1);
             if self.labels[c] != 0 {
                 continue;
             }
-            let [y, u, v] = cell_coords(c);
-            let (ry, rc) = (Self::EXTEND_REACH, Self::EXTEND_REACH_CHROMA);
-            let near = (-ry..=ry).any(|dy| {
-                (-rc..=rc).any(|du| {
-                    (-rc..=rc).any(|dv| {
-                        cell_at([y + dy, u + du, v + dv]).is_some_and(|n| self.labels[n] == label)
-                    })
-                })
-            });
-            if near {
+            let (b, o) = (u32::from(self.background[c]), u32::from(self.object[c]));
+            if Self::ODDS * b < o && self.near(c, label) {
                 self.labels[c] = label;
-                added += 1;
+                out.added += 1;
             }
         }
-        added
+        self.since_aged += 1;
+        if self.since_aged >= Self::HALF_LIFE {
+            self.since_aged = 0;
+            for e in self.object.iter_mut().chain(self.background.iter_mut()) {
+                *e /= 2;
+            }
+        }
+        out
+    }
+
+    /// Whether a cell within extension reach of `c` carries `label`.
+    fn near(&self, c: usize, label: Label) -> bool {
+        let [y, u, v] = cell_coords(c);
+        let (ry, rc) = (Self::EXTEND_REACH, Self::EXTEND_REACH_CHROMA);
+        (-ry..=ry).any(|dy| {
+            (-rc..=rc).any(|du| {
+                (-rc..=rc).any(|dv| {
+                    cell_at([y + dy, u + du, v + dv]).is_some_and(|n| self.labels[n] == label)
+                })
+            })
+        })
     }
 }
 
@@ -313,6 +394,56 @@ mod tests {
         // A colour far from any red cell is never taken by red.
         assert_eq!(lut.extend([[40, 80, 90]], Colour::Red), 0);
         assert_eq!(lut.classify([40, 80, 90]), 0);
+    }
+
+    #[test]
+    fn background_evidence_takes_back_a_widened_cell_but_not_what_the_hint_saw() {
+        let board = [200u8, 200, 200];
+        let img = RgbImage::from_pixel(20, 20, image::Rgb(board));
+        let mut lut = ColourLut::new();
+        lut.seed(&img, Hint::Box(0, 0, 19, 19), Colour::White);
+        let white = label_of(Colour::White);
+        // Brighter glare of the board's chroma is white by the widening, not by sight.
+        let glare = [236u8, 236, 236];
+        assert_eq!(lut.classify(glare), white);
+        assert_ne!(cell_of(glare), cell_of(board));
+        // Seen just outside shapes: not forgotten before FORGET_AFTER sightings...
+        for _ in 0..ColourLut::FORGET_AFTER - 1 {
+            assert_eq!(lut.learn(&[], Colour::White, &[glare]).removed, 0);
+        }
+        assert_eq!(lut.classify(glare), white);
+        // ...then it is background.
+        assert_eq!(lut.learn(&[], Colour::White, &[glare]).removed, 1);
+        assert_eq!(lut.classify(glare), 0);
+        // The hint's own cell, seen 400 times in the hint, needs four times that outside.
+        for _ in 0..100 {
+            lut.learn(&[], Colour::White, &[board]);
+        }
+        assert_eq!(lut.classify(board), white);
+        // A forgotten cell is not taken back by a pixel inside a shape while the background
+        // evidence outweighs it, and is when the shape evidence grows.
+        for _ in 0..2 {
+            assert_eq!(lut.learn(&[glare], Colour::White, &[]).added, 0);
+        }
+        let mut added = 0;
+        for _ in 0..60 {
+            added += lut.learn(&[glare], Colour::White, &[]).added;
+        }
+        assert_eq!(added, 1);
+        assert_eq!(lut.classify(glare), white);
+    }
+
+    #[test]
+    fn evidence_halves_so_old_light_is_forgotten() {
+        let img = RgbImage::from_pixel(4, 4, image::Rgb([20u8, 120, 40]));
+        let mut lut = ColourLut::new();
+        lut.seed(&img, Hint::Box(0, 0, 3, 3), Colour::Green);
+        let c = cell_of([20, 120, 40]);
+        let seen = lut.object[c];
+        for _ in 0..ColourLut::HALF_LIFE {
+            lut.learn(&[], Colour::Green, &[]);
+        }
+        assert_eq!(lut.object[c], seen / 2);
     }
 
     #[test]

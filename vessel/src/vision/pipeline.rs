@@ -27,7 +27,7 @@ use serde::{Deserialize, Serialize};
 use shared::messages::{Colour, ObjectClass, Symbol};
 
 use super::camera::{CameraConfig, CameraMount, PixelPoint, SphericalCamera};
-use super::lut::{ColourLut, Label, colour_of, label_of};
+use super::lut::{ColourLut, Label, Learned, colour_of, label_of};
 use super::range::{self, Geometry, Observation, RangeEstimate};
 use super::ransac::{self, Point, Segment};
 use super::runs::{PatternKind, Run, RunFilter, encode};
@@ -252,6 +252,8 @@ pub struct FrameResult {
     pub classified_px: usize,
     /// Cells the LUT gained.
     pub lut_cells_added: usize,
+    /// Cells the LUT gave back to the background.
+    pub lut_cells_removed: usize,
 }
 
 /// A blob found by the dense scan.
@@ -412,8 +414,12 @@ impl CameraVision {
                     continue;
                 }
                 // Board rows look for boards' white; what else they cross (a lamp, the top
-                // of a buoy, a symbol) the ground rows or the board's scan find.
-                if self.pattern.rows[usize::from(s.row)].kind == RowKind::Board && label != white {
+                // of a buoy, a symbol) the ground rows or the board's scan find. Ground rows
+                // do not look for white: every board in range straddles the board rows
+                // (property-tested), and the white a ground row meets is the sun's glare on
+                // the water.
+                let board_row = self.pattern.rows[usize::from(s.row)].kind == RowKind::Board;
+                if board_row != (label == white) {
                     continue;
                 }
                 if let Some(b) = self.scan_blob(&c, u, v, label) {
@@ -495,11 +501,14 @@ impl CameraVision {
                     d.bbox.0 < r + 2.0 && d.bbox.2 > l - 2.0 && (d.bbox.1 - bottom).abs() < 4.0
                 }))
         });
-        let mut added = 0;
+        let mut learned = Learned::default();
         if self.config.extend_lut {
+            let boxes: Vec<_> = found.iter().map(|(d, _)| d.bbox).collect();
             for (d, b) in &found {
                 if d.confidence >= 0.8 {
-                    added += self.extend(image, lut, d, b);
+                    let step = self.learn(image, lut, d, b, &boxes);
+                    learned.added += step.added;
+                    learned.removed += step.removed;
                 }
             }
         }
@@ -507,20 +516,23 @@ impl CameraVision {
             detections: found.into_iter().map(|(d, _)| d).collect(),
             sampled_px,
             classified_px,
-            lut_cells_added: added,
+            lut_cells_added: learned.added,
+            lut_cells_removed: learned.removed,
         }
     }
 
-    /// Whether a blob of `label` already covers (u, v): a sample of another colour there
-    /// (a buoy in front of a board, a buoy on speckled water) is still scanned.
+    /// Whether a blob of `label` already covers (u, v), or (for black) a lamp's post does: a
+    /// sample of another colour there (a buoy in front of a board, a buoy on speckled water,
+    /// a board behind a red disc that a black buoy below it made a lamp candidate) is still
+    /// scanned.
     fn inside_any(&self, blobs: &[Blob], u: i32, v: i32, label: Label) -> bool {
         let (u, v) = (f64::from(u), f64::from(v));
         let within = |(u0, v0, u1, v1): (f64, f64, f64, f64)| {
             u >= u0 - 2.0 && u <= u1 + 2.0 && v >= v0 - 2.0 && v <= v1 + 2.0
         };
+        let black = label_of(Colour::Black);
         blobs.iter().any(|b| {
-            (b.label == label || b.covers.is_some()) && within(b.bbox())
-                || b.covers.is_some_and(within)
+            b.label == label && within(b.bbox()) || label == black && b.covers.is_some_and(within)
         })
     }
 
@@ -975,56 +987,113 @@ impl CameraVision {
         })
     }
 
-    /// LUT extension from the inside of a detection's shape.
-    fn extend(
+    /// LUT learning from one detection: the inside of its shape, away from the edge, is its
+    /// colour (a placard's symbol core is the symbol's, the board around the symbol white); a
+    /// band beyond its box on the sides and above (and below, for an object standing on the
+    /// water) is background, except where another detection's box is.
+    fn learn(
         &self,
         image: &RgbImage,
         lut: &mut ColourLut,
         d: &VisionDetection,
         b: &Blob,
-    ) -> usize {
+        boxes: &[(f64, f64, f64, f64)],
+    ) -> Learned {
         let (l, t, r, bt) = d.bbox;
-        let (w, h) = (image.width() as f64, image.height() as f64);
+        let (w, h) = (f64::from(image.width()), f64::from(image.height()));
         let inset = |a: f64, z: f64, k: f64| (a + (z - a) * k, z - (z - a) * k);
-        let (x0, x1) = inset(l, r, 0.25);
-        let (y0, y1) = match d.class {
-            ObjectClass::LightBuoy => inset(t, t + (r - l), 0.25),
-            _ => inset(t, bt, 0.25),
-        };
-        let mut pixels = Vec::new();
-        let mut y = y0.max(0.0);
-        while y < y1.min(h - 1.0) {
-            let mut x = x0.max(0.0);
-            while x < x1.min(w - 1.0) {
-                pixels.push(image.get_pixel(x as u32, y as u32).0);
-                x += 2.0;
+        let pixels_in = |(x0, y0, x1, y1): (f64, f64, f64, f64)| {
+            let mut p = Vec::new();
+            let mut y = y0.max(0.0);
+            while y < y1.min(h - 1.0) {
+                let mut x = x0.max(0.0);
+                while x < x1.min(w - 1.0) {
+                    p.push((x, y));
+                    x += 2.0;
+                }
+                y += 2.0;
             }
-            y += 2.0;
-        }
-        match d.class {
+            p
+        };
+        let rgb = |(x, y): (f64, f64)| image.get_pixel(x as u32, y as u32).0;
+        let mut learned = Learned::default();
+        let (inside, colour): (Vec<[u8; 3]>, Colour) = match d.class {
             ObjectClass::Placard => {
-                // The symbol's core extends the symbol colour. White is not extended: it sits
-                // next to the sky and its reflection on the water, and extending it from the
-                // board's rim took those in (400 frames from noon to dusk: 238 misses in the
-                // first three quarters against 190 unextended; without white, 189).
-                let sym: Vec<[u8; 3]> = b
+                // The symbol's core extends the symbol colour, and the board outside the
+                // symbol's box extends white: boards are as bright as the sky and the glare
+                // beside them, and the background band below is what keeps those out (without
+                // it, extending white from the board's rim took them in).
+                let symbol: Vec<[u8; 3]> = b
                     .symbols
                     .iter()
                     .flat_map(|(_, s)| {
                         let (a, z) = inset(s.a.x, s.b.x, 0.3);
-                        let y = s.a.y as u32;
-                        let mut p = Vec::new();
-                        let mut x = a;
-                        while x < z {
-                            p.push(image.get_pixel(x as u32, y).0);
-                            x += 2.0;
-                        }
-                        p
+                        pixels_in((a, s.a.y, z, s.a.y + 1.0))
                     })
+                    .map(rgb)
                     .collect();
-                lut.extend(sym, d.colour)
+                learned = lut.learn(&symbol, d.colour, &[]);
+                let (sx0, sy0, sx1, sy1) = b.symbols.iter().fold(
+                    (
+                        f64::INFINITY,
+                        f64::INFINITY,
+                        f64::NEG_INFINITY,
+                        f64::NEG_INFINITY,
+                    ),
+                    |(a, b, c, e), (_, s)| (a.min(s.a.x), b.min(s.a.y), c.max(s.b.x), e.max(s.a.y)),
+                );
+                let off_symbol = |(x, y): &(f64, f64)| {
+                    *x < sx0 - 3.0 || *x > sx1 + 3.0 || *y < sy0 - 3.0 || *y > sy1 + 3.0
+                };
+                let (x0, x1) = inset(l, r, 0.15);
+                let (y0, y1) = inset(t, bt, 0.15);
+                let board = pixels_in((x0, y0, x1, y1))
+                    .into_iter()
+                    .filter(off_symbol)
+                    .map(rgb)
+                    .collect();
+                (board, Colour::White)
             }
-            _ => lut.extend(pixels, d.colour),
+            ObjectClass::LightBuoy => {
+                let (x0, x1) = inset(l, r, 0.25);
+                let (y0, y1) = inset(t, t + (r - l), 0.25);
+                let lamp = pixels_in((x0, y0, x1, y1)).into_iter().map(rgb).collect();
+                (lamp, d.colour)
+            }
+            _ => {
+                let (x0, x1) = inset(l, r, 0.25);
+                let (y0, y1) = inset(t, bt, 0.25);
+                let body = pixels_in((x0, y0, x1, y1)).into_iter().map(rgb).collect();
+                (body, d.colour)
+            }
+        };
+        // The band: from a quarter of the object's width (and 2 px) beyond its box, as deep
+        // again. Below a placard or a lamp is its post.
+        let near = 0.25 * (r - l) + 2.0;
+        let far = near + (0.25 * (r - l)).max(3.0);
+        let mut bands = vec![
+            (l - far, t - far, l - near, bt),
+            (r + near, t - far, r + far, bt),
+            (l - near, t - far, r + near, t - near),
+        ];
+        if matches!(d.class, ObjectClass::Buoy | ObjectClass::Totem) {
+            bands.push((l - far, bt + near, r + far, bt + far));
+        }
+        let clear = |(x, y): &(f64, f64)| {
+            boxes.iter().all(|&(u0, v0, u1, v1)| {
+                *x < u0 - near || *x > u1 + near || *y < v0 - near || *y > v1 + near
+            })
+        };
+        let outside: Vec<[u8; 3]> = bands
+            .into_iter()
+            .flat_map(pixels_in)
+            .filter(clear)
+            .map(rgb)
+            .collect();
+        let step = lut.learn(&inside, colour, &outside);
+        Learned {
+            added: learned.added + step.added,
+            removed: learned.removed + step.removed,
         }
     }
 }
