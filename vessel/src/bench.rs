@@ -621,7 +621,15 @@ pub fn vision_row(frames: u64) -> anyhow::Result<Row> {
     };
     let vision = CameraVision::new(camera, &config);
     let renderer = Renderer::new(camera.model());
-    let lut = calibrated_lut(camera);
+    // The table as it runs: seeded from the hints, then learned over 40 other noon frames
+    // (the hints alone label the glare white, which the learning gives back), then frozen.
+    let mut lut = calibrated_lut(camera);
+    let learner = CameraVision::new(camera, &VisionConfig::default());
+    for f in 0..40 {
+        let scene = random_scene(2000 + f, camera, Lighting::noon());
+        let frame = renderer.render(&scene.scene(), &scene.camera_pose(camera), f);
+        learner.process(&frame.image, &mut lut, scene.rpy_rad[0], scene.rpy_rad[1]);
+    }
     let (mut sparse_ms, mut dense_ms) = (Vec::new(), Vec::new());
     let (mut sampled, mut classified, mut pixels) = (0usize, 0usize, 0usize);
     let (mut found_sparse, mut found_dense, mut counted) = (0usize, 0usize, 0usize);

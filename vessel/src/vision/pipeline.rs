@@ -8,8 +8,10 @@
 //!    points), and the blob grows row by row up and down. A few columns across the blob are
 //!    scanned the same way. Patterns in the runs mark a placard (a symbol between white runs;
 //!    the board's segment spans all three) and the light buoy (a lamp over a black post).
-//! 3. Shape fitting: constrained RANSAC on the segments, a circle for a squat blob and an upright
-//!    rectangle for a tall one; placards by their board rectangle and symbol profile.
+//! 3. Shape fitting: constrained RANSAC on the segments, in the level frame's azimuth and
+//!    declination (where upright edges are upright and spheres round), a circle for a squat
+//!    blob and an upright rectangle for a tall one; placards by their board rectangle and
+//!    symbol profile.
 //! 4. Range fusion of §2.5.5 from the base declination (level frame, through the attitude), the
 //!    angular width and the angular height.
 //! 5. LUT extension: the pixels inside a well-fitted shape, away from its edge, extend the
@@ -289,27 +291,111 @@ impl Blob {
     }
 }
 
-/// A frame rotated about `centre` by `angle` so that the world's vertical is the image's.
+/// The frame shapes are fitted in: the level frame's azimuth and declination, in units of the
+/// camera's angular pixel pitch (so inlier distances stay in pixels). There an upright edge is
+/// a line of constant azimuth and a sphere a circle wherever they are in the image; in the
+/// image itself the equidistant lens curves upright edges and stretches spheres off the axis
+/// (by up to 14% at the wide cameras' edges), and the camera's roll tilts both.
+///
+/// A blob's edge points go into this frame through a cubic in the image coordinates,
+/// least-squares fitted to the exact map at a 5 × 5 grid over the blob's box: the exact map
+/// (eq. 20, a rotation, atan2 and asin per point) doubled the cost of a frame. The test
+/// `the_level_frame_cubic_is_within_a_tenth_of_a_pixel` bounds its error (a quadratic was
+/// 0.5 px out over a 280 px box in a wide camera's corner).
 #[derive(Debug, Clone, Copy)]
-struct Upright {
+struct LevelFrame {
+    camera: SphericalCamera,
+    /// R_c^L.
+    r_cl: Matrix3<f64>,
+    pitch_rad: f64,
+    /// The box's centre and half-size the cubic is written in.
     centre: Point,
-    /// The vertical's tilt in the image, clockwise, rad.
-    angle: f64,
+    scale: f64,
+    /// Per output coordinate, the coefficients of 1, x, y, x², xy, y², x³, x²y, xy², y³.
+    cubic: [[f64; 10]; 2],
 }
 
-impl Upright {
-    fn rotate(self, p: &Point, angle: f64) -> Point {
-        let (s, c) = angle.sin_cos();
-        let d = p - self.centre;
-        self.centre + Point::new(c * d.x - s * d.y, s * d.x + c * d.y)
+impl LevelFrame {
+    /// The frame for a blob in the box (u0, v0, u1, v1).
+    fn new(
+        camera: SphericalCamera,
+        r_cl: Matrix3<f64>,
+        (u0, v0, u1, v1): (f64, f64, f64, f64),
+    ) -> Self {
+        let mut frame = Self {
+            camera,
+            r_cl,
+            pitch_rad: camera.pitch_rad[0],
+            centre: Point::new((u0 + u1) / 2.0, (v0 + v1) / 2.0),
+            scale: ((u1 - u0).max(v1 - v0) / 2.0).max(1.0),
+            cubic: [[0.0; 10]; 2],
+        };
+        let mut ata = nalgebra::SMatrix::<f64, 10, 10>::zeros();
+        let mut atb = [nalgebra::SVector::<f64, 10>::zeros(); 2];
+        for i in 0..5 {
+            for j in 0..5 {
+                let p = Point::new(
+                    u0 + (u1 - u0) * f64::from(i) / 4.0,
+                    v0 + (v1 - v0) * f64::from(j) / 4.0,
+                );
+                let basis = frame.basis(&p);
+                let exact = frame.exact(&p);
+                ata += basis * basis.transpose();
+                atb[0] += basis * exact.x;
+                atb[1] += basis * exact.y;
+            }
+        }
+        if let Some(inverse) = ata.try_inverse() {
+            for (k, rhs) in atb.iter().enumerate() {
+                let c = inverse * rhs;
+                frame.cubic[k].copy_from_slice(c.as_slice());
+            }
+        }
+        frame
     }
 
-    fn upright(self, p: &Point) -> Point {
-        self.rotate(p, -self.angle)
+    fn basis(&self, p: &Point) -> nalgebra::SVector<f64, 10> {
+        let (x, y) = (
+            (p.x - self.centre.x) / self.scale,
+            (p.y - self.centre.y) / self.scale,
+        );
+        nalgebra::SVector::<f64, 10>::from([
+            1.0,
+            x,
+            y,
+            x * x,
+            x * y,
+            y * y,
+            x * x * x,
+            x * x * y,
+            x * y * y,
+            y * y * y,
+        ])
     }
 
-    fn image(self, p: &Point) -> Point {
-        self.rotate(p, self.angle)
+    /// Image point to level-frame (azimuth, declination) / pitch, exactly.
+    fn exact(&self, p: &Point) -> Point {
+        let l = self.r_cl.transpose() * self.camera.ray(PixelPoint { u: p.x, v: p.y });
+        Point::new(
+            l.x.atan2(l.z) / self.pitch_rad,
+            l.y.clamp(-1.0, 1.0).asin() / self.pitch_rad,
+        )
+    }
+
+    /// Image point to level-frame (azimuth, declination) / pitch, by the cubic.
+    fn upright(&self, p: &Point) -> Point {
+        let b = self.basis(p);
+        let eval = |c: &[f64; 10]| c.iter().zip(b.iter()).map(|(c, b)| c * b).sum::<f64>();
+        Point::new(eval(&self.cubic[0]), eval(&self.cubic[1]))
+    }
+
+    /// Level-frame point back to the image, exactly.
+    fn image(&self, p: &Point) -> Point {
+        let (a, d) = (p.x * self.pitch_rad, p.y * self.pitch_rad);
+        let l = Vector3::new(d.cos() * a.sin(), d.sin(), d.cos() * a.cos());
+        self.camera
+            .pixel(&(self.r_cl * l))
+            .map_or(*p, |q| Point::new(q.u, q.v))
     }
 }
 
@@ -598,7 +684,7 @@ impl CameraVision {
                     };
                     merged.push(board);
                     // Keep the symbol run after the board so callers can read it.
-                    let symbol = runs[m.first + 1];
+                    let symbol = runs[m.key];
                     merged.extend_from_slice(&runs[m.end..]);
                     let target = m.first;
                     merged.push(symbol);
@@ -720,9 +806,9 @@ impl CameraVision {
                 if m.kind != PatternKind::LampOnPost {
                     continue;
                 }
-                if m.first == line.target && line.runs[m.first + 1].label == black {
+                if m.key == line.target && line.runs[m.key + 1].label == black {
                     blob.post_bottoms
-                        .push(f64::from(line.runs[m.first + 1].end()));
+                        .push(f64::from(line.runs[m.key + 1].end()));
                 }
             }
         }
@@ -767,24 +853,6 @@ impl CameraVision {
         None
     }
 
-    /// The upright frame at image point `p`: the direction the world's vertical takes there.
-    fn upright_at(&self, p: Point, r_cl: &Matrix3<f64>) -> Upright {
-        let level = r_cl.transpose() * self.camera.ray(PixelPoint { u: p.x, v: p.y });
-        let declination = level.y.clamp(-1.0, 1.0).asin();
-        let azimuth = level.x.atan2(level.z);
-        let higher = declination - 0.01;
-        let above = Vector3::new(
-            higher.cos() * azimuth.sin(),
-            higher.sin(),
-            higher.cos() * azimuth.cos(),
-        );
-        let angle = self
-            .camera
-            .pixel(&(r_cl * above))
-            .map_or(0.0, |q| (q.u - p.x).atan2(p.y - q.v));
-        Upright { centre: p, angle }
-    }
-
     /// Fit, classify and range a blob.
     fn detect(
         &self,
@@ -793,12 +861,8 @@ impl CameraVision {
         rng: &mut ChaCha8Rng,
     ) -> Option<VisionDetection> {
         let colour = colour_of(b.label)?;
-        // Fit in a frame where the world's vertical is the image's: the roll (and, for a
-        // side camera, the pitch) tilts upright edges.
-        let up = {
-            let (u0, v0, u1, v1) = b.bbox();
-            self.upright_at(Point::new((u0 + u1) / 2.0, (v0 + v1) / 2.0), r_cl)
-        };
+        // Fit in the level frame, where upright edges are upright and spheres round.
+        let up = LevelFrame::new(self.camera, *r_cl, b.bbox());
         let turn = |s: &Segment| Segment {
             a: up.upright(&s.a),
             b: up.upright(&s.b),
@@ -931,7 +995,7 @@ impl CameraVision {
         centre: Point,
         base_v: f64,
         r_cl: &Matrix3<f64>,
-        up: &Upright,
+        up: &LevelFrame,
     ) -> Option<VisionDetection> {
         // Measurement points are in the upright frame; rays come from the image.
         let ray = |u: f64, v: f64| {
@@ -1227,4 +1291,37 @@ fn components(labels: &[Label], w: usize, h: usize, min_size: usize) -> Vec<(i32
         .collect();
     out.sort_unstable();
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    proptest! {
+        /// Over any blob box up to 320 px, anywhere on a wide or the long-focus camera, at any
+        /// attitude within 10°, the cubic is within a tenth of a pixel of the exact map.
+        #[test]
+        fn the_level_frame_cubic_is_within_a_tenth_of_a_pixel(
+            fov in prop::sample::select(vec![40.0f64, 110.0]),
+            yaw_deg in prop::sample::select(vec![0.0f64, 70.0, 180.0]),
+            roll_deg in -10.0f64..10.0,
+            pitch_deg in -10.0f64..10.0,
+            u0 in 0.0f64..1270.0, v0 in 0.0f64..710.0,
+            w in 4.0f64..320.0, h in 4.0f64..320.0,
+            x in 0.0f64..1.0, y in 0.0f64..1.0,
+        ) {
+            let camera = SphericalCamera::with_fov(1280, 720, fov.to_radians());
+            let mount = CameraMount::looking(yaw_deg.to_radians(), Vector3::new(0.0, 0.0, -1.2));
+            let r_cl = level_to_camera(&mount, roll_deg.to_radians(), pitch_deg.to_radians());
+            let (u1, v1) = ((u0 + w).min(1280.0), (v0 + h).min(720.0));
+            let frame = LevelFrame::new(camera, r_cl, (u0, v0, u1, v1));
+            let p = Point::new(u0 + (u1 - u0) * x, v0 + (v1 - v0) * y);
+            let err = (frame.upright(&p) - frame.exact(&p)).norm();
+            prop_assert!(err < 0.1, "{err} px");
+            // And back to the image through the exact inverse.
+            let back = frame.image(&frame.exact(&p));
+            prop_assert!((back - p).norm() < 1e-6, "{back:?} against {p:?}");
+        }
+    }
 }

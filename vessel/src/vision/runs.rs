@@ -79,7 +79,14 @@ pub struct PatternMatch {
     pub first: usize,
     /// One past the last run.
     pub end: usize,
+    /// The run that makes it: a placard's symbol, a light buoy's lamp.
+    pub key: usize,
 }
+
+/// The longest unlabelled run a placard pattern allows between the board and its symbol, in
+/// noise lengths: the paint's edge blurs over a few pixels that neither colour owns (3-7 px on
+/// a board 7.6 m away, which broke the pattern on a third of the rows through the symbol).
+const EDGE_BLUR_NOISE_LENGTHS: u32 = 4;
 
 /// The noise filter and pattern finder.
 #[derive(Debug, Clone)]
@@ -106,6 +113,7 @@ impl RunFilter {
             .join("|");
         let l = |c: Colour| letter(label_of(c), true);
         let (white, black) = (l(Colour::White), l(Colour::Black));
+        let gap = letter(0, true);
         let rgb = format!(
             "[{}{}{}]",
             l(Colour::Red),
@@ -122,7 +130,7 @@ impl RunFilter {
             same_sides: compile(&same),
             row_patterns: vec![(
                 PatternKind::PlacardSymbol,
-                compile(&format!("{white}{rgb}{white}")),
+                compile(&format!("{white}{gap}?{rgb}{gap}?{white}")),
             )],
             column_patterns: vec![(PatternKind::LampOnPost, compile(&format!("{rgb}{black}")))],
         }
@@ -203,12 +211,31 @@ impl RunFilter {
     fn find(&self, runs: &[Run], patterns: &[(PatternKind, Regex)]) -> Vec<PatternMatch> {
         let text = self.spell(runs);
         let mut out = Vec::new();
+        let blur = EDGE_BLUR_NOISE_LENGTHS * self.noise_len.max(1);
         for (kind, re) in patterns {
             for m in re.find_iter(&text) {
+                let (first, end) = (m.start(), m.end());
+                let key = match kind {
+                    // The coloured run between the white ones, past any blurred edge.
+                    PatternKind::PlacardSymbol => {
+                        match (first + 1..end).find(|&k| runs[k].label != 0) {
+                            Some(k) => k,
+                            None => continue,
+                        }
+                    }
+                    PatternKind::LampOnPost => first,
+                };
+                if runs[first..end]
+                    .iter()
+                    .any(|r| r.label == 0 && r.len > blur)
+                {
+                    continue;
+                }
                 out.push(PatternMatch {
                     kind: *kind,
-                    first: m.start(),
-                    end: m.end(),
+                    first,
+                    end,
+                    key,
                 });
             }
         }
@@ -324,7 +351,21 @@ mod tests {
         let m = f.row_patterns(&row);
         assert_eq!(m.len(), 1);
         assert_eq!(m[0].kind, PatternKind::PlacardSymbol);
-        assert_eq!(row[m[0].first + 1].label, b);
+        assert_eq!(row[m[0].key].label, b);
+        // A blurred edge between the board and the symbol is part of the pattern; a wide gap
+        // is not.
+        for (gap, found) in [(4, true), (8, true), (9, false), (20, false)] {
+            let row = f.clean(&encode(
+                &line(&[(0, 20), (w, 8), (0, gap), (b, 12), (0, 3), (w, 8), (0, 20)]),
+                0,
+            ));
+            let m = f.row_patterns(&row);
+            assert_eq!(m.len(), usize::from(found), "gap {gap}: {row:?}");
+            if found {
+                assert_eq!(row[m[0].key].label, b);
+                assert_eq!((m[0].first, m[0].end), (1, 6));
+            }
+        }
         let col = f.clean(&encode(
             &line(&[(0, 20), (label_of(Colour::Green), 10), (k, 30), (0, 9)]),
             0,
