@@ -17,14 +17,14 @@
 //! of those are unoccluded: the ground truth the vision tests score against.
 
 use image::RgbImage;
-use nalgebra::{Matrix3, Vector3};
+use nalgebra::Vector3;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
 use shared::messages::{Colour, Symbol};
 
 use super::world::{ObjectKind, WorldObject};
-use crate::vision::camera::{CameraMount, PixelPoint, SphericalCamera};
+use crate::vision::camera::{PixelPoint, SphericalCamera};
 
 type V3 = Vector3<f32>;
 
@@ -112,27 +112,7 @@ impl Lighting {
     }
 }
 
-/// Where a camera is at the instant of a frame: its optical centre in NED and R_n^c, camera
-/// axes into NED.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct CameraPose {
-    /// Optical centre in NED, m.
-    pub position_ned_m: Vector3<f64>,
-    /// R_c^n: camera axes into NED.
-    pub rotation_nc: Matrix3<f64>,
-}
-
-impl CameraPose {
-    /// The pose of a camera on `mount` when the body is at `position_ned_m` with Euler angles
-    /// (roll, pitch, yaw).
-    pub fn of(mount: &CameraMount, position_ned_m: Vector3<f64>, rpy_rad: [f64; 3]) -> Self {
-        let r_nb = crate::kinematics::ned_from_body(rpy_rad[0], rpy_rad[1], rpy_rad[2]);
-        Self {
-            position_ned_m: position_ned_m + r_nb * mount.position_m,
-            rotation_nc: r_nb * mount.rotation_cb.transpose(),
-        }
-    }
-}
+pub use crate::vision::camera::CameraPose;
 
 /// Another WAM-V in view: two pontoons under a deck.
 #[derive(Debug, Clone, Copy, PartialEq)]
