@@ -11,6 +11,7 @@ pub mod control;
 pub mod estimation;
 pub mod guidance;
 pub mod kinematics;
+pub mod mapping;
 pub mod mission;
 pub mod safety;
 pub mod score;

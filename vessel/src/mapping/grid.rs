@@ -1,0 +1,597 @@
+//! The occupancy grid of paper §2.7.1, eq. 43-46: log-odds cells on the water in the NED frame,
+//! updated from each camera's obstacle detections.
+//!
+//! A camera i reports each obstacle k as a unit ray r_{Q/C}^c to its centre and the half-angle
+//! θ_ik it subtends. With the obstacle's radius r_k its centre is (eq. 43)
+//!
+//!   r_{P/N}^n = R_c^n (r_k / sin θ_ik) r_{Q/C}^c + r_{C/N}^n,
+//!
+//! and P'_k = diag(1, 1, 0) P_k is its foot on the water (eq. 45). For a cell centred at G on
+//! the water, one camera's update is one of three cases (Figure 14):
+//!
+//! - occupied (log-odds + `hit`) when ‖P'_k − G‖ < r_k for an obstacle k the camera sees
+//!   (eq. 44);
+//! - free (log-odds + `miss`, negative) when the camera sees the water at G: G is in the
+//!   camera's image, within `max_range_m` of it, and the line of sight from the optical centre
+//!   C to G passes no obstacle's sphere;
+//! - unchanged otherwise: G is outside the view or hidden behind an obstacle.
+//!
+//! Eq. 46 as printed, r_Q · r_{G/C} / ‖r_{G/C}‖ > cos θ_ik, makes G free when its direction is
+//! inside obstacle k's cone, which is the obstacle itself and its shadow; Figure 14 and the text
+//! ("no change ... since G is occluded") say the opposite. Negating it (G outside every cone) is
+//! still wrong twice over: the water in front of an obstacle is inside its cone but nearer than
+//! it (a range term is missing), and the camera is 1.2 m up and sees the water far behind a
+//! small buoy over its top (the paper: "the cameras can see over the top of small obstacles").
+//! Both are the one 3-D condition used here: the segment C→G does not come within r_k of P_k.
+//! For G inside obstacle k's cone that is: G nearer than where the sight line first meets the
+//! sphere, or far enough behind it that the line clears the top.
+//!
+//! Log-odds are clamped to [`GridConfig::min_log_odds`, `GridConfig::max_log_odds`], so a cell
+//! seen a thousand times can still change within a few updates when an obstacle moves.
+
+use nalgebra::{Vector2, Vector3};
+use serde::{Deserialize, Serialize};
+
+use crate::vision::camera::{CameraPose, SphericalCamera};
+
+/// Grid settings (the `[mapping]` table of the vessel config).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct GridConfig {
+    /// Cell side, m.
+    pub resolution_m: f64,
+    /// The grid's south and north edges, m north of the origin.
+    pub north_m: [f64; 2],
+    /// The grid's west and east edges, m east of the origin.
+    pub east_m: [f64; 2],
+    /// Log-odds added to an occupied cell per camera observation.
+    pub hit_log_odds: f32,
+    /// Log-odds added to a cell seen as open water (negative).
+    pub miss_log_odds: f32,
+    /// The lower clamp.
+    pub min_log_odds: f32,
+    /// The upper clamp.
+    pub max_log_odds: f32,
+    /// Cells farther than this from a camera are not updated from it, m (vision's range).
+    pub max_range_m: f64,
+}
+
+impl Default for GridConfig {
+    fn default() -> Self {
+        Self {
+            resolution_m: 0.25,
+            north_m: [-100.0, 100.0],
+            east_m: [-100.0, 100.0],
+            // p = 0.7 per hit, 0.4 per miss.
+            hit_log_odds: 0.85,
+            miss_log_odds: -0.4,
+            min_log_odds: -4.0,
+            max_log_odds: 4.0,
+            max_range_m: 40.0,
+        }
+    }
+}
+
+/// The most cells a grid may have (64 MiB of log-odds).
+const MAX_CELLS: f64 = 16.0 * 1024.0 * 1024.0;
+
+impl GridConfig {
+    /// Why these settings cannot be used, if they cannot.
+    pub fn check(&self) -> Result<(), String> {
+        let r = self.resolution_m;
+        if !(r.is_finite() && r > 0.01) {
+            return Err(format!("mapping.resolution_m must exceed 0.01 m, got {r}"));
+        }
+        for (name, [lo, hi]) in [("north_m", self.north_m), ("east_m", self.east_m)] {
+            if !(lo.is_finite() && hi.is_finite() && lo < hi) {
+                return Err(format!(
+                    "mapping.{name} must be [low, high], got [{lo}, {hi}]"
+                ));
+            }
+        }
+        let cells = ((self.north_m[1] - self.north_m[0]) / r).ceil()
+            * ((self.east_m[1] - self.east_m[0]) / r).ceil();
+        if cells > MAX_CELLS {
+            return Err(format!(
+                "mapping: {cells:.0} cells exceed {MAX_CELLS:.0}; coarsen the grid or shrink it"
+            ));
+        }
+        if !(self.hit_log_odds > 0.0 && self.miss_log_odds < 0.0) {
+            return Err("mapping: hit_log_odds must be positive and miss_log_odds negative".into());
+        }
+        if !(self.min_log_odds < 0.0 && self.max_log_odds > 0.0) {
+            return Err("mapping: min_log_odds must be negative and max_log_odds positive".into());
+        }
+        if !(self.max_range_m.is_finite() && self.max_range_m > 0.0) {
+            return Err("mapping.max_range_m must be positive".into());
+        }
+        Ok(())
+    }
+}
+
+/// An obstacle one camera sees: a sphere.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Obstacle {
+    /// Its centre P_k in NED, m.
+    pub centre_ned_m: Vector3<f64>,
+    /// Its radius r_k, m.
+    pub radius_m: f64,
+}
+
+impl Obstacle {
+    /// Eq. 43: the obstacle of radius `radius_m` seen along `ray_camera` (camera axes, unit or
+    /// not) subtending the half-angle `half_angle_rad`, from a camera at `pose`. `None` for a
+    /// half-angle outside (0, π/2), a zero ray, or a non-positive radius.
+    pub fn from_sighting(
+        pose: &CameraPose,
+        ray_camera: &Vector3<f64>,
+        half_angle_rad: f64,
+        radius_m: f64,
+    ) -> Option<Self> {
+        let n = ray_camera.norm();
+        let valid = half_angle_rad > 0.0
+            && half_angle_rad < std::f64::consts::FRAC_PI_2
+            && n > 0.0
+            && n.is_finite()
+            && radius_m > 0.0
+            && radius_m.is_finite();
+        if !valid {
+            return None;
+        }
+        let r_pc = ray_camera / n * (radius_m / half_angle_rad.sin());
+        Some(Self {
+            centre_ned_m: pose.rotation_nc * r_pc + pose.position_ned_m,
+            radius_m,
+        })
+    }
+
+    /// Eq. 45: P'_k, the centre's foot on the water (north, east).
+    pub fn on_water(&self) -> Vector2<f64> {
+        self.centre_ned_m.xy()
+    }
+
+    /// Whether the segment from `a` to `b` comes within the radius of the centre.
+    fn blocks(&self, a: &Vector3<f64>, b: &Vector3<f64>) -> bool {
+        let d = b - a;
+        let len2 = d.norm_squared();
+        let t = if len2 > 0.0 {
+            ((self.centre_ned_m - a).dot(&d) / len2).clamp(0.0, 1.0)
+        } else {
+            0.0
+        };
+        (a + d * t - self.centre_ned_m).norm() < self.radius_m
+    }
+}
+
+/// One camera's view for an update: its model, its pose, what it detected.
+#[derive(Debug, Clone, Copy)]
+pub struct CameraView<'a> {
+    /// The intrinsic model.
+    pub camera: &'a SphericalCamera,
+    /// Where it was.
+    pub pose: CameraPose,
+    /// The obstacles it reported.
+    pub obstacles: &'a [Obstacle],
+}
+
+/// What one camera says about one cell.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum CellCase {
+    /// Inside a detected obstacle's footprint (eq. 44).
+    Occupied,
+    /// Open water in view, nearer than any obstacle along the line of sight.
+    Free,
+    /// Out of view, out of range, or hidden behind an obstacle.
+    Unchanged,
+}
+
+impl CameraView<'_> {
+    /// The case for the water point `g` (north, east) within `max_range_m`.
+    pub fn case(&self, g: &Vector2<f64>, max_range_m: f64) -> CellCase {
+        if self
+            .obstacles
+            .iter()
+            .any(|o| (o.on_water() - g).norm() < o.radius_m)
+        {
+            return CellCase::Occupied;
+        }
+        let c = self.pose.position_ned_m;
+        if (g - c.xy()).norm() > max_range_m {
+            return CellCase::Unchanged;
+        }
+        let water = Vector3::new(g.x, g.y, 0.0);
+        let in_camera = self.pose.rotation_nc.transpose() * (water - c);
+        let in_view = self
+            .camera
+            .pixel(&in_camera)
+            .is_some_and(|p| self.camera.contains(p));
+        if !in_view || self.obstacles.iter().any(|o| o.blocks(&c, &water)) {
+            return CellCase::Unchanged;
+        }
+        CellCase::Free
+    }
+}
+
+/// Cells an update changed.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct UpdateCount {
+    /// Cells made more occupied.
+    pub occupied: usize,
+    /// Cells made more free.
+    pub free: usize,
+}
+
+/// The log-odds occupancy grid.
+#[derive(Debug, Clone)]
+pub struct OccupancyGrid {
+    config: GridConfig,
+    /// Cells along north and east.
+    size: [usize; 2],
+    /// Log-odds, row-major with north the slow index.
+    cells: Vec<f32>,
+}
+
+impl OccupancyGrid {
+    /// An unknown (log-odds 0) grid.
+    pub fn new(config: GridConfig) -> Result<Self, String> {
+        config.check()?;
+        let n = |[lo, hi]: [f64; 2]| ((hi - lo) / config.resolution_m).ceil() as usize;
+        let size = [n(config.north_m), n(config.east_m)];
+        Ok(Self {
+            cells: vec![0.0; size[0] * size[1]],
+            size,
+            config,
+        })
+    }
+
+    /// The settings.
+    pub fn config(&self) -> &GridConfig {
+        &self.config
+    }
+
+    /// Cells along north and east.
+    pub fn size(&self) -> [usize; 2] {
+        self.size
+    }
+
+    /// The cell holding (north, east), if on the grid.
+    pub fn cell_of(&self, north_m: f64, east_m: f64) -> Option<[usize; 2]> {
+        let r = self.config.resolution_m;
+        let i = ((north_m - self.config.north_m[0]) / r).floor();
+        let j = ((east_m - self.config.east_m[0]) / r).floor();
+        (i >= 0.0 && j >= 0.0 && (i as usize) < self.size[0] && (j as usize) < self.size[1])
+            .then_some([i as usize, j as usize])
+    }
+
+    /// The centre G of cell [i, j] (north, east).
+    pub fn centre(&self, [i, j]: [usize; 2]) -> Vector2<f64> {
+        let r = self.config.resolution_m;
+        Vector2::new(
+            self.config.north_m[0] + (i as f64 + 0.5) * r,
+            self.config.east_m[0] + (j as f64 + 0.5) * r,
+        )
+    }
+
+    /// The log-odds of cell [i, j].
+    pub fn log_odds(&self, [i, j]: [usize; 2]) -> f32 {
+        self.cells[i * self.size[1] + j]
+    }
+
+    /// The occupancy probability of cell [i, j].
+    pub fn probability(&self, cell: [usize; 2]) -> f64 {
+        1.0 / (1.0 + (-f64::from(self.log_odds(cell))).exp())
+    }
+
+    /// Every cell's log-odds, north-major.
+    pub fn cells(&self) -> &[f32] {
+        &self.cells
+    }
+
+    /// One camera's update of every cell within its range (Figure 14's three cases).
+    pub fn update(&mut self, view: &CameraView) -> UpdateCount {
+        let cfg = &self.config;
+        let reach = cfg.max_range_m
+            + view
+                .obstacles
+                .iter()
+                .map(|o| o.radius_m)
+                .fold(0.0, f64::max);
+        let c = view.pose.position_ned_m.xy();
+        // The cells of the square about the camera that holds its range, on the grid.
+        let span = |centre: f64, lo: f64, n: usize| {
+            let index =
+                |v: f64| (((v - lo) / cfg.resolution_m).floor().max(0.0) as usize).min(n - 1);
+            (index(centre - reach), index(centre + reach))
+        };
+        let (i0, i1) = span(c.x, cfg.north_m[0], self.size[0]);
+        let (j0, j1) = span(c.y, cfg.east_m[0], self.size[1]);
+        let (hit, miss, min, max) = (
+            cfg.hit_log_odds,
+            cfg.miss_log_odds,
+            cfg.min_log_odds,
+            cfg.max_log_odds,
+        );
+        let max_range = cfg.max_range_m;
+        let mut count = UpdateCount::default();
+        for i in i0..=i1 {
+            for j in j0..=j1 {
+                let g = self.centre([i, j]);
+                let delta = match view.case(&g, max_range) {
+                    CellCase::Occupied => {
+                        count.occupied += 1;
+                        hit
+                    }
+                    CellCase::Free => {
+                        count.free += 1;
+                        miss
+                    }
+                    CellCase::Unchanged => continue,
+                };
+                let cell = &mut self.cells[i * self.size[1] + j];
+                *cell = (*cell + delta).clamp(min, max);
+            }
+        }
+        count
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::vision::camera::CameraMount;
+
+    fn camera() -> SphericalCamera {
+        SphericalCamera::with_fov(1280, 720, 110f64.to_radians())
+    }
+
+    /// A camera 1.2 m up at the origin looking north, level.
+    fn pose() -> CameraPose {
+        CameraPose::of(
+            &CameraMount::looking(0.0, Vector3::new(0.0, 0.0, -1.2)),
+            Vector3::zeros(),
+            [0.0, 0.0, 0.0],
+        )
+    }
+
+    /// What the camera would report for a sphere: its ray and half-angle.
+    fn sighting(pose: &CameraPose, centre: Vector3<f64>, radius: f64) -> Obstacle {
+        let to = centre - pose.position_ned_m;
+        let ray = pose.rotation_nc.transpose() * to.normalize();
+        let half = (radius / to.norm()).asin();
+        Obstacle::from_sighting(pose, &ray, half, radius).expect("valid")
+    }
+
+    fn small() -> GridConfig {
+        GridConfig {
+            north_m: [-10.0, 50.0],
+            east_m: [-30.0, 30.0],
+            ..GridConfig::default()
+        }
+    }
+
+    #[test]
+    fn eq_43_puts_the_centre_where_it_is() {
+        let p = pose();
+        let centre = Vector3::new(12.0, -3.0, -0.1);
+        let o = sighting(&p, centre, 0.5);
+        assert!(
+            (o.centre_ned_m - centre).norm() < 1e-9,
+            "{}",
+            o.centre_ned_m
+        );
+        assert!((o.on_water() - Vector2::new(12.0, -3.0)).norm() < 1e-9);
+        assert!(Obstacle::from_sighting(&p, &Vector3::z(), 0.0, 0.5).is_none());
+        assert!(Obstacle::from_sighting(&p, &Vector3::zeros(), 0.1, 0.5).is_none());
+        assert!(Obstacle::from_sighting(&p, &Vector3::z(), 0.1, f64::NAN).is_none());
+    }
+
+    /// The three cases for a cell, derived independently of [`CameraView::case`]: the view by
+    /// the camera model, the occlusion by marching the line of sight in 1 cm steps.
+    fn reference(view: &CameraView, g: &Vector2<f64>, max_range: f64) -> CellCase {
+        if view
+            .obstacles
+            .iter()
+            .any(|o| (o.centre_ned_m.xy() - g).norm() < o.radius_m)
+        {
+            return CellCase::Occupied;
+        }
+        let c = view.pose.position_ned_m;
+        let water = Vector3::new(g.x, g.y, 0.0);
+        if (water.xy() - c.xy()).norm() > max_range {
+            return CellCase::Unchanged;
+        }
+        let q = view.pose.rotation_nc.transpose() * (water - c);
+        if !view
+            .camera
+            .pixel(&q)
+            .is_some_and(|p| view.camera.contains(p))
+        {
+            return CellCase::Unchanged;
+        }
+        let steps = ((water - c).norm() / 0.01).ceil() as usize;
+        for s in 0..=steps {
+            let x = c + (water - c) * (s as f64 / steps as f64);
+            if view
+                .obstacles
+                .iter()
+                .any(|o| (x - o.centre_ned_m).norm() < o.radius_m - 1e-3)
+            {
+                return CellCase::Unchanged;
+            }
+        }
+        CellCase::Free
+    }
+
+    fn check_every_cell(grid: &OccupancyGrid, view: &CameraView, before: &[f32]) {
+        let cfg = grid.config().clone();
+        let mut mismatched = Vec::new();
+        for i in 0..grid.size()[0] {
+            for j in 0..grid.size()[1] {
+                let g = grid.centre([i, j]);
+                let expected = match reference(view, &g, cfg.max_range_m) {
+                    CellCase::Occupied => cfg.hit_log_odds,
+                    CellCase::Free => cfg.miss_log_odds,
+                    CellCase::Unchanged => 0.0,
+                };
+                let got = grid.log_odds([i, j]) - before[i * grid.size()[1] + j];
+                // The marching reference can differ from the exact test only where the line
+                // of sight grazes a sphere within a millimetre.
+                if (got - expected).abs() > 1e-6 {
+                    mismatched.push((i, j, got, expected));
+                }
+            }
+        }
+        assert!(
+            mismatched.len() <= grid.size()[0] * grid.size()[1] / 10_000,
+            "{} cells differ from the reference, e.g. {:?}",
+            mismatched.len(),
+            &mismatched[..mismatched.len().min(5)]
+        );
+    }
+
+    #[test]
+    fn one_buoy_marks_its_footprint_the_water_before_it_and_over_it_and_not_its_shadow() {
+        let cam = camera();
+        let p = pose();
+        let buoy = sighting(&p, Vector3::new(10.0, 0.0, 0.0), 0.5);
+        let view = CameraView {
+            camera: &cam,
+            pose: p,
+            obstacles: &[buoy],
+        };
+        let mut grid = OccupancyGrid::new(small()).expect("grid");
+        let before = grid.cells().to_vec();
+        let n = grid.update(&view);
+        assert!(n.occupied > 0 && n.free > 0, "{n:?}");
+        let at = |north: f64, east: f64| grid.log_odds(grid.cell_of(north, east).expect("on grid"));
+        let cfg = grid.config().clone();
+        assert_eq!(at(10.1, 0.1), cfg.hit_log_odds, "the buoy");
+        assert_eq!(at(5.1, 0.1), cfg.miss_log_odds, "water before it");
+        // 4 m behind, the line of sight passes 0.34 m over the waterline: inside the buoy.
+        assert_eq!(at(14.1, 0.1), 0.0, "its shadow");
+        // 20 m behind, the line passes 0.8 m up, over the top: open water.
+        assert_eq!(at(30.1, 0.1), cfg.miss_log_odds, "water seen over it");
+        assert_eq!(at(0.1, 10.1), 0.0, "abeam, out of the forward view");
+        assert_eq!(at(45.1, 0.1), 0.0, "beyond the range");
+        assert_eq!(at(-5.1, 0.1), 0.0, "behind the camera");
+        check_every_cell(&grid, &view, &before);
+    }
+
+    #[test]
+    fn two_buoys_with_a_third_hidden_leave_the_third_unknown() {
+        let cam = camera();
+        let p = pose();
+        // A large buoy, a small one beside it, and a small one hidden straight behind the
+        // large one (vision does not report it).
+        let bearing = (-1.0f64).atan2(10.0);
+        let big = sighting(&p, Vector3::new(10.0, -1.0, 0.0), 0.75);
+        let beside = sighting(&p, Vector3::new(10.0, 1.5, 0.0), 0.25);
+        let hidden = Vector2::new(16.0 * bearing.cos(), 16.0 * bearing.sin());
+        let obstacles = [big, beside];
+        let view = CameraView {
+            camera: &cam,
+            pose: p,
+            obstacles: &obstacles,
+        };
+        let mut grid = OccupancyGrid::new(small()).expect("grid");
+        let before = grid.cells().to_vec();
+        grid.update(&view);
+        check_every_cell(&grid, &view, &before);
+        let cfg = grid.config().clone();
+        // Every cell of the hidden buoy's footprint is left as it was.
+        let r = 0.25;
+        let mut footprint = 0;
+        for i in 0..grid.size()[0] {
+            for j in 0..grid.size()[1] {
+                if (grid.centre([i, j]) - hidden).norm() < r {
+                    footprint += 1;
+                    assert_eq!(grid.log_odds([i, j]), 0.0, "hidden buoy cell {i},{j}");
+                }
+            }
+        }
+        assert!(footprint >= 3, "{footprint}");
+        // Both reported buoys are occupied, and the water between them is free.
+        for o in &obstacles {
+            let c = o.on_water();
+            assert_eq!(
+                grid.log_odds(grid.cell_of(c.x, c.y).expect("on grid")),
+                cfg.hit_log_odds
+            );
+        }
+        let between = grid.cell_of(10.0, 0.6).expect("on grid");
+        assert_eq!(grid.log_odds(between), cfg.miss_log_odds);
+    }
+
+    #[test]
+    fn log_odds_stay_within_their_clamps() {
+        let cam = camera();
+        let p = pose();
+        let buoy = sighting(&p, Vector3::new(10.0, 0.0, 0.0), 0.5);
+        let mut grid = OccupancyGrid::new(small()).expect("grid");
+        for _ in 0..1000 {
+            grid.update(&CameraView {
+                camera: &cam,
+                pose: p,
+                obstacles: &[buoy],
+            });
+        }
+        let cfg = grid.config().clone();
+        let (lo, hi) = grid
+            .cells()
+            .iter()
+            .fold((f32::MAX, f32::MIN), |(a, b), v| (a.min(*v), b.max(*v)));
+        assert_eq!(lo, cfg.min_log_odds);
+        assert_eq!(hi, cfg.max_log_odds);
+        // The buoy moves away: its old cells turn free within a bounded number of updates.
+        let cell = grid.cell_of(10.1, 0.1).expect("on grid");
+        let moved = sighting(&p, Vector3::new(10.0, 5.0, 0.0), 0.5);
+        let mut updates = 0;
+        while grid.probability(cell) > 0.5 {
+            grid.update(&CameraView {
+                camera: &cam,
+                pose: p,
+                obstacles: &[moved],
+            });
+            updates += 1;
+            assert!(updates <= 11, "still occupied after {updates} updates");
+        }
+    }
+
+    #[test]
+    fn bad_settings_are_refused_with_a_reason() {
+        let bad = [
+            GridConfig {
+                resolution_m: 0.0,
+                ..GridConfig::default()
+            },
+            GridConfig {
+                north_m: [5.0, -5.0],
+                ..GridConfig::default()
+            },
+            GridConfig {
+                resolution_m: 0.02,
+                north_m: [-1000.0, 1000.0],
+                east_m: [-1000.0, 1000.0],
+                ..GridConfig::default()
+            },
+            GridConfig {
+                miss_log_odds: 0.4,
+                ..GridConfig::default()
+            },
+            GridConfig {
+                max_range_m: f64::NAN,
+                ..GridConfig::default()
+            },
+        ];
+        for c in bad {
+            let e = OccupancyGrid::new(c.clone()).expect_err("refused");
+            assert!(e.starts_with("mapping"), "{e}");
+        }
+        let g = OccupancyGrid::new(GridConfig::default()).expect("default");
+        assert_eq!(g.size(), [800, 800]);
+        assert_eq!(g.cell_of(-100.0, -100.0), Some([0, 0]));
+        assert_eq!(g.cell_of(99.99, 99.99), Some([799, 799]));
+        assert_eq!(g.cell_of(100.0, 0.0), None);
+        assert!((g.centre([0, 0]) - Vector2::new(-99.875, -99.875)).norm() < 1e-12);
+    }
+}
