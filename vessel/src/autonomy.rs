@@ -25,7 +25,7 @@ use crate::allocation::{Allocation, AllocationError, ThrustAllocator, ThrusterGe
 use crate::config::{NavigationSource, VesselSettings};
 use crate::control::{PlanarMotion, RiccatiError, TrackingController};
 use crate::estimation::navigator::Navigator;
-use crate::guidance::Pose2;
+use crate::guidance::trajectory::Pose2;
 use crate::mission::{Mission, MissionRefusal};
 use crate::safety::{ArmRefusal, HeartbeatMonitor, SafetyState};
 use crate::sim::sensors::Readings;

@@ -11,7 +11,7 @@ use serde::{Deserialize, Serialize};
 use crate::allocation::AllocationConfig;
 use crate::control::TrackingConfig;
 use crate::estimation::navigator::EstimatorConfig;
-use crate::guidance::TrajectoryLimits;
+use crate::guidance::trajectory::TrajectoryLimits;
 use crate::mission::MissionConfig;
 use crate::safety::SafetyConfig;
 use crate::sim::hull::HullConfig;

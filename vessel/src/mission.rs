@@ -29,7 +29,7 @@ use shared::mission::{
 };
 
 use crate::control::PlanarMotion;
-use crate::guidance::{Pose2, Reference, Trajectory, TrajectoryLimits};
+use crate::guidance::trajectory::{Pose2, Reference, Trajectory, TrajectoryLimits};
 use crate::kinematics::wrap_angle;
 
 /// Mission tuning.

@@ -277,6 +277,12 @@ impl OccupancyGrid {
         self.cells[i * self.size[1] + j]
     }
 
+    /// Sets cell [i, j]'s log-odds, clamped (a map received or loaded, a hand-built scene).
+    pub fn set_log_odds(&mut self, [i, j]: [usize; 2], log_odds: f32) {
+        let c = &self.config;
+        self.cells[i * self.size[1] + j] = log_odds.clamp(c.min_log_odds, c.max_log_odds);
+    }
+
     /// The occupancy probability of cell [i, j].
     pub fn probability(&self, cell: [usize; 2]) -> f64 {
         1.0 / (1.0 + (-f64::from(self.log_odds(cell))).exp())

@@ -1,6 +1,6 @@
-//! Guidance, first part: a path of waypoints turned into the reference trajectory q_d(t),
+//! A path of waypoints turned into the reference trajectory q_d(t),
 //! q̇_d(t), q̈_d(t) that the tracking law of eq. 7 follows (paper §2.4 asks for exactly these
-//! three). Later issues add the D*-family planner that produces the path.
+//! three). [`super::planner`] produces the path around obstacles.
 //!
 //! The WAM-V has both thrusters at the stern, so it can make only a small sway force: it is
 //! driven like a ship, bow first. A leg is therefore a turn on the spot towards the next
