@@ -20,6 +20,11 @@
 //!   sequence (15 states, 31 sigma points), against filterpy's UKF with the same models on
 //!   the same readings, timed by `vessel/tests/data/make_ukf_reference.py --time` (run with
 //!   `python3` when it and filterpy are installed; otherwise the baseline is reported missing).
+//! - `vision_sparse_frame_1280x720`: the sparse vision pass against classifying every pixel.
+//! - `dstar_lite_replan_400x400_refined` and `_new_on_path`: D* Lite's replan after a local map
+//!   change (a known buoy re-estimated; a new buoy on the plan) against A* from scratch (the
+//!   `pathfinding` crate over the same transitions) on the changed grid.
+//! - `dstar_lite_initial_1000x1000`: the first plan across 250 m against the same A*.
 
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -53,6 +58,9 @@ pub struct BenchArgs {
     /// Latency samples per path.
     #[arg(long, default_value_t = 500)]
     pub samples: usize,
+    /// Run only the rows whose names start with this (e.g. `dstar`, `vision`).
+    #[arg(long)]
+    pub only: Option<String>,
 }
 
 /// One row of the table.
@@ -676,6 +684,251 @@ pub fn vision_row(frames: u64) -> anyhow::Result<Row> {
     })
 }
 
+/// A buoy field on an `n` × `n` grid of 0.25 m: `buoys` obstacles of 0.25-0.6 m radius marked
+/// occupied, clustered and inflated into the planner's cost grid as on board, clear of the
+/// start and goal edges.
+pub fn buoy_field(seed: u64, n: usize, buoys: usize) -> crate::guidance::planner::CostGrid {
+    use crate::guidance::clusters::{ClusterConfig, clusters, cost_grid};
+    use rand::{Rng, SeedableRng};
+    let mut grid = empty_field(n);
+    let side = n as f64 * 0.25;
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    for _ in 0..buoys {
+        let radius: f64 = rng.random_range(0.25..0.6);
+        let centre = [
+            rng.random_range(0.15..0.85) * side,
+            rng.random_range(0.1..0.9) * side,
+        ];
+        mark_buoy(&mut grid, centre, radius);
+    }
+    let config = ClusterConfig::default();
+    cost_grid(&grid, &clusters(&grid, &config), &config)
+}
+
+/// Marks the cells of a buoy at (north, east) of `radius` occupied.
+pub fn mark_buoy(grid: &mut crate::mapping::grid::OccupancyGrid, centre: [f64; 2], radius: f64) {
+    let r = grid.config().resolution_m;
+    let [rows, cols] = grid.size();
+    let span = |c: f64, lo: f64, n: usize| {
+        let a = ((c - radius - lo) / r).floor().max(0.0) as usize;
+        a.min(n)..(((c + radius - lo) / r).ceil().max(0.0) as usize + 1).min(n)
+    };
+    for i in span(centre[0], grid.config().north_m[0], rows) {
+        for j in span(centre[1], grid.config().east_m[0], cols) {
+            let g = grid.centre([i, j]);
+            if (g.x - centre[0]).hypot(g.y - centre[1]) < radius {
+                grid.set_log_odds([i, j], 3.0);
+            }
+        }
+    }
+}
+
+/// A* from scratch (the `pathfinding` crate) over the planner's transitions: cost and the
+/// number of vertices it expanded.
+fn astar_from_scratch(
+    grid: &crate::guidance::planner::CostGrid,
+    transitions: &crate::guidance::planner::Transitions,
+    start: crate::guidance::planner::Cell,
+    goal: crate::guidance::planner::Cell,
+) -> (Option<u64>, u64) {
+    use crate::guidance::planner::heuristic;
+    let mut expanded = 0u64;
+    let cost = pathfinding::prelude::astar(
+        &start,
+        |&c| {
+            expanded += 1;
+            transitions.successors(grid, c).collect::<Vec<_>>()
+        },
+        |&c| heuristic(c, goal),
+        |&c| c == goal,
+    )
+    .map(|(_, cost)| cost);
+    (cost, expanded)
+}
+
+/// The local change a replan answers.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum MapChange {
+    /// The grid's per-frame refinement: the buoy nearest the plan 10-30 m ahead of the vessel
+    /// is re-estimated 0.25 m off and 0.1 m larger (its edge cells flip), the common case.
+    Refined,
+    /// A buoy not seen before appears on the plan 10 m ahead, the worst case: the plan must
+    /// go round it through water no search has costed yet.
+    NewOnPath,
+}
+
+/// D* Lite replanning after a local change on a 400×400 grid (100 m of 0.25 m cells, 30
+/// buoys, transition radius 3) against A* from scratch on the changed grid, `trials` seeds:
+/// the vessel has gone 5 m along its plan when the map changes.
+pub fn dstar_replan_row(change: MapChange, trials: u64) -> anyhow::Result<Row> {
+    use crate::guidance::clusters::{ClusterConfig, clusters, cost_grid};
+    use crate::guidance::planner::DStarLite;
+    use rand::{Rng, SeedableRng};
+    let n = 400;
+    let (mut ours_ms, mut base_ms) = (Vec::new(), Vec::new());
+    let (mut ours_exp, mut base_exp) = (Vec::new(), Vec::new());
+    let mut equal = 0u64;
+    for seed in 0..trials {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+        let buoys: Vec<([f64; 2], f64)> = (0..30)
+            .map(|_| {
+                let centre = [rng.random_range(15.0..85.0), rng.random_range(10.0..90.0)];
+                (centre, rng.random_range(0.25..0.6))
+            })
+            .collect();
+        let config = ClusterConfig::default();
+        let mut grid = empty_field(n);
+        for &(c, r) in &buoys {
+            mark_buoy(&mut grid, c, r);
+        }
+        let costs = cost_grid(&grid, &clusters(&grid, &config), &config);
+        let mut d = DStarLite::new(costs.clone(), 3, [4, n / 2], [n - 5, n / 2])?;
+        d.plan();
+        let path = d.path().context("the field has a way through")?;
+        let walked = |m: f64| {
+            let mut along = 0.0;
+            for w in path.cells.windows(2) {
+                along +=
+                    (w[0][0] as f64 - w[1][0] as f64).hypot(w[0][1] as f64 - w[1][1] as f64) * 0.25;
+                if along >= m {
+                    return w[1];
+                }
+            }
+            path.cells[path.cells.len() - 1]
+        };
+        let here = walked(5.0);
+        let mut grid = empty_field(n);
+        match change {
+            MapChange::Refined => {
+                let ahead: Vec<_> = (40..=120)
+                    .map(|k| grid.centre(walked(5.0 + k as f64 * 0.25)))
+                    .collect();
+                let nearest = (0..buoys.len())
+                    .min_by(|&a, &b| {
+                        let d = |k: usize| {
+                            ahead
+                                .iter()
+                                .map(|p| (p.x - buoys[k].0[0]).hypot(p.y - buoys[k].0[1]))
+                                .fold(f64::INFINITY, f64::min)
+                        };
+                        d(a).total_cmp(&d(b))
+                    })
+                    .context("buoys")?;
+                for (k, &(c, r)) in buoys.iter().enumerate() {
+                    if k == nearest {
+                        mark_buoy(&mut grid, [c[0] + 0.25, c[1]], r + 0.1);
+                    } else {
+                        mark_buoy(&mut grid, c, r);
+                    }
+                }
+            }
+            MapChange::NewOnPath => {
+                for &(c, r) in &buoys {
+                    mark_buoy(&mut grid, c, r);
+                }
+                let there = grid.centre(walked(15.0));
+                mark_buoy(&mut grid, [there.x, there.y], 0.4);
+            }
+        }
+        let changed = cost_grid(&grid, &clusters(&grid, &config), &config);
+        let changes: Vec<_> = costs
+            .costs()
+            .iter()
+            .zip(changed.costs())
+            .enumerate()
+            .filter(|(_, (a, b))| a != b)
+            .map(|(k, (_, &b))| ([k / n, k % n], b))
+            .collect();
+        let before = d.expansions();
+        let start = Instant::now();
+        d.move_start(here)?;
+        d.set_costs(&changes)?;
+        d.plan();
+        ours_ms.push(start.elapsed().as_secs_f64() * 1e3);
+        ours_exp.push((d.expansions() - before) as f64);
+        let start = Instant::now();
+        let (cost, expanded) = astar_from_scratch(d.grid(), d.transitions(), here, d.goal());
+        base_ms.push(start.elapsed().as_secs_f64() * 1e3);
+        base_exp.push(expanded as f64);
+        equal += u64::from(cost == d.cost());
+    }
+    let (om, be) = (median(ours_ms), median(base_ms));
+    Ok(Row {
+        name: match change {
+            MapChange::Refined => "dstar_lite_replan_400x400_refined",
+            MapChange::NewOnPath => "dstar_lite_replan_400x400_new_on_path",
+        },
+        figures: vec![
+            ("median_ms", om),
+            ("median_expansions", median(ours_exp)),
+            ("equal_cost_fraction", equal as f64 / trials as f64),
+        ],
+        baseline: "pathfinding_astar_from_scratch",
+        baseline_figures: vec![("median_ms", be), ("median_expansions", median(base_exp))],
+        ratio: be / om,
+    })
+}
+
+/// The median of `v` (the upper one of an even count).
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}
+
+/// An unknown `n` × `n` grid of 0.25 m cells.
+fn empty_field(n: usize) -> crate::mapping::grid::OccupancyGrid {
+    use crate::mapping::grid::{GridConfig, OccupancyGrid};
+    let side = n as f64 * 0.25;
+    OccupancyGrid::new(GridConfig {
+        resolution_m: 0.25,
+        north_m: [0.0, side],
+        east_m: [0.0, side],
+        ..GridConfig::default()
+    })
+    .expect("a valid grid")
+}
+
+/// The first plan across a 1000×1000 grid (250 m, 150 buoys, radius 3), D* Lite against A*
+/// from scratch on the same grid, `trials` seeds.
+pub fn dstar_initial_row(trials: u64) -> anyhow::Result<Row> {
+    use crate::guidance::planner::DStarLite;
+    let n = 1000;
+    let (mut ours_ms, mut base_ms) = (Vec::new(), Vec::new());
+    let (mut ours_exp, mut base_exp) = (Vec::new(), Vec::new());
+    let mut equal = 0u64;
+    for seed in 0..trials {
+        let costs = buoy_field(100 + seed, n, 150);
+        let start = Instant::now();
+        let mut d = DStarLite::new(costs, 3, [4, n / 2], [n - 5, n / 2])?;
+        d.plan();
+        ours_ms.push(start.elapsed().as_secs_f64() * 1e3);
+        ours_exp.push(d.expansions() as f64);
+        let start = Instant::now();
+        let (cost, expanded) = astar_from_scratch(d.grid(), d.transitions(), d.start(), d.goal());
+        base_ms.push(start.elapsed().as_secs_f64() * 1e3);
+        base_exp.push(expanded as f64);
+        equal += u64::from(cost == d.cost());
+    }
+    let (om, op) = timed_percentiles(ours_ms);
+    let (bm, bp) = timed_percentiles(base_ms);
+    Ok(Row {
+        name: "dstar_lite_initial_1000x1000",
+        figures: vec![
+            ("median_ms", om),
+            ("p99_ms", op),
+            ("median_expansions", median(ours_exp)),
+            ("equal_cost_fraction", equal as f64 / trials as f64),
+        ],
+        baseline: "pathfinding_astar_from_scratch",
+        baseline_figures: vec![
+            ("median_ms", bm),
+            ("p99_ms", bp),
+            ("median_expansions", median(base_exp)),
+        ],
+        ratio: bm / om,
+    })
+}
+
 fn print_row(row: &Row, json: bool) {
     if json {
         println!("{}", row.to_json());
@@ -710,15 +963,37 @@ pub async fn run(args: BenchArgs) -> anyhow::Result<()> {
             .map(|d| d.join("ground-station"))
             .context("locating the ground-station binary")?,
     };
-    print_row(&codec_row(20_000)?, args.json);
-    print_row(&allocation_row(20_000)?, args.json);
-    print_row(&control_step_row(20_000)?, args.json);
-    for row in ukf_rows(5)? {
-        print_row(&row, args.json);
+    let wanted = |name: &str| args.only.as_deref().is_none_or(|p| name.starts_with(p));
+    if wanted("codec") {
+        print_row(&codec_row(20_000)?, args.json);
     }
-    print_row(&vision_row(20)?, args.json);
-    print_row(&sim_fleet_row(args.sim_seconds).await?, args.json);
-    print_row(&latency_row(&gs, args.samples).await?, args.json);
+    if wanted("allocation") {
+        print_row(&allocation_row(20_000)?, args.json);
+    }
+    if wanted("control") {
+        print_row(&control_step_row(20_000)?, args.json);
+    }
+    if wanted("ukf") {
+        for row in ukf_rows(5)? {
+            print_row(&row, args.json);
+        }
+    }
+    if wanted("vision") {
+        print_row(&vision_row(20)?, args.json);
+    }
+    if wanted("dstar_lite_replan") {
+        print_row(&dstar_replan_row(MapChange::Refined, 20)?, args.json);
+        print_row(&dstar_replan_row(MapChange::NewOnPath, 20)?, args.json);
+    }
+    if wanted("dstar_lite_initial") {
+        print_row(&dstar_initial_row(5)?, args.json);
+    }
+    if wanted("sim") {
+        print_row(&sim_fleet_row(args.sim_seconds).await?, args.json);
+    }
+    if wanted("telemetry") {
+        print_row(&latency_row(&gs, args.samples).await?, args.json);
+    }
     Ok(())
 }
 
@@ -778,6 +1053,20 @@ mod tests {
         assert!(fraction > 0.0 && fraction < 0.01, "{fraction}");
         assert!(j["baseline"]["median_ms"].as_f64().expect("dense") > 0.0);
         assert!(j["ratio"].as_f64().expect("ratio").is_finite());
+    }
+
+    #[test]
+    fn planner_rows_find_the_same_cost_as_a_star() {
+        for row in [
+            dstar_replan_row(MapChange::Refined, 2).expect("runs"),
+            dstar_replan_row(MapChange::NewOnPath, 2).expect("runs"),
+            dstar_initial_row(1).expect("runs"),
+        ] {
+            let j = row.to_json();
+            assert_eq!(j["equal_cost_fraction"], 1.0, "{j}");
+            assert!(j["median_ms"].as_f64().expect("ours") > 0.0);
+            assert!(j["baseline"]["median_ms"].as_f64().expect("A*") > 0.0);
+        }
     }
 
     #[test]

@@ -331,9 +331,19 @@ pub struct DStarLite {
     goal: Cell,
     km: u64,
     expansions: u64,
+    /// The transitions in linear cell indices, for vertices clear of the grid's edges.
+    linear: Vec<LinearTransition>,
     /// Scratch marks for [`Self::set_costs`].
     marks: Vec<u32>,
     mark: u32,
+}
+
+/// A transition as steps in row-major cell indices of one grid.
+#[derive(Debug, Clone)]
+struct LinearTransition {
+    step: isize,
+    crossed: Vec<(isize, u64)>,
+    corners: Vec<isize>,
 }
 
 impl DStarLite {
@@ -347,7 +357,19 @@ impl DStarLite {
             }
         }
         let n = grid.rows * grid.cols;
+        let cols = grid.cols as isize;
+        let linear_of = |[r, c]: [i32; 2]| r as isize * cols + c as isize;
+        let linear = transitions
+            .list
+            .iter()
+            .map(|t| LinearTransition {
+                step: linear_of(t.offset),
+                crossed: t.crossed.iter().map(|&(o, l)| (linear_of(o), l)).collect(),
+                corners: t.corners.iter().map(|&o| linear_of(o)).collect(),
+            })
+            .collect();
         let mut planner = Self {
+            linear,
             grid,
             transitions,
             g: vec![INF; n],
@@ -434,34 +456,96 @@ impl DStarLite {
         }
     }
 
-    /// min over successors s' of c(u, s') + g(s').
-    fn best_successor_cost(&self, u: usize) -> u64 {
-        let from = self.cell(u);
-        self.transitions
-            .successors(&self.grid, from)
-            .map(|(to, c)| c.saturating_add(self.g[self.index(to)]))
-            .min()
-            .unwrap_or(INF)
+    /// Whether every cell within `margin` of `k` is on the grid.
+    fn clear_of_edges(&self, k: usize, margin: usize) -> bool {
+        let [r, c] = self.cell(k);
+        r >= margin && c >= margin && r + margin < self.grid.rows && c + margin < self.grid.cols
     }
 
-    /// The vertices with a transition into `u`, with its cost.
-    fn predecessors(&self, u: usize) -> Vec<(usize, u64)> {
-        let to = self.cell(u);
-        self.transitions
-            .list
+    /// The cost of transition `t` from `from`, whose every cell is known to be on the grid.
+    fn cost_inside(&self, from: usize, t: &LinearTransition) -> Option<u64> {
+        let costs = &self.grid.costs;
+        let mut sum = 0u64;
+        for &(offset, length) in &t.crossed {
+            let c = costs[from.wrapping_add_signed(offset)];
+            if c == BLOCKED {
+                return None;
+            }
+            sum += length * u64::from(c);
+        }
+        if t.corners
             .iter()
-            .filter_map(|t| {
-                let from = self.grid.shifted(to, [-t.offset[0], -t.offset[1]])?;
-                let c = self.transitions.cost(&self.grid, from, t)?;
-                Some((self.index(from), c))
-            })
-            .collect()
+            .any(|&o| costs[from.wrapping_add_signed(o)] == BLOCKED)
+        {
+            return None;
+        }
+        Some(sum)
+    }
+
+    /// Transition `t` from vertex `from` near an edge of the grid: where it goes and its
+    /// cost, if it exists.
+    fn cost_near_edge(&self, from: usize, t: usize) -> Option<(usize, u64)> {
+        let tr = &self.transitions.list[t];
+        let cell = self.cell(from);
+        let to = self.grid.shifted(cell, tr.offset)?;
+        Some((self.index(to), self.transitions.cost(&self.grid, cell, tr)?))
+    }
+
+    /// min over successors s' of c(u, s') + g(s').
+    fn best_successor_cost(&self, u: usize) -> u64 {
+        if self.grid.costs[u] == BLOCKED {
+            return INF;
+        }
+        let via = |(to, c): (usize, u64)| c.saturating_add(self.g[to]);
+        if self.clear_of_edges(u, self.transitions.radius) {
+            self.linear
+                .iter()
+                .filter_map(|t| Some((u.wrapping_add_signed(t.step), self.cost_inside(u, t)?)))
+                .map(via)
+                .min()
+                .unwrap_or(INF)
+        } else {
+            (0..self.linear.len())
+                .filter_map(|t| self.cost_near_edge(u, t))
+                .map(via)
+                .min()
+                .unwrap_or(INF)
+        }
+    }
+
+    /// The vertices with a transition into `u`, with its cost, into `out`.
+    fn predecessors(&self, u: usize, out: &mut Vec<(usize, u64)>) {
+        out.clear();
+        let costs = &self.grid.costs;
+        if self.clear_of_edges(u, 2 * self.transitions.radius) {
+            // Every predecessor is within R of u and its transitions within R of it.
+            for t in &self.linear {
+                let from = u.wrapping_add_signed(-t.step);
+                if costs[from] != BLOCKED
+                    && let Some(c) = self.cost_inside(from, t)
+                {
+                    out.push((from, c));
+                }
+            }
+        } else {
+            let to = self.cell(u);
+            for (t, tr) in self.transitions.list.iter().enumerate() {
+                let Some(from) = self.grid.shifted(to, [-tr.offset[0], -tr.offset[1]]) else {
+                    continue;
+                };
+                let from = self.index(from);
+                if let Some((_, c)) = self.cost_near_edge(from, t) {
+                    out.push((from, c));
+                }
+            }
+        }
     }
 
     /// Runs the search until the start is consistent; the path is then [`Self::path`].
     pub fn plan(&mut self) {
         let start = self.index(self.start);
         let goal = self.index(self.goal);
+        let mut preds = Vec::with_capacity(self.linear.len());
         while let Some((k_old, u)) = self.top() {
             if !(k_old < self.key(start) || self.rhs[start] > self.g[start]) {
                 break;
@@ -476,7 +560,8 @@ impl DStarLite {
                 self.g[u] = self.rhs[u];
                 self.queued[u] = NOT_QUEUED;
                 let gu = self.g[u];
-                for (s, c) in self.predecessors(u) {
+                self.predecessors(u, &mut preds);
+                for &(s, c) in &preds {
                     if s != goal {
                         let via = c.saturating_add(gu);
                         if via < self.rhs[s] {
@@ -488,9 +573,9 @@ impl DStarLite {
             } else {
                 let g_old = self.g[u];
                 self.g[u] = INF;
-                let mut affected = self.predecessors(u);
-                affected.push((u, 0));
-                for (s, c) in affected {
+                self.predecessors(u, &mut preds);
+                preds.push((u, 0));
+                for &(s, c) in &preds {
                     if s != goal && (s == u || self.rhs[s] == c.saturating_add(g_old)) {
                         self.rhs[s] = self.best_successor_cost(s);
                     }
