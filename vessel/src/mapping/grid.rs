@@ -33,6 +33,7 @@ use nalgebra::{Vector2, Vector3};
 use serde::{Deserialize, Serialize};
 
 use crate::vision::camera::{CameraPose, SphericalCamera};
+use crate::vision::pipeline::VisionDetection;
 
 /// Grid settings (the `[mapping]` table of the vessel config).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -145,6 +146,24 @@ impl Obstacle {
         })
     }
 
+    /// The obstacle a vision detection reports, from a camera at `pose`. Eq. 43 needs the
+    /// radius, which the field's buoys do not share (three sizes), so it is measured: the
+    /// fused range R_h is horizontal, so the centre is D = R_h / cos δ along the ray (δ its
+    /// declination) and r = D sin θ with θ half the angular width. `None` for an unranged
+    /// detection or one whose numbers make no obstacle.
+    pub fn from_detection(pose: &CameraPose, detection: &VisionDetection) -> Option<Self> {
+        let range = detection.range.as_ref()?.range_m;
+        let ray = pose.rotation_nc * detection.ray_camera;
+        let n = ray.norm();
+        let cos_declination = ray.xy().norm() / n;
+        let half = detection.angular_width_rad / 2.0;
+        if !(range.is_finite() && range > 0.0 && cos_declination > 0.1) {
+            return None;
+        }
+        let radius = (range / cos_declination * half.sin()).clamp(0.05, 5.0);
+        Self::from_sighting(pose, &detection.ray_camera, half, radius)
+    }
+
     /// Eq. 45: P'_k, the centre's foot on the water (north, east).
     pub fn on_water(&self) -> Vector2<f64> {
         self.centre_ned_m.xy()
@@ -201,6 +220,12 @@ impl CameraView<'_> {
         }
         let water = Vector3::new(g.x, g.y, 0.0);
         let in_camera = self.pose.rotation_nc.transpose() * (water - c);
+        // Behind the image plane: out of view for any camera narrower than 180° (checked
+        // first, as it is cheap and rules out half the cells).
+        let [h, v] = self.camera.fov_rad();
+        if in_camera.z <= 0.0 && (h / 2.0).hypot(v / 2.0) < std::f64::consts::FRAC_PI_2 {
+            return CellCase::Unchanged;
+        }
         let in_view = self
             .camera
             .pixel(&in_camera)

@@ -1,4 +1,73 @@
 //! Obstacle mapping of paper §2.7: [`grid`] is the log-odds occupancy grid updated from each
-//! camera's detections (§2.7.1, eq. 43-46).
+//! camera's detections (§2.7.1, eq. 43-46); [`ObstacleMap`] is the vessel's grid, fed one
+//! camera frame at a time.
 
 pub mod grid;
+
+use nalgebra::Vector3;
+
+use crate::vision::camera::{CameraConfig, CameraPose, SphericalCamera};
+use crate::vision::pipeline::VisionDetection;
+use grid::{CameraView, GridConfig, Obstacle, OccupancyGrid, UpdateCount};
+
+/// The vessel's obstacle map: the grid and the camera rig that feeds it.
+#[derive(Debug, Clone)]
+pub struct ObstacleMap {
+    grid: OccupancyGrid,
+    cameras: Vec<(CameraConfig, SphericalCamera)>,
+    revision: u64,
+}
+
+impl ObstacleMap {
+    /// An unknown map over `config` for the rig `cameras`.
+    pub fn new(config: GridConfig, cameras: &[CameraConfig]) -> Result<Self, String> {
+        Ok(Self {
+            grid: OccupancyGrid::new(config)?,
+            cameras: cameras.iter().map(|c| (c.clone(), c.model())).collect(),
+            revision: 0,
+        })
+    }
+
+    /// The grid.
+    pub fn grid(&self) -> &OccupancyGrid {
+        &self.grid
+    }
+
+    /// Bumped by every frame that changed a cell.
+    pub fn revision(&self) -> u64 {
+        self.revision
+    }
+
+    /// One frame of camera `camera` (every frame, also one with no detections: the water it
+    /// sees is evidence too), taken with the vessel at `position_ned_m` and attitude
+    /// `rpy_rad` by its own estimate. Unknown cameras change nothing.
+    pub fn on_frame(
+        &mut self,
+        camera: usize,
+        detections: &[VisionDetection],
+        position_ned_m: Vector3<f64>,
+        rpy_rad: [f64; 3],
+    ) -> UpdateCount {
+        let Some((config, model)) = self.cameras.get(camera) else {
+            return UpdateCount::default();
+        };
+        if !(position_ned_m.iter().all(|v| v.is_finite()) && rpy_rad.iter().all(|v| v.is_finite()))
+        {
+            return UpdateCount::default();
+        }
+        let pose = CameraPose::of(&config.mount(), position_ned_m, rpy_rad);
+        let obstacles: Vec<Obstacle> = detections
+            .iter()
+            .filter_map(|d| Obstacle::from_detection(&pose, d))
+            .collect();
+        let count = self.grid.update(&CameraView {
+            camera: model,
+            pose,
+            obstacles: &obstacles,
+        });
+        if count.occupied + count.free > 0 {
+            self.revision += 1;
+        }
+        count
+    }
+}
