@@ -25,11 +25,14 @@ use crate::allocation::{Allocation, AllocationError, ThrustAllocator, ThrusterGe
 use crate::config::{NavigationSource, VesselSettings};
 use crate::control::{PlanarMotion, RiccatiError, TrackingController};
 use crate::estimation::navigator::Navigator;
+use crate::guidance::route::RoutePlanner;
 use crate::guidance::trajectory::Pose2;
+use crate::mapping::ObstacleMap;
 use crate::mission::{Mission, MissionRefusal};
 use crate::safety::{ArmRefusal, HeartbeatMonitor, SafetyState};
 use crate::sim::sensors::Readings;
 use crate::thrust::{PropellerModel, ThrusterDemand, ThrusterReading};
+use crate::vision::pipeline::VisionDetection;
 
 /// Why a command was refused; nothing changed.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -77,6 +80,9 @@ pub enum StackError {
     /// The allocator could not be built.
     #[error("thrust allocator: {0}")]
     Allocation(#[from] AllocationError),
+    /// The obstacle map or the planner could not be built.
+    #[error("{0}")]
+    Mapping(String),
 }
 
 /// Where the vessel operates: its NED datum and the geofence missions must stay inside.
@@ -139,6 +145,10 @@ pub struct VesselStack {
     autonomous_last_step: bool,
     allocation: Option<Allocation>,
     output: ActuatorOutput,
+    map: ObstacleMap,
+    route: RoutePlanner,
+    /// Vessel time of the next check of the plan against the map, s.
+    next_route_check_s: f64,
 }
 
 fn state_name(s: SafetyState) -> &'static str {
@@ -169,6 +179,8 @@ impl VesselStack {
             nalgebra::Vector3::from(site.magnetic_field_ned_ut),
             Geodetic::from(site.datum),
         );
+        let map = ObstacleMap::new(c.mapping.clone(), &c.cameras).map_err(StackError::Mapping)?;
+        let route = RoutePlanner::new(c.planner.clone()).map_err(StackError::Mapping)?;
         let idle = ThrusterStatus {
             force_n: 0.0,
             angle_rad: 0.0,
@@ -193,6 +205,9 @@ impl VesselStack {
                 powered: false,
                 status: [idle; 2],
             },
+            map,
+            route,
+            next_route_check_s: f64::NEG_INFINITY,
         })
     }
 
@@ -224,6 +239,77 @@ impl VesselStack {
     /// The navigation filter.
     pub fn navigator(&self) -> &Navigator {
         &self.navigator
+    }
+
+    /// The obstacle map.
+    pub fn obstacle_map(&self) -> &ObstacleMap {
+        &self.map
+    }
+
+    /// The planner (its clusters and cost grid).
+    pub fn route_planner(&self) -> &RoutePlanner {
+        &self.route
+    }
+
+    /// Camera `camera` delivered a frame's detections (every frame, also an empty one): the
+    /// obstacle map takes them, placed by the vessel's own pose estimate (or, in simulation
+    /// with navigation by truth, by `truth`: position and attitude). Before the filter has
+    /// a pose and without truth, nothing is mapped.
+    pub fn on_camera_frame(
+        &mut self,
+        camera: usize,
+        detections: &[VisionDetection],
+        truth: Option<(nalgebra::Vector3<f64>, [f64; 3])>,
+    ) {
+        let pose = match (self.settings.get().navigation, self.navigator.estimate()) {
+            (NavigationSource::Truth, _) => truth,
+            (NavigationSource::Estimate, Some((x, _))) => {
+                Some((nalgebra::Vector3::new(x[0], x[1], x[2]), [x[3], x[4], x[5]]))
+            }
+            (NavigationSource::Estimate, None) => None,
+        };
+        if let Some((position, rpy)) = pose {
+            self.map.on_frame(camera, detections, position, rpy);
+        }
+    }
+
+    /// Checks the plan ahead against the map every `planner.replan_period_s`; when a leg
+    /// crosses a blocked cell, plans round the obstacles to the waypoint being approached and
+    /// reroutes the mission. No way round, or a detour outside the geofence: the vessel holds
+    /// where it is, and the reason is reported.
+    fn check_route(&mut self, time_s: f64, nav: &PlanarMotion) {
+        if time_s < self.next_route_check_s {
+            return;
+        }
+        self.next_route_check_s = time_s + self.route.config().replan_period_s;
+        let (Some(ahead), Some(target)) = (self.mission.ahead(), self.mission.target()) else {
+            return;
+        };
+        let grid = self.map.grid();
+        if let Err(e) = self.route.update_map(grid, self.map.revision()) {
+            tracing::warn!(vessel = %self.id, "planner: {e}");
+            return;
+        }
+        if ahead
+            .windows(2)
+            .all(|w| self.route.is_clear(grid, w[0], w[1]))
+        {
+            return;
+        }
+        let here = Pose2 {
+            north_m: nav.q.x,
+            east_m: nav.q.y,
+            yaw_rad: nav.q.z,
+        };
+        let rerouted = self
+            .route
+            .route(grid, here.north_east(), target)
+            .map_err(|e| e.to_string())
+            .and_then(|via| self.mission.reroute(here, &via).map_err(|e| e.to_string()));
+        if let Err(why) = rerouted {
+            self.mission
+                .hold(here, format!("replanning round obstacles: {why}"));
+        }
     }
 
     /// Sensor readings arrived: the navigation filter takes them, in time order.
@@ -393,6 +479,7 @@ impl VesselStack {
         let setpoints = if let (true, Some(r)) = (self.remote_active(link_s), self.remote) {
             r.thrusters
         } else if let (true, Some(n)) = (armed, nav) {
+            self.check_route(time_s, &n);
             match self.mission.reference(time_s, &n) {
                 Some(reference) => {
                     if !self.autonomous_last_step {

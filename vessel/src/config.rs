@@ -11,7 +11,9 @@ use serde::{Deserialize, Serialize};
 use crate::allocation::AllocationConfig;
 use crate::control::TrackingConfig;
 use crate::estimation::navigator::EstimatorConfig;
+use crate::guidance::route::PlannerConfig;
 use crate::guidance::trajectory::TrajectoryLimits;
+use crate::mapping::grid::GridConfig;
 use crate::mission::MissionConfig;
 use crate::safety::SafetyConfig;
 use crate::sim::hull::HullConfig;
@@ -94,6 +96,10 @@ pub struct VesselConfig {
     pub cameras: Vec<CameraConfig>,
     /// The vision pipeline's settings.
     pub vision: VisionConfig,
+    /// The obstacle map's grid (§2.7).
+    pub mapping: GridConfig,
+    /// The path planner (§2.8).
+    pub planner: PlannerConfig,
 }
 
 /// What the controller steers by.
@@ -127,6 +133,8 @@ impl Default for VesselConfig {
             navigation: NavigationSource::default(),
             cameras: default_rig(),
             vision: VisionConfig::default(),
+            mapping: GridConfig::default(),
+            planner: PlannerConfig::default(),
         }
     }
 }
@@ -290,6 +298,8 @@ impl VesselConfig {
             c.check().map_err(ConfigError::Section)?;
         }
         self.vision.check().map_err(ConfigError::Section)?;
+        self.mapping.check().map_err(ConfigError::Section)?;
+        self.planner.check().map_err(ConfigError::Section)?;
         let w = &self.tracking;
         positive("tracking.position_weight", w.position_weight)?;
         positive("tracking.heading_weight", w.heading_weight)?;

@@ -81,6 +81,10 @@ struct Active {
     stalled_s: f64,
     /// (position error m, heading error rad) at the last step.
     tracking: Option<(f64, f64)>,
+    /// The mission waypoint the trajectory's first target after `via` is.
+    first_waypoint: usize,
+    /// Detour points the planner put before that waypoint.
+    via: usize,
 }
 
 /// The mission state machine.
@@ -183,6 +187,11 @@ impl Mission {
         }
     }
 
+    /// Hold where the vessel is, reporting why.
+    pub fn hold(&mut self, here: Pose2, why: impl Into<String>) {
+        self.hold_here(here, Some(why.into()));
+    }
+
     fn hold_here(&mut self, here: Pose2, why: Option<String>) {
         let hold = LocalWaypoint {
             north_m: here.north_m,
@@ -212,6 +221,8 @@ impl Mission {
             last_time_s: None,
             stalled_s: 0.0,
             tracking: None,
+            first_waypoint: 0,
+            via: 0,
         });
         self.aborted = aborted;
         self.revision += 1;
@@ -279,10 +290,61 @@ impl Mission {
             None => (false, None),
             Some(a) => (
                 a.tau_s >= a.trajectory.duration_s(),
-                (a.kind == MissionKind::Waypoints)
-                    .then(|| a.trajectory.waypoint_at(a.tau_s) as u32),
+                (a.kind == MissionKind::Waypoints).then(|| Self::target_of(a) as u32),
             ),
         }
+    }
+
+    /// The mission waypoint `a` is heading for (detour points count as the one they lead to).
+    fn target_of(a: &Active) -> usize {
+        let k = a.trajectory.waypoint_at(a.tau_s).saturating_sub(a.via);
+        (a.first_waypoint + k).min(a.waypoints.len().saturating_sub(1))
+    }
+
+    /// While the vessel is still moving along a plan: where the reference is now, then every
+    /// point the plan still stops at up to the waypoint being approached, for a planner to
+    /// check against the map (later legs are checked when they come up: the vessel stops at
+    /// every waypoint anyway).
+    pub fn ahead(&self) -> Option<Vec<NorthEast>> {
+        let a = self.active.as_ref()?;
+        let last = a.via + (Self::target_of(a) - a.first_waypoint);
+        (a.tau_s < a.trajectory.duration_s())
+            .then(|| a.trajectory.remaining_polyline(a.tau_s, last))
+    }
+
+    /// The mission waypoint being approached, while moving.
+    pub fn target(&self) -> Option<NorthEast> {
+        let a = self.active.as_ref()?;
+        (a.tau_s < a.trajectory.duration_s()).then(|| a.waypoints[Self::target_of(a)].north_east())
+    }
+
+    /// Goes from `here` through `via` (a planner's detour, its last point the waypoint being
+    /// approached) and on through the rest of the mission as before. A detour that leaves the
+    /// geofence is refused and nothing changes.
+    pub fn reroute(&mut self, here: Pose2, via: &[NorthEast]) -> Result<(), MissionRefusal> {
+        let Some(a) = self.active.as_ref() else {
+            return Ok(());
+        };
+        let target = Self::target_of(a);
+        let detour = &via[..via.len().saturating_sub(1)];
+        let mut points: Vec<LocalWaypoint> = detour
+            .iter()
+            .map(|p| LocalWaypoint {
+                north_m: p.north_m,
+                east_m: p.east_m,
+                yaw_rad: None,
+            })
+            .collect();
+        points.extend_from_slice(&a.waypoints[target..]);
+        self.fence.check_route(here.north_east(), &points)?;
+        let trajectory = Trajectory::through(here, &points, &self.limits);
+        let (kind, waypoints) = (a.kind, a.waypoints.clone());
+        self.begin(kind, waypoints, trajectory, None);
+        if let Some(a) = self.active.as_mut() {
+            a.first_waypoint = target;
+            a.via = detour.len();
+        }
+        Ok(())
     }
 
     /// The planned path: where the vessel started this plan, then each place it stops.

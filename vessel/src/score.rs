@@ -43,6 +43,8 @@ pub enum Task {
     StationKeeping,
     /// Visit poses in order.
     Wayfinding,
+    /// Cross a field of buoys from the entry gate to the exit gate without touching one.
+    ObstacleField,
 }
 
 impl Task {
@@ -51,6 +53,7 @@ impl Task {
         match self {
             Task::StationKeeping => "station-keeping",
             Task::Wayfinding => "wayfinding",
+            Task::ObstacleField => "obstacle-field",
         }
     }
 }
@@ -96,6 +99,21 @@ pub struct ScoreReport {
     /// Wayfinding: when the mission reported the last goal reached, s.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub completion_time_s: Option<f64>,
+    /// Obstacle field: the buoys in the field.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub buoys: Option<usize>,
+    /// Obstacle field: times the hull touched a buoy (each contact counted once).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub collisions: Option<u32>,
+    /// Obstacle field: the gates passed between their buoys (entry, exit), 0-2.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub gates_passed: Option<u32>,
+    /// Obstacle field: the closest the hull came to a buoy's surface, m.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub min_clearance_m: Option<f64>,
+    /// Why the mission stopped early, if it did (the mission's own report).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub mission_aborted: Option<String>,
     /// Distance sailed, m.
     pub distance_sailed_m: f64,
     /// Peak allocation slack (unmet generalised force) over the run, N.
@@ -138,13 +156,222 @@ fn goal_near(rng: &mut ChaCha8Rng, from: NorthEast, min_m: f64, max_m: f64) -> L
     }
 }
 
-/// Run `task` drawn from `seed` in `spec` with `settings`.
+/// What every task measures along the run: kills, distance sailed, allocation slack and the
+/// estimate's error against truth.
+#[derive(Debug)]
+struct RunStats {
+    kills: u32,
+    was_killed: bool,
+    distance_sailed_m: f64,
+    last: nalgebra::Vector3<f64>,
+    max_slack_n: f64,
+    est_sq: f64,
+    est_h_sq: f64,
+    est_n: u64,
+    est_max: f64,
+}
+
+impl RunStats {
+    fn new(v: &HeadlessVessel) -> Self {
+        Self {
+            kills: 0,
+            was_killed: false,
+            distance_sailed_m: 0.0,
+            last: v.navigation().q,
+            max_slack_n: 0.0,
+            est_sq: 0.0,
+            est_h_sq: 0.0,
+            est_n: 0,
+            est_max: 0.0,
+        }
+    }
+
+    fn observe(&mut self, v: &HeadlessVessel) {
+        let q = v.navigation().q;
+        if let Some(e) = v.stack().navigator().planar_motion() {
+            let d2 = (e.q.x - q.x).powi(2) + (e.q.y - q.y).powi(2);
+            self.est_sq += d2;
+            self.est_max = self.est_max.max(d2.sqrt());
+            self.est_h_sq += wrap_angle(e.q.z - q.z).powi(2);
+            self.est_n += 1;
+        }
+        self.distance_sailed_m += (q.xy() - self.last.xy()).norm();
+        self.last = q;
+        let killed = matches!(
+            v.stack().safety_state(),
+            crate::safety::SafetyState::Killed(_)
+        );
+        if killed && !self.was_killed {
+            self.kills += 1;
+        }
+        self.was_killed = killed;
+        if let Some(a) = v.stack().last_allocation() {
+            self.max_slack_n = self.max_slack_n.max(a.slack[0].hypot(a.slack[1]));
+        }
+    }
+
+    /// The report with what every task has; the task fills in its own.
+    fn report(
+        &self,
+        task: Task,
+        seed: u64,
+        duration_s: f64,
+        env: &EnvironmentConfig,
+        v: &HeadlessVessel,
+    ) -> ScoreReport {
+        let n = self.est_n.max(1) as f64;
+        ScoreReport {
+            task: task.name(),
+            seed,
+            success: false,
+            score: f64::NAN,
+            duration_s,
+            wind_speed_mps: env.wind_speed_mps,
+            wind_from_deg: env.wind_from_deg,
+            current_mps: env.current_north_mps.hypot(env.current_east_mps),
+            kills: self.kills,
+            settled_max_distance_m: None,
+            settled_max_heading_error_deg: None,
+            settled_rms_distance_m: None,
+            min_pose_errors: None,
+            completion_time_s: None,
+            buoys: None,
+            collisions: None,
+            gates_passed: None,
+            min_clearance_m: None,
+            mission_aborted: v.stack().mission_status().aborted,
+            distance_sailed_m: self.distance_sailed_m,
+            max_slack_n: self.max_slack_n,
+            navigation: match v.stack().navigation_source() {
+                crate::config::NavigationSource::Estimate => "estimate",
+                crate::config::NavigationSource::Truth => "truth",
+            },
+            estimate_rms_error_m: (self.est_sq / n).sqrt(),
+            estimate_max_error_m: self.est_max,
+            estimate_rms_heading_error_deg: (self.est_h_sq / n).sqrt().to_degrees(),
+            estimator_gps_resets: v.stack().navigator().stats().gps_resets,
+        }
+    }
+}
+
+/// The obstacle field's time limit, s.
+pub const OBSTACLE_FIELD_LIMIT_S: f64 = 480.0;
+
+/// The closest the hull's rectangle (length × beam about the centre, turned by yaw) comes to
+/// the surface of a buoy of `radius` at (north, east); negative when they overlap.
+pub fn hull_clearance(
+    pose: &crate::kinematics::Pose,
+    length_m: f64,
+    beam_m: f64,
+    buoy: (f64, f64),
+    radius: f64,
+) -> f64 {
+    let (dn, de) = (buoy.0 - pose.north_m, buoy.1 - pose.east_m);
+    let (c, s) = (pose.yaw_rad.cos(), pose.yaw_rad.sin());
+    // The buoy's centre in the hull's axes (x forward, y starboard).
+    let (x, y) = (c * dn + s * de, -s * dn + c * de);
+    let ox = (x.abs() - length_m / 2.0).max(0.0);
+    let oy = (y.abs() - beam_m / 2.0).max(0.0);
+    ox.hypot(oy) - radius
+}
+
+/// The obstacle field of `seed` (see [`crate::sim::courses::obstacle_field`]): the vessel,
+/// armed, is sent one waypoint mission through the entry gate's centre and the exit gate's
+/// centre to a point 8 m beyond; it sees the field with its cameras (detections drawn from
+/// the world with the measured noise), maps it and plans round it on its own estimate.
+/// Success: no kill, both gates passed between their buoys, no contact with any buoy, and
+/// the last point reached within the limit. Score: the time to reach it (lower is better).
+fn obstacle_field(seed: u64, settings: VesselSettings) -> anyhow::Result<ScoreReport> {
+    use crate::sim::cameras::VisionMode;
+    use crate::sim::courses::{ENTRY_NORTH_M, EXIT_NORTH_M, GATE_HALF_WIDTH_M};
+    let (spec, buoys) = crate::sim::courses::obstacle_field(seed)?;
+    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5c0_7e5);
+    let env = weather(&mut rng);
+    let hull = settings.get().hull;
+    let objects: Vec<(f64, f64, f64)> = spec
+        .file()
+        .objects
+        .iter()
+        .map(|o| (o.north_m, o.east_m, o.radius_m))
+        .collect();
+    let mut v = HeadlessVessel::new(spec, env, settings, seed)?;
+    v.enable_cameras(VisionMode::Detections, seed)
+        .map_err(|e| anyhow::anyhow!("cameras: {e}"))?;
+    v.command(&Command::Arm)?;
+    let point = |north_m: f64| {
+        Waypoint::Local(LocalWaypoint {
+            north_m,
+            east_m: 0.0,
+            yaw_rad: None,
+        })
+    };
+    let waypoints = vec![
+        point(ENTRY_NORTH_M),
+        point(EXIT_NORTH_M),
+        point(EXIT_NORTH_M + 8.0),
+    ];
+    v.command(&Command::Mission {
+        mission: MissionSpec::Waypoints { waypoints },
+    })?;
+    let mut common = RunStats::new(&v);
+    let mut touching = vec![false; objects.len()];
+    let mut collisions = 0u32;
+    let mut min_clearance = f64::INFINITY;
+    let mut gates = [false; 2];
+    let mut last_north = v.navigation().q.x;
+    let mut completion_time_s = None;
+    // Until the last point is reached (the run ends there) or the limit.
+    while v.time_s() < OBSTACLE_FIELD_LIMIT_S && completion_time_s.is_none() {
+        v.step();
+        common.observe(&v);
+        let pose = v.world().vessels()[0].pose();
+        for (k, &(n, e, r)) in objects.iter().enumerate() {
+            let c = hull_clearance(&pose, hull.length_m, hull.beam_m, (n, e), r);
+            min_clearance = min_clearance.min(c);
+            let now = c < 0.0;
+            if now && !touching[k] {
+                collisions += 1;
+            }
+            touching[k] = now;
+        }
+        for (g, line) in gates.iter_mut().zip([ENTRY_NORTH_M, EXIT_NORTH_M]) {
+            if last_north < line && pose.north_m >= line && pose.east_m.abs() < GATE_HALF_WIDTH_M {
+                *g = true;
+            }
+        }
+        last_north = pose.north_m;
+        if v.stack().mission_status().arrived {
+            completion_time_s = Some(v.time_s());
+        }
+    }
+    let gates_passed = gates.iter().filter(|g| **g).count() as u32;
+    let base = common.report(Task::ObstacleField, seed, v.time_s(), &env, &v);
+    Ok(ScoreReport {
+        success: common.kills == 0
+            && collisions == 0
+            && gates_passed == 2
+            && completion_time_s.is_some(),
+        score: completion_time_s.unwrap_or(OBSTACLE_FIELD_LIMIT_S),
+        completion_time_s,
+        buoys: Some(buoys),
+        collisions: Some(collisions),
+        gates_passed: Some(gates_passed),
+        min_clearance_m: Some(min_clearance),
+        ..base
+    })
+}
+
+/// Run `task` drawn from `seed` in `spec` with `settings` (the obstacle field draws its own
+/// course from the seed and ignores `spec`).
 pub fn run(
     task: Task,
     seed: u64,
     spec: WorldSpec,
     settings: VesselSettings,
 ) -> anyhow::Result<ScoreReport> {
+    if task == Task::ObstacleField {
+        return obstacle_field(seed, settings);
+    }
     let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5c0_7e5);
     let env = weather(&mut rng);
     let spawn = spec.spawn(0);
@@ -154,7 +381,7 @@ pub fn run(
     };
     let goals: Vec<LocalWaypoint> = match task {
         Task::StationKeeping => vec![goal_near(&mut rng, start, 5.0, 10.0)],
-        Task::Wayfinding => (0..4)
+        Task::Wayfinding | Task::ObstacleField => (0..4)
             .map(|_| goal_near(&mut rng, start, 10.0, 40.0))
             .collect(),
     };
@@ -164,7 +391,7 @@ pub fn run(
         Task::StationKeeping => MissionSpec::StationKeep {
             position: Some(Waypoint::Local(goals[0])),
         },
-        Task::Wayfinding => MissionSpec::Waypoints {
+        Task::Wayfinding | Task::ObstacleField => MissionSpec::Waypoints {
             waypoints: goals.iter().copied().map(Waypoint::Local).collect(),
         },
     };
@@ -172,7 +399,7 @@ pub fn run(
 
     let duration_s = match task {
         Task::StationKeeping => STATION_KEEPING_S,
-        Task::Wayfinding => WAYFINDING_LIMIT_S,
+        Task::Wayfinding | Task::ObstacleField => WAYFINDING_LIMIT_S,
     };
     let errors = |v: &HeadlessVessel, g: &LocalWaypoint| {
         let q = v.navigation().q;
@@ -185,38 +412,11 @@ pub fn run(
     let mut min_e = vec![f64::INFINITY; goals.len()];
     let (mut settled_max_d, mut settled_max_h, mut settled_sq, mut settled_n) =
         (0.0f64, 0.0f64, 0.0, 0u64);
-    let mut kills = 0u32;
-    let mut was_killed = false;
+    let mut common = RunStats::new(&v);
     let mut completion_time_s = None;
-    let mut distance_sailed_m = 0.0;
-    let mut last = v.navigation().q;
-    let mut max_slack_n = 0.0f64;
-    let (mut est_sq, mut est_h_sq, mut est_n) = (0.0, 0.0, 0u64);
-    let mut est_max = 0.0f64;
     v.run_for(duration_s, |v| {
-        if let Some(e) = v.stack().navigator().planar_motion() {
-            let q = v.navigation().q;
-            let d2 = (e.q.x - q.x).powi(2) + (e.q.y - q.y).powi(2);
-            est_sq += d2;
-            est_max = est_max.max(d2.sqrt());
-            est_h_sq += wrap_angle(e.q.z - q.z).powi(2);
-            est_n += 1;
-        }
+        common.observe(v);
         let t = v.time_s();
-        let q = v.navigation().q;
-        distance_sailed_m += (q.xy() - last.xy()).norm();
-        last = q;
-        let killed = matches!(
-            v.stack().safety_state(),
-            crate::safety::SafetyState::Killed(_)
-        );
-        if killed && !was_killed {
-            kills += 1;
-        }
-        was_killed = killed;
-        if let Some(a) = v.stack().last_allocation() {
-            max_slack_n = max_slack_n.max(a.slack[0].hypot(a.slack[1]));
-        }
         match task {
             Task::StationKeeping => {
                 let (d, h) = errors(v, &goals[0]);
@@ -229,7 +429,7 @@ pub fn run(
                     settled_n += 1;
                 }
             }
-            Task::Wayfinding => {
+            Task::Wayfinding | Task::ObstacleField => {
                 for (m, g) in min_e.iter_mut().zip(&goals) {
                     let (d, h) = errors(v, g);
                     *m = m.min(pose_error(d, h));
@@ -242,43 +442,22 @@ pub fn run(
         }
     });
 
-    let base = ScoreReport {
-        task: task.name(),
-        seed,
-        success: false,
-        score: f64::NAN,
-        duration_s,
-        wind_speed_mps: env.wind_speed_mps,
-        wind_from_deg: env.wind_from_deg,
-        current_mps: env.current_north_mps.hypot(env.current_east_mps),
-        kills,
-        settled_max_distance_m: None,
-        settled_max_heading_error_deg: None,
-        settled_rms_distance_m: None,
-        min_pose_errors: None,
-        completion_time_s: None,
-        distance_sailed_m,
-        max_slack_n,
-        navigation: match v.stack().navigation_source() {
-            crate::config::NavigationSource::Estimate => "estimate",
-            crate::config::NavigationSource::Truth => "truth",
-        },
-        estimate_rms_error_m: (est_sq / est_n.max(1) as f64).sqrt(),
-        estimate_max_error_m: est_max,
-        estimate_rms_heading_error_deg: (est_h_sq / est_n.max(1) as f64).sqrt().to_degrees(),
-        estimator_gps_resets: v.stack().navigator().stats().gps_resets,
-    };
+    let base = common.report(task, seed, duration_s, &env, &v);
     Ok(match task {
         Task::StationKeeping => ScoreReport {
-            success: kills == 0 && settled_max_d <= 1.0 && settled_max_h <= 10f64.to_radians(),
+            success: common.kills == 0
+                && settled_max_d <= 1.0
+                && settled_max_h <= 10f64.to_radians(),
             score: sum_e / samples.max(1) as f64,
             settled_max_distance_m: Some(settled_max_d),
             settled_max_heading_error_deg: Some(settled_max_h.to_degrees()),
             settled_rms_distance_m: Some((settled_sq / settled_n.max(1) as f64).sqrt()),
             ..base
         },
-        Task::Wayfinding => ScoreReport {
-            success: kills == 0 && completion_time_s.is_some() && min_e.iter().all(|&e| e < 1.0),
+        Task::Wayfinding | Task::ObstacleField => ScoreReport {
+            success: common.kills == 0
+                && completion_time_s.is_some()
+                && min_e.iter().all(|&e| e < 1.0),
             score: min_e.iter().sum::<f64>() / min_e.len() as f64,
             min_pose_errors: Some(min_e),
             completion_time_s,

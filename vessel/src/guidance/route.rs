@@ -6,7 +6,8 @@
 //! goal starts a new search, a moved vessel only moves its start. A cell path is turned into
 //! few waypoints by pulling the string: from each kept point the path is followed as far as
 //! the straight line to the next cell stays clear of blocked cells and costs no more than the
-//! cells it replaces (within 1%), since the trajectory generator stops at every waypoint.
+//! cells it replaces plus [`PULL_TOLERANCE`] and the worth of a stop ([`STOP_EQUIVALENT_M`]),
+//! since the trajectory generator stops and turns at every waypoint.
 //! A start or goal inside the inflated margin of an obstacle (the vessel pushed too close, a
 //! gate point beside a buoy) is moved to the nearest cell outside it.
 
@@ -207,6 +208,12 @@ impl RoutePlanner {
     }
 }
 
+/// A straight run may cost this much more than the cells it replaces (as a fraction) ...
+pub const PULL_TOLERANCE: f64 = 0.1;
+/// ... plus what a stop is worth in open-water metres: the trajectory generator stops and
+/// turns at every waypoint, which costs about as long as sailing this far.
+pub const STOP_EQUIVALENT_M: f64 = 8.0;
+
 /// The cells a straight run from `a` to `b` passes, sampled every quarter cell (`None` off
 /// the map).
 fn samples(
@@ -250,6 +257,7 @@ fn run_cost(grid: &OccupancyGrid, costs: &CostGrid, a: NorthEast, b: NorthEast) 
 /// straight run is clear and within 1% of the cost of the points it skips. The first point
 /// is dropped (it is where the vessel is); the last is kept.
 fn pull_string(grid: &OccupancyGrid, costs: &CostGrid, points: &[NorthEast]) -> Vec<NorthEast> {
+    let stop_cost = STOP_EQUIVALENT_M / grid.config().resolution_m * COST_SCALE as f64;
     let mut out = Vec::new();
     let mut anchor = 0;
     while anchor + 1 < points.len() {
@@ -263,7 +271,9 @@ fn pull_string(grid: &OccupancyGrid, costs: &CostGrid, points: &[NorthEast]) -> 
             };
             along += step;
             match run_cost(grid, costs, points[anchor], points[next]) {
-                Some(direct) if direct <= along * 1.01 + 1.0 => best = next,
+                Some(direct) if direct <= along * (1.0 + PULL_TOLERANCE) + stop_cost => {
+                    best = next;
+                }
                 _ => {}
             }
         }

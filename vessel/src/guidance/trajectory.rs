@@ -368,6 +368,30 @@ impl Trajectory {
         }
     }
 
+    /// The rest of the path from `t` up to waypoint `last`: where the reference is at `t`,
+    /// then each point after it where the trajectory stops moving.
+    pub fn remaining_polyline(&self, t: f64, last: usize) -> Vec<NorthEast> {
+        let now = self.sample(t).q;
+        let mut out = vec![NorthEast {
+            north_m: now.x,
+            east_m: now.y,
+        }];
+        for s in self
+            .segments
+            .iter()
+            .filter(|s| s.end_s() > t && s.waypoint <= last)
+        {
+            if let Motion::Line { from, dir, .. } = s.motion {
+                let l = s.profile.length();
+                out.push(NorthEast {
+                    north_m: from.north_m + dir.0 * l,
+                    east_m: from.east_m + dir.1 * l,
+                });
+            }
+        }
+        out
+    }
+
     /// The path as a polyline: the start and each point where the trajectory stops moving.
     pub fn polyline(&self) -> Vec<NorthEast> {
         let mut out = vec![self.start.north_east()];

@@ -165,6 +165,21 @@ impl SimulatedCameras {
         !matches!(self.fidelity, Fidelity::Off) && !self.cameras.is_empty()
     }
 
+    /// The cameras that took a frame at the last [`Self::frames`]: every camera when
+    /// detections are drawn from the world, the one rendered when frames are rendered (they
+    /// take turns). A frame with no detections still shows open water.
+    pub fn last_frame_cameras(&self) -> std::ops::Range<usize> {
+        match &self.fidelity {
+            Fidelity::Off => 0..0,
+            Fidelity::Detections { .. } => 0..self.cameras.len(),
+            Fidelity::Render(cams) if !cams.is_empty() && self.frames > 0 => {
+                let k = (self.next_render + cams.len() - 1) % cams.len();
+                k..k + 1
+            }
+            Fidelity::Render(_) => 0..0,
+        }
+    }
+
     /// One detection period: what the cameras saw, each with its camera index.
     pub fn frames(&mut self, view: &View) -> Vec<(u8, VisionDetection)> {
         self.frames += 1;

@@ -9,6 +9,7 @@ use nalgebra::Vector3;
 use shared::geodesy::{Geodetic, LocalNed};
 use shared::messages::{Command, Heartbeat};
 
+use super::cameras::{SimulatedCameras, View, VisionMode};
 use super::environment::EnvironmentConfig;
 use super::sensors::{Readings, SensorSuite, TrueMotion};
 use super::waves::WaveMotion;
@@ -18,6 +19,7 @@ use crate::config::VesselSettings;
 use crate::control::PlanarMotion;
 use crate::estimation::models::NavState;
 use crate::services::fleet::PHYSICS_DT_S;
+use crate::vision::pipeline::VisionDetection;
 use shared::keys::VesselId;
 
 /// Heartbeat period of the generated shore, s (the ground station's rate).
@@ -36,6 +38,9 @@ pub struct HeadlessVessel {
     steps: u64,
     /// False stops the generated heartbeats (to test the e-stop).
     pub heartbeats: bool,
+    /// The cameras, once [`HeadlessVessel::enable_cameras`] is called.
+    cameras: Option<SimulatedCameras>,
+    detections_every: u64,
 }
 
 impl HeadlessVessel {
@@ -69,6 +74,8 @@ impl HeadlessVessel {
             heartbeat_every: every(HEARTBEAT_PERIOD_S),
             steps: 0,
             heartbeats: true,
+            cameras: None,
+            detections_every: every(1.0 / c.rates.detections_hz),
         };
         v.beat();
         // Run the sensors until the navigation filter has started (its first GPS fix after a
@@ -81,6 +88,42 @@ impl HeadlessVessel {
         }
         v.control();
         Ok(v)
+    }
+
+    /// Gives the vessel its cameras at fidelity `mode` (seeded with the vessel's seed): every
+    /// detection period their frames go to the stack's obstacle map.
+    pub fn enable_cameras(&mut self, mode: VisionMode, seed: u64) -> Result<(), String> {
+        let c = self.stack.settings().get();
+        self.cameras = Some(SimulatedCameras::new(mode, &c.cameras, &c.vision, seed)?);
+        Ok(())
+    }
+
+    fn look(&mut self) {
+        let Some(cameras) = self.cameras.as_mut() else {
+            return;
+        };
+        let time_s = self.world.time_s();
+        let pose = self.world.vessels()[0].pose();
+        let w = self.waves.at(time_s);
+        let position = Vector3::new(pose.north_m, pose.east_m, w.heave.0);
+        let rpy = [w.roll.0, w.pitch.0, pose.yaw_rad];
+        let view = View {
+            objects: &self.world.spec().file().objects,
+            others: &[],
+            position_ned_m: position,
+            rpy_rad: rpy,
+            time_s,
+            lighting: self.world.spec().file().lighting.after(time_s),
+        };
+        let seen = cameras.frames(&view);
+        for k in cameras.last_frame_cameras() {
+            let mine: Vec<VisionDetection> = seen
+                .iter()
+                .filter(|(c, _)| usize::from(*c) == k)
+                .map(|(_, d)| d.clone())
+                .collect();
+            self.stack.on_camera_frame(k, &mine, Some((position, rpy)));
+        }
     }
 
     fn beat(&mut self) {
@@ -158,6 +201,9 @@ impl HeadlessVessel {
             }
         }
         self.sense();
+        if self.steps.is_multiple_of(self.detections_every) {
+            self.look();
+        }
         if self.steps.is_multiple_of(self.control_every) {
             self.control();
         }

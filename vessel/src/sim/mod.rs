@@ -5,6 +5,7 @@
 
 pub mod camera_scenes;
 pub mod cameras;
+pub mod courses;
 pub mod detector;
 pub mod environment;
 pub mod headless;

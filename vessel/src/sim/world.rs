@@ -251,6 +251,11 @@ impl WorldSpec {
         }
     }
 
+    /// A world from its description, checked as a file would be.
+    pub fn from_file(file: WorldFile) -> Result<Self, WorldError> {
+        Self::validate(file)
+    }
+
     fn validate(file: WorldFile) -> Result<Self, WorldError> {
         let bad = |reason: String| WorldError::Invalid {
             name: file.name.clone(),
