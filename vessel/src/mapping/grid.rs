@@ -204,9 +204,29 @@ pub enum CellCase {
     Unchanged,
 }
 
+/// The cone that holds every ray a camera images: its optical axis in NED and the cosine of
+/// its widest field angle (at the image corners). A cheap necessary test before projecting.
+#[derive(Debug, Clone, Copy)]
+struct ViewCone {
+    axis_ned: Vector3<f64>,
+    cos_widest: f64,
+}
+
 impl CameraView<'_> {
+    fn cone(&self) -> ViewCone {
+        let [h, v] = self.camera.fov_rad();
+        ViewCone {
+            axis_ned: self.pose.rotation_nc * Vector3::z(),
+            cos_widest: (h / 2.0).hypot(v / 2.0).min(std::f64::consts::PI).cos(),
+        }
+    }
+
     /// The case for the water point `g` (north, east) within `max_range_m`.
     pub fn case(&self, g: &Vector2<f64>, max_range_m: f64) -> CellCase {
+        self.case_in(g, max_range_m, &self.cone())
+    }
+
+    fn case_in(&self, g: &Vector2<f64>, max_range_m: f64, cone: &ViewCone) -> CellCase {
         if self
             .obstacles
             .iter()
@@ -219,13 +239,12 @@ impl CameraView<'_> {
             return CellCase::Unchanged;
         }
         let water = Vector3::new(g.x, g.y, 0.0);
-        let in_camera = self.pose.rotation_nc.transpose() * (water - c);
-        // Behind the image plane: out of view for any camera narrower than 180° (checked
-        // first, as it is cheap and rules out half the cells).
-        let [h, v] = self.camera.fov_rad();
-        if in_camera.z <= 0.0 && (h / 2.0).hypot(v / 2.0) < std::f64::consts::FRAC_PI_2 {
+        let to = water - c;
+        // Outside the cone of every imaged ray: out of view without projecting.
+        if to.dot(&cone.axis_ned) < to.norm() * cone.cos_widest {
             return CellCase::Unchanged;
         }
+        let in_camera = self.pose.rotation_nc.transpose() * to;
         let in_view = self
             .camera
             .pixel(&in_camera)
@@ -343,11 +362,12 @@ impl OccupancyGrid {
             cfg.max_log_odds,
         );
         let max_range = cfg.max_range_m;
+        let cone = view.cone();
         let mut count = UpdateCount::default();
         for i in i0..=i1 {
             for j in j0..=j1 {
                 let g = self.centre([i, j]);
-                let delta = match view.case(&g, max_range) {
+                let delta = match view.case_in(&g, max_range, &cone) {
                     CellCase::Occupied => {
                         count.occupied += 1;
                         hit
