@@ -251,13 +251,14 @@ impl VesselStack {
         &self.route
     }
 
-    /// Camera `camera` delivered a frame's detections (every frame, also an empty one): the
-    /// obstacle map takes them, placed by the vessel's own pose estimate (or, in simulation
-    /// with navigation by truth, by `truth`: position and attitude). Before the filter has
-    /// a pose and without truth, nothing is mapped.
+    /// Camera `camera` delivered a frame's detections at vessel time `time_s` (every frame,
+    /// also an empty one): the obstacle map takes them, placed by the vessel's own pose
+    /// estimate (or, in simulation with navigation by truth, by `truth`: position and
+    /// attitude). Before the filter has a pose and without truth, nothing is mapped.
     pub fn on_camera_frame(
         &mut self,
         camera: usize,
+        time_s: f64,
         detections: &[VisionDetection],
         truth: Option<(nalgebra::Vector3<f64>, [f64; 3])>,
     ) {
@@ -269,7 +270,7 @@ impl VesselStack {
             (NavigationSource::Estimate, None) => None,
         };
         if let Some((position, rpy)) = pose {
-            self.map.on_frame(camera, detections, position, rpy);
+            self.map.on_frame(camera, time_s, detections, position, rpy);
         }
     }
 

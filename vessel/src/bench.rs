@@ -21,6 +21,8 @@
 //!   the same readings, timed by `vessel/tests/data/make_ukf_reference.py --time` (run with
 //!   `python3` when it and filterpy are installed; otherwise the baseline is reported missing).
 //! - `vision_sparse_frame_1280x720`: the sparse vision pass against classifying every pixel.
+//! - `grid_update_per_camera_frame`: one camera's eq. 43-46 update of the grid, against the
+//!   same cases evaluated for every cell.
 //! - `dstar_lite_replan_400x400_refined` and `_new_on_path`: D* Lite's replan after a local map
 //!   change (a known buoy re-estimated; a new buoy on the plan) against A* from scratch (the
 //!   `pathfinding` crate over the same transitions) on the changed grid.
@@ -869,6 +871,85 @@ pub fn dstar_replan_row(change: MapChange, trials: u64) -> anyhow::Result<Row> {
     })
 }
 
+/// One camera frame's grid update (eq. 43-46) on the default 200 m × 200 m grid of 0.25 m
+/// cells, from the starboard-bow camera seeing the obstacle-field course of seed 1 (its
+/// detections drawn from the world with the measured noise), against the same per-cell cases
+/// evaluated over every cell of the grid (eq. 44-46 read literally: for every G).
+pub fn grid_update_row(frames: usize) -> anyhow::Result<Row> {
+    use crate::mapping::grid::{CameraView, GridConfig, Obstacle, OccupancyGrid};
+    use crate::sim::detector::{DetectionNoise, SimulatedDetector};
+    use crate::vision::camera::CameraPose;
+    let rig = crate::vision::camera::default_rig();
+    let k = rig
+        .iter()
+        .position(|c| c.name == "starboard-bow")
+        .context("the default rig has a starboard-bow camera")?;
+    let (spec, _) = crate::sim::courses::obstacle_field(1)?;
+    let mut detector = SimulatedDetector::new(
+        DetectionNoise::committed().map_err(|e| anyhow!(e))?,
+        &rig,
+        1,
+    );
+    let model = rig[k].model();
+    let config = GridConfig::default();
+    let max_range = config.max_range_m;
+    let (mut ours_ms, mut base_ms) = (Vec::new(), Vec::new());
+    let mut grid = OccupancyGrid::new(config.clone()).map_err(|e| anyhow!(e))?;
+    let mut baseline = OccupancyGrid::new(config).map_err(|e| anyhow!(e))?;
+    let mut obstacles_seen = 0usize;
+    for f in 0..frames {
+        // Along the course's centre line, heading north-east into the field.
+        let at = nalgebra::Vector3::new(-50.0 + f as f64 * 0.5, 0.0, 0.0);
+        let rpy = [0.0, 0.0, 0.3];
+        let seen = detector.frame(k, &spec.file().objects, &[], at, rpy, f as f64 * 0.2);
+        let pose = CameraPose::of(&rig[k].mount(), at, rpy);
+        let obstacles: Vec<Obstacle> = seen
+            .iter()
+            .filter_map(|d| Obstacle::from_detection(&pose, d))
+            .collect();
+        obstacles_seen += obstacles.len();
+        let view = CameraView {
+            camera: &model,
+            pose,
+            obstacles: &obstacles,
+        };
+        let start = Instant::now();
+        grid.update(&view);
+        ours_ms.push(start.elapsed().as_secs_f64() * 1e3);
+        let start = Instant::now();
+        let [rows, cols] = baseline.size();
+        for i in 0..rows {
+            for j in 0..cols {
+                let delta = match view.case(&baseline.centre([i, j]), max_range) {
+                    crate::mapping::grid::CellCase::Occupied => baseline.config().hit_log_odds,
+                    crate::mapping::grid::CellCase::Free => baseline.config().miss_log_odds,
+                    crate::mapping::grid::CellCase::Unchanged => continue,
+                };
+                let l = baseline.log_odds([i, j]);
+                baseline.set_log_odds([i, j], l + delta);
+            }
+        }
+        base_ms.push(start.elapsed().as_secs_f64() * 1e3);
+    }
+    anyhow::ensure!(
+        grid.cells() == baseline.cells(),
+        "the bounded update must change exactly what the every-cell update changes"
+    );
+    let (om, op) = timed_percentiles(ours_ms);
+    let (bm, bp) = timed_percentiles(base_ms);
+    Ok(Row {
+        name: "grid_update_per_camera_frame",
+        figures: vec![
+            ("median_ms", om),
+            ("p99_ms", op),
+            ("obstacles_per_frame", obstacles_seen as f64 / frames as f64),
+        ],
+        baseline: "same_cases_every_cell",
+        baseline_figures: vec![("median_ms", bm), ("p99_ms", bp)],
+        ratio: bm / om,
+    })
+}
+
 /// The median of `v` (the upper one of an even count).
 fn median(mut v: Vec<f64>) -> f64 {
     v.sort_by(f64::total_cmp);
@@ -981,6 +1062,9 @@ pub async fn run(args: BenchArgs) -> anyhow::Result<()> {
     if wanted("vision") {
         print_row(&vision_row(20)?, args.json);
     }
+    if wanted("grid") {
+        print_row(&grid_update_row(40)?, args.json);
+    }
     if wanted("dstar_lite_replan") {
         print_row(&dstar_replan_row(MapChange::Refined, 20)?, args.json);
         print_row(&dstar_replan_row(MapChange::NewOnPath, 20)?, args.json);
@@ -1053,6 +1137,13 @@ mod tests {
         assert!(fraction > 0.0 && fraction < 0.01, "{fraction}");
         assert!(j["baseline"]["median_ms"].as_f64().expect("dense") > 0.0);
         assert!(j["ratio"].as_f64().expect("ratio").is_finite());
+    }
+
+    #[test]
+    fn grid_row_changes_what_the_every_cell_update_changes() {
+        let j = grid_update_row(2).expect("runs").to_json();
+        assert!(j["median_ms"].as_f64().expect("ours") > 0.0);
+        assert!(j["baseline"]["median_ms"].as_f64().expect("baseline") > 0.0);
     }
 
     #[test]

@@ -35,12 +35,14 @@ pub struct ClusterConfig {
 }
 
 impl Default for ClusterConfig {
-    /// The WAM-V: 4.9 m long, 2.4 m wide; half the beam plus 0.8 m blocked.
+    /// The WAM-V: 4.9 m long, 2.4 m wide. Its centre keeps 2.5 m from every hull, the half
+    /// beam plus 1.3 m; turning on the spot there, the hull's corners (2.73 m out) reach
+    /// 0.23 m past the margin, short of the buoy, which lies inside its cells' hull.
     fn default() -> Self {
         Self {
             occupied_probability: 0.7,
             link_distance_m: 4.9,
-            margin_m: 2.0,
+            margin_m: 2.5,
             caution_m: 3.0,
             caution_cost: 6,
         }

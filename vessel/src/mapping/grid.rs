@@ -55,6 +55,9 @@ pub struct GridConfig {
     pub max_log_odds: f32,
     /// Cells farther than this from a camera are not updated from it, m (vision's range).
     pub max_range_m: f64,
+    /// Each camera's frames update the map at most this often, Hz (a frame costs a few ms;
+    /// at 1.5 m/s the vessel moves 0.75 m between updates at 2 Hz).
+    pub update_hz: f64,
 }
 
 impl Default for GridConfig {
@@ -69,6 +72,7 @@ impl Default for GridConfig {
             min_log_odds: -4.0,
             max_log_odds: 4.0,
             max_range_m: 40.0,
+            update_hz: 2.0,
         }
     }
 }
@@ -105,6 +109,9 @@ impl GridConfig {
         }
         if !(self.max_range_m.is_finite() && self.max_range_m > 0.0) {
             return Err("mapping.max_range_m must be positive".into());
+        }
+        if !(self.update_hz.is_finite() && self.update_hz > 0.0) {
+            return Err("mapping.update_hz must be positive".into());
         }
         Ok(())
     }
@@ -245,10 +252,21 @@ impl CameraView<'_> {
             return CellCase::Unchanged;
         }
         let in_camera = self.pose.rotation_nc.transpose() * to;
-        let in_view = self
-            .camera
-            .pixel(&in_camera)
-            .is_some_and(|p| self.camera.contains(p));
+        // In front of the camera the single-precision projection (within 0.01 px of eq. 20's
+        // inverse) decides; behind it (cameras wider than 180°) the exact one.
+        let in_view = if in_camera.z > 0.0 {
+            let c = [in_camera.x as f32, in_camera.y as f32, in_camera.z as f32];
+            self.camera.pixel_fast(c).is_some_and(|(u, v)| {
+                u >= 0.0
+                    && v >= 0.0
+                    && u < self.camera.width as f32
+                    && v < self.camera.height as f32
+            })
+        } else {
+            self.camera
+                .pixel(&in_camera)
+                .is_some_and(|p| self.camera.contains(p))
+        };
         if !in_view || self.obstacles.iter().any(|o| o.blocks(&c, &water)) {
             return CellCase::Unchanged;
         }
@@ -340,13 +358,14 @@ impl OccupancyGrid {
     /// One camera's update of every cell within its range (Figure 14's three cases).
     pub fn update(&mut self, view: &CameraView) -> UpdateCount {
         let cfg = &self.config;
-        let reach = cfg.max_range_m
-            + view
-                .obstacles
-                .iter()
-                .map(|o| o.radius_m)
-                .fold(0.0, f64::max);
         let c = view.pose.position_ned_m.xy();
+        // Every cell that can change: open water within range, and every reported
+        // obstacle's footprint however far.
+        let reach = view
+            .obstacles
+            .iter()
+            .map(|o| (o.on_water() - c).norm() + o.radius_m)
+            .fold(cfg.max_range_m, f64::max);
         // The cells of the square about the camera that holds its range, on the grid.
         let span = |centre: f64, lo: f64, n: usize| {
             let index =
@@ -364,8 +383,19 @@ impl OccupancyGrid {
         let max_range = cfg.max_range_m;
         let cone = view.cone();
         let mut count = UpdateCount::default();
+        let east_index = |v: f64| {
+            (((v - cfg.east_m[0]) / cfg.resolution_m).floor().max(0.0) as usize)
+                .min(self.size[1] - 1)
+        };
         for i in i0..=i1 {
-            for j in j0..=j1 {
+            // The row's cells within reach (a cell's centre up to half a diagonal off).
+            let dn = (self.centre([i, 0]).x - c.x).abs() - cfg.resolution_m;
+            let half = (reach * reach - dn.max(0.0).powi(2)).max(0.0).sqrt() + cfg.resolution_m;
+            let (ja, jb) = (
+                east_index(c.y - half).max(j0),
+                east_index(c.y + half).min(j1),
+            );
+            for j in ja..=jb {
                 let g = self.centre([i, j]);
                 let delta = match view.case_in(&g, max_range, &cone) {
                     CellCase::Occupied => {

@@ -15,6 +15,8 @@ use grid::{CameraView, GridConfig, Obstacle, OccupancyGrid, UpdateCount};
 pub struct ObstacleMap {
     grid: OccupancyGrid,
     cameras: Vec<(CameraConfig, SphericalCamera)>,
+    /// When each camera last updated the map, s.
+    last_update_s: Vec<Option<f64>>,
     revision: u64,
 }
 
@@ -24,6 +26,7 @@ impl ObstacleMap {
         Ok(Self {
             grid: OccupancyGrid::new(config)?,
             cameras: cameras.iter().map(|c| (c.clone(), c.model())).collect(),
+            last_update_s: vec![None; cameras.len()],
             revision: 0,
         })
     }
@@ -38,12 +41,14 @@ impl ObstacleMap {
         self.revision
     }
 
-    /// One frame of camera `camera` (every frame, also one with no detections: the water it
-    /// sees is evidence too), taken with the vessel at `position_ned_m` and attitude
-    /// `rpy_rad` by its own estimate. Unknown cameras change nothing.
+    /// One frame of camera `camera` at vessel time `time_s` (every frame, also one with no
+    /// detections: the water it sees is evidence too), taken with the vessel at
+    /// `position_ned_m` and attitude `rpy_rad` by its own estimate. A camera updates the map
+    /// at most `update_hz`; other frames, unknown cameras and non-finite poses change nothing.
     pub fn on_frame(
         &mut self,
         camera: usize,
+        time_s: f64,
         detections: &[VisionDetection],
         position_ned_m: Vector3<f64>,
         rpy_rad: [f64; 3],
@@ -51,10 +56,15 @@ impl ObstacleMap {
         let Some((config, model)) = self.cameras.get(camera) else {
             return UpdateCount::default();
         };
-        if !(position_ned_m.iter().all(|v| v.is_finite()) && rpy_rad.iter().all(|v| v.is_finite()))
-        {
+        let finite = position_ned_m.iter().all(|v| v.is_finite())
+            && rpy_rad.iter().all(|v| v.is_finite())
+            && time_s.is_finite();
+        let period = 1.0 / self.grid.config().update_hz;
+        let due = self.last_update_s[camera].is_none_or(|t| time_s - t >= period - 1e-6);
+        if !(finite && due) {
             return UpdateCount::default();
         }
+        self.last_update_s[camera] = Some(time_s);
         let pose = CameraPose::of(&config.mount(), position_ned_m, rpy_rad);
         let obstacles: Vec<Obstacle> = detections
             .iter()

@@ -396,8 +396,12 @@ pub async fn run_fleet(
                         .filter(|(c, _)| usize::from(*c) == k)
                         .map(|(_, d)| d.clone())
                         .collect();
-                    node.stack
-                        .on_camera_frame(k, &mine, Some((view.position_ned_m, view.rpy_rad)));
+                    node.stack.on_camera_frame(
+                        k,
+                        time_s,
+                        &mine,
+                        Some((view.position_ned_m, view.rpy_rad)),
+                    );
                 }
                 let msg = detections_message(&node.stack, &seen, &pose);
                 report.bytes += node.detections.put(stamp_ns, msg).await? as u64;

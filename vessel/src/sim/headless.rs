@@ -122,7 +122,8 @@ impl HeadlessVessel {
                 .filter(|(c, _)| usize::from(*c) == k)
                 .map(|(_, d)| d.clone())
                 .collect();
-            self.stack.on_camera_frame(k, &mine, Some((position, rpy)));
+            self.stack
+                .on_camera_frame(k, time_s, &mine, Some((position, rpy)));
         }
     }
 
