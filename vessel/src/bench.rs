@@ -833,14 +833,7 @@ pub fn dstar_replan_row(change: MapChange, trials: u64) -> anyhow::Result<Row> {
             }
         }
         let changed = cost_grid(&grid, &clusters(&grid, &config), &config);
-        let changes: Vec<_> = costs
-            .costs()
-            .iter()
-            .zip(changed.costs())
-            .enumerate()
-            .filter(|(_, (a, b))| a != b)
-            .map(|(k, (_, &b))| ([k / n, k % n], b))
-            .collect();
+        let changes = costs.changes_to(&changed).context("grids of one size")?;
         let before = d.expansions();
         let start = Instant::now();
         d.move_start(here)?;

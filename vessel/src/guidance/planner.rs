@@ -112,6 +112,20 @@ impl CostGrid {
         &self.costs
     }
 
+    /// The cells whose cost differs in `newer` (of the same size), with their new costs: what
+    /// [`DStarLite::set_costs`] takes. `None` for grids of different sizes.
+    pub fn changes_to(&self, newer: &CostGrid) -> Option<Vec<(Cell, u16)>> {
+        (self.size() == newer.size()).then(|| {
+            self.costs
+                .iter()
+                .zip(&newer.costs)
+                .enumerate()
+                .filter(|(_, (a, b))| a != b)
+                .map(|(k, (_, &b))| ([k / self.cols, k % self.cols], b))
+                .collect()
+        })
+    }
+
     fn contains(&self, [r, c]: Cell) -> bool {
         r < self.rows && c < self.cols
     }

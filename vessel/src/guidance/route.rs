@@ -123,17 +123,8 @@ impl RoutePlanner {
         self.clusters = clusters(grid, config);
         let costs = cost_grid(grid, &self.clusters, config);
         if let (Some(old), Some(search)) = (&self.costs, &mut self.search)
-            && old.size() == costs.size()
+            && let Some(changes) = old.changes_to(&costs)
         {
-            let cols = costs.size()[1];
-            let changes: Vec<(Cell, u16)> = old
-                .costs()
-                .iter()
-                .zip(costs.costs())
-                .enumerate()
-                .filter(|(_, (a, b))| a != b)
-                .map(|(k, (_, &b))| ([k / cols, k % cols], b))
-                .collect();
             search.set_costs(&changes)?;
         } else {
             self.search = None;

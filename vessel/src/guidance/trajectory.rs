@@ -211,6 +211,20 @@ impl Segment {
     fn end_s(&self) -> f64 {
         self.start_s + self.profile.duration_s()
     }
+
+    /// Where a straight run ends (a turn on the spot has no end point of its own).
+    fn line_end(&self) -> Option<NorthEast> {
+        match self.motion {
+            Motion::Line { from, dir, .. } => {
+                let l = self.profile.length();
+                Some(NorthEast {
+                    north_m: from.north_m + dir.0 * l,
+                    east_m: from.east_m + dir.1 * l,
+                })
+            }
+            Motion::Turn { .. } => None,
+        }
+    }
 }
 
 /// A start pose (north m, east m, yaw rad).
@@ -376,34 +390,19 @@ impl Trajectory {
             north_m: now.x,
             east_m: now.y,
         }];
-        for s in self
-            .segments
-            .iter()
-            .filter(|s| s.end_s() > t && s.waypoint <= last)
-        {
-            if let Motion::Line { from, dir, .. } = s.motion {
-                let l = s.profile.length();
-                out.push(NorthEast {
-                    north_m: from.north_m + dir.0 * l,
-                    east_m: from.east_m + dir.1 * l,
-                });
-            }
-        }
+        out.extend(
+            self.segments
+                .iter()
+                .filter(|s| s.end_s() > t && s.waypoint <= last)
+                .filter_map(Segment::line_end),
+        );
         out
     }
 
     /// The path as a polyline: the start and each point where the trajectory stops moving.
     pub fn polyline(&self) -> Vec<NorthEast> {
         let mut out = vec![self.start.north_east()];
-        for s in &self.segments {
-            if let Motion::Line { from, dir, .. } = s.motion {
-                let l = s.profile.length();
-                out.push(NorthEast {
-                    north_m: from.north_m + dir.0 * l,
-                    east_m: from.east_m + dir.1 * l,
-                });
-            }
-        }
+        out.extend(self.segments.iter().filter_map(Segment::line_end));
         out
     }
 }
