@@ -312,6 +312,11 @@ impl Mission {
             .then(|| a.trajectory.remaining_polyline(a.tau_s, last))
     }
 
+    /// Whether the present plan holds a planner's detour round obstacles.
+    pub fn detoured(&self) -> bool {
+        self.active.as_ref().is_some_and(|a| a.via > 0)
+    }
+
     /// The mission waypoint being approached, while moving.
     pub fn target(&self) -> Option<NorthEast> {
         let a = self.active.as_ref()?;
@@ -466,6 +471,60 @@ mod tests {
             m.start(&MissionSpec::ReturnHome, origin()),
             Err(MissionRefusal::NoHome)
         );
+    }
+
+    #[test]
+    fn a_detour_goes_before_the_waypoint_and_keeps_the_mission_s_numbering() {
+        let ne = |north_m, east_m| NorthEast { north_m, east_m };
+        let mut m = mission();
+        m.start(&waypoints(&[(20.0, 0.0), (40.0, 0.0)]), origin())
+            .expect("valid");
+        assert!(!m.detoured());
+        assert_eq!(m.target(), Some(ne(20.0, 0.0)));
+        // Only the leg to the waypoint being approached is offered for checking.
+        let ahead = m.ahead().expect("moving");
+        assert_eq!(ahead.last(), Some(&ne(20.0, 0.0)));
+        // The planner's way round: (10, 6), then the waypoint.
+        m.reroute(origin(), &[ne(10.0, 6.0), ne(20.0, 0.0)])
+            .expect("inside the fence");
+        assert!(m.detoured());
+        assert_eq!(m.status().active_waypoint, Some(0));
+        assert_eq!(m.target(), Some(ne(20.0, 0.0)));
+        assert_eq!(
+            m.ahead().expect("moving")[1..],
+            [ne(10.0, 6.0), ne(20.0, 0.0)]
+        );
+        let path = m.planned_path();
+        assert_eq!(
+            path,
+            vec![ne(0.0, 0.0), ne(10.0, 6.0), ne(20.0, 0.0), ne(40.0, 0.0)]
+        );
+        // A perfect vessel follows it: waypoint 0, then 1, numbered as the operator sent them.
+        let (mut t, mut r) = (
+            0.0,
+            m.reference(0.0, &at(Vector3::zeros())).expect("active"),
+        );
+        let mut seen = Vec::new();
+        while t < 300.0 {
+            t += 0.05;
+            r = m.reference(t, &at(r.q)).expect("active");
+            let w = m.status().active_waypoint;
+            if seen.last() != Some(&w) {
+                seen.push(w);
+            }
+        }
+        assert_eq!(seen, vec![Some(0), Some(1)]);
+        assert!(m.status().arrived);
+        // A detour outside the fence is refused and the plan stays.
+        let mut m = mission();
+        m.start(&waypoints(&[(20.0, 0.0)]), origin())
+            .expect("valid");
+        let before = m.planned_path();
+        assert!(
+            m.reroute(origin(), &[ne(10.0, 70.0), ne(20.0, 0.0)])
+                .is_err()
+        );
+        assert_eq!(m.planned_path(), before);
     }
 
     #[test]

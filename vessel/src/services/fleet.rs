@@ -339,7 +339,12 @@ pub async fn run_fleet(
             if last_path_revision[i] != Some(revision) || step.is_multiple_of(schedule.path_every) {
                 last_path_revision[i] = Some(revision);
                 let path = PlannedPath {
-                    planner: "waypoints".into(),
+                    // A detour round mapped obstacles is D* Lite's; otherwise straight legs.
+                    planner: if node.stack.mission().detoured() {
+                        "d*-lite".into()
+                    } else {
+                        "waypoints".into()
+                    },
                     waypoints: node.stack.mission().planned_path(),
                 };
                 report.bytes += node.path.put(stamp_ns, path).await? as u64;
