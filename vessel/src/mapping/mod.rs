@@ -81,3 +81,42 @@ impl ObstacleMap {
         count
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::vision::camera::default_rig;
+
+    #[test]
+    fn each_camera_maps_at_most_at_its_rate_and_bad_poses_change_nothing() {
+        let rig = default_rig();
+        let mut map = ObstacleMap::new(GridConfig::default(), &rig).expect("valid");
+        let at = Vector3::new(0.0, 0.0, 0.0);
+        let level = [0.0, 0.0, 0.0];
+        let first = map.on_frame(0, 10.0, &[], at, level);
+        assert!(first.free > 1000, "open water in view: {first:?}");
+        assert_eq!(map.revision(), 1);
+        // 0.2 s later (the detection rate) is too soon at 2 Hz; another camera is not.
+        assert_eq!(
+            map.on_frame(0, 10.2, &[], at, level),
+            UpdateCount::default()
+        );
+        assert!(map.on_frame(1, 10.2, &[], at, level).free > 0);
+        assert!(map.on_frame(0, 10.5, &[], at, level).free > 0);
+        assert_eq!(map.revision(), 3);
+        let before = map.grid().cells().to_vec();
+        for (camera, time, pose, rpy) in [
+            (0, 20.0, Vector3::new(f64::NAN, 0.0, 0.0), level),
+            (0, 20.0, at, [0.0, f64::INFINITY, 0.0]),
+            (0, f64::NAN, at, level),
+            (rig.len(), 20.0, at, level),
+        ] {
+            assert_eq!(
+                map.on_frame(camera, time, &[], pose, rpy),
+                UpdateCount::default()
+            );
+        }
+        assert_eq!(map.grid().cells(), &before[..]);
+        assert_eq!(map.revision(), 3);
+    }
+}
