@@ -88,9 +88,9 @@ pub fn prime_vertical_radius_m(lat_rad: f64) -> f64 {
 
 /// The map Φ_e^g of eq. 33-39: ECEF to geodetic, closed form.
 ///
-/// Two guards go beyond the printed equations, where they divide by zero: eq. 34 at λ = 180°
-/// (x^e = −p, y^e = 0) returns π, and eq. 35 near the poles (cos φ → 0) uses the equivalent
-/// h = z / sin φ − N(1 − e²).
+/// Two guards go beyond the printed equations, where they divide by zero or cancel: eq. 34
+/// for x^e < 0 takes the half angle from its equivalent form (p − x) / y (and π at y^e = 0),
+/// and eq. 35 near the poles (cos φ → 0) uses the equivalent h = z / sin φ − N(1 − e²).
 pub fn ecef_to_geodetic(r: Ecef) -> Geodetic {
     let (a, b) = (WGS84_A_M, WGS84_B_M);
     // eq. 38
@@ -100,10 +100,13 @@ pub fn ecef_to_geodetic(r: Ecef) -> Geodetic {
     let (sin_t, cos_t) = theta.sin_cos();
     // eq. 33
     let lat = (r.z_m + WGS84_EP2 * b * sin_t.powi(3)).atan2(p - WGS84_E2 * a * cos_t.powi(3));
-    // eq. 34
-    let denom = r.x_m + p;
-    let lon = if denom > 0.0 {
-        2.0 * (r.y_m / denom).atan()
+    // eq. 34, λ = 2 atan(y / (x + p)). Towards λ = ±180° x + p cancels (at 4.6e-5 rad from
+    // the antimeridian it loses 2e-12 rad), so for x < 0 the same half angle is taken from
+    // its other form, tan(λ/2) = (p − x) / y, which does not cancel there.
+    let lon = if r.x_m >= 0.0 {
+        2.0 * (r.y_m / (r.x_m + p)).atan()
+    } else if r.y_m != 0.0 {
+        2.0 * ((p - r.x_m) / r.y_m).atan()
     } else {
         std::f64::consts::PI
     };
@@ -261,6 +264,29 @@ mod tests {
             ..Ned::default()
         });
         assert_abs_diff_eq!(d.height_m, -10.0, epsilon = 1e-6);
+    }
+
+    #[test]
+    fn longitude_round_trips_beside_the_antimeridian() {
+        // Found by the property below: eq. 34 as printed lost 1.9e-12 rad here.
+        for lon in [
+            3.14154646204026,
+            -3.14154646204026,
+            std::f64::consts::PI,
+            -3.1,
+            3.0,
+            1e-9,
+        ] {
+            let g = Geodetic {
+                lat_rad: 0.0,
+                lon_rad: lon,
+                height_m: 0.0,
+            };
+            let back = ecef_to_geodetic(geodetic_to_ecef(g));
+            let pi = std::f64::consts::PI;
+            let dlon = (back.lon_rad - lon + pi).rem_euclid(2.0 * pi) - pi;
+            assert!(dlon.abs() < 1e-14, "{lon}: {dlon}");
+        }
     }
 
     fn geodetic_strategy() -> impl Strategy<Value = Geodetic> {
