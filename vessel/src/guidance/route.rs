@@ -8,8 +8,9 @@
 //! the straight line to the next cell stays clear of blocked cells and costs no more than the
 //! cells it replaces plus [`PULL_TOLERANCE`] and the worth of a stop ([`STOP_EQUIVALENT_M`]),
 //! since the trajectory generator stops and turns at every waypoint.
-//! A start or goal inside the inflated margin of an obstacle (the vessel pushed too close, a
-//! gate point beside a buoy) is moved to the nearest cell outside it.
+//! A start inside the inflated margin of an obstacle (the vessel pushed too close) is moved to
+//! the nearest cell outside it; a goal inside one is refused (the vessel would have to touch
+//! the obstacle to get there), and the mission holds with that reason.
 
 use nalgebra::Vector2;
 use serde::{Deserialize, Serialize};
@@ -70,6 +71,10 @@ pub enum RouteError {
     /// The obstacles leave no way.
     #[error("no way through the mapped obstacles")]
     NoWay,
+    /// The goal itself lies within the margin of a mapped obstacle: going there would mean
+    /// touching it, so there is no route.
+    #[error("({0:.1}, {1:.1}) lies within the safety margin of a mapped obstacle")]
+    GoalBlocked(f64, f64),
     /// The planner refused its input.
     #[error(transparent)]
     Plan(#[from] PlanError),
@@ -163,7 +168,10 @@ impl RoutePlanner {
                 .ok_or(RouteError::OffMap(p.north_m, p.east_m))
         };
         let start = nearest_open(costs, cell(from)?).ok_or(RouteError::NoWay)?;
-        let goal = nearest_open(costs, cell(to)?).ok_or(RouteError::NoWay)?;
+        let goal = cell(to)?;
+        if costs.get(goal) == BLOCKED {
+            return Err(RouteError::GoalBlocked(to.north_m, to.east_m));
+        }
         let search = match &mut self.search {
             Some(s) if s.goal() == goal => {
                 if s.start() != start {
@@ -418,7 +426,7 @@ mod tests {
     }
 
     #[test]
-    fn a_start_inside_a_margin_leaves_it_and_bad_settings_are_refused() {
+    fn a_start_inside_a_margin_leaves_it_a_goal_inside_one_is_refused_and_so_are_bad_settings() {
         let grid = field(&[(30.0, 0.0, 0.5)]);
         let mut r = RoutePlanner::new(PlannerConfig::default()).expect("valid");
         r.update_map(&grid, 1).expect("map");
@@ -432,6 +440,11 @@ mod tests {
         assert_eq!(
             r.route(&grid, from, ne(90.0, 0.0)),
             Err(RouteError::OffMap(90.0, 0.0))
+        );
+        // A goal beside the buoy, inside its margin, has no route.
+        assert_eq!(
+            r.route(&grid, ne(2.0, 0.0), ne(31.0, 0.5)),
+            Err(RouteError::GoalBlocked(31.0, 0.5))
         );
         assert!(
             RoutePlanner::new(PlannerConfig {
