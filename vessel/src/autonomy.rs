@@ -274,6 +274,25 @@ impl VesselStack {
         }
     }
 
+    /// One detection period's frames: `cameras` took a frame each at `time_s`, and `seen` is
+    /// what they detected, each with its camera's index (see [`Self::on_camera_frame`]).
+    pub fn on_camera_frames(
+        &mut self,
+        time_s: f64,
+        cameras: std::ops::Range<usize>,
+        seen: &[(u8, VisionDetection)],
+        truth: Option<(nalgebra::Vector3<f64>, [f64; 3])>,
+    ) {
+        for k in cameras {
+            let mine: Vec<VisionDetection> = seen
+                .iter()
+                .filter(|(c, _)| usize::from(*c) == k)
+                .map(|(_, d)| d.clone())
+                .collect();
+            self.on_camera_frame(k, time_s, &mine, truth);
+        }
+    }
+
     /// Checks the plan ahead against the map every `planner.replan_period_s`; when a leg
     /// crosses a blocked cell, plans round the obstacles to the waypoint being approached and
     /// reroutes the mission. No way round, or a detour outside the geofence: the vessel holds

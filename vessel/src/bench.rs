@@ -686,21 +686,29 @@ pub fn vision_row(frames: u64) -> anyhow::Result<Row> {
     })
 }
 
-/// A buoy field on an `n` × `n` grid of 0.25 m: `buoys` obstacles of 0.25-0.6 m radius marked
-/// occupied, clustered and inflated into the planner's cost grid as on board, clear of the
-/// start and goal edges.
-pub fn buoy_field(seed: u64, n: usize, buoys: usize) -> crate::guidance::planner::CostGrid {
-    use crate::guidance::clusters::{ClusterConfig, clusters, cost_grid};
+/// `count` buoys of 0.25-0.6 m radius for an `n` × `n` grid of 0.25 m, placed uniformly over
+/// the middle 70 % (north) and 80 % (east), clear of the start and goal edges: (centre, radius).
+pub fn random_buoys(seed: u64, n: usize, count: usize) -> Vec<([f64; 2], f64)> {
     use rand::{Rng, SeedableRng};
-    let mut grid = empty_field(n);
     let side = n as f64 * 0.25;
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
-    for _ in 0..buoys {
-        let radius: f64 = rng.random_range(0.25..0.6);
-        let centre = [
-            rng.random_range(0.15..0.85) * side,
-            rng.random_range(0.1..0.9) * side,
-        ];
+    (0..count)
+        .map(|_| {
+            let centre = [
+                rng.random_range(0.15 * side..0.85 * side),
+                rng.random_range(0.1 * side..0.9 * side),
+            ];
+            (centre, rng.random_range(0.25..0.6))
+        })
+        .collect()
+}
+
+/// The planner's cost grid of `buoys` on an `n` × `n` grid of 0.25 m: marked occupied,
+/// clustered and inflated as on board.
+pub fn buoy_field(n: usize, buoys: &[([f64; 2], f64)]) -> crate::guidance::planner::CostGrid {
+    use crate::guidance::clusters::{ClusterConfig, clusters, cost_grid};
+    let mut grid = empty_field(n);
+    for &(centre, radius) in buoys {
         mark_buoy(&mut grid, centre, radius);
     }
     let config = ClusterConfig::default();
@@ -763,27 +771,14 @@ pub enum MapChange {
 /// buoys, transition radius 3) against A* from scratch on the changed grid, `trials` seeds:
 /// the vessel has gone 5 m along its plan when the map changes.
 pub fn dstar_replan_row(change: MapChange, trials: u64) -> anyhow::Result<Row> {
-    use crate::guidance::clusters::{ClusterConfig, clusters, cost_grid};
     use crate::guidance::planner::DStarLite;
-    use rand::{Rng, SeedableRng};
     let n = 400;
     let (mut ours_ms, mut base_ms) = (Vec::new(), Vec::new());
     let (mut ours_exp, mut base_exp) = (Vec::new(), Vec::new());
     let mut equal = 0u64;
     for seed in 0..trials {
-        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
-        let buoys: Vec<([f64; 2], f64)> = (0..30)
-            .map(|_| {
-                let centre = [rng.random_range(15.0..85.0), rng.random_range(10.0..90.0)];
-                (centre, rng.random_range(0.25..0.6))
-            })
-            .collect();
-        let config = ClusterConfig::default();
-        let mut grid = empty_field(n);
-        for &(c, r) in &buoys {
-            mark_buoy(&mut grid, c, r);
-        }
-        let costs = cost_grid(&grid, &clusters(&grid, &config), &config);
+        let buoys = random_buoys(seed, n, 30);
+        let costs = buoy_field(n, &buoys);
         let mut d = DStarLite::new(costs.clone(), 3, [4, n / 2], [n - 5, n / 2])?;
         d.plan();
         let path = d.path().context("the field has a way through")?;
@@ -799,40 +794,31 @@ pub fn dstar_replan_row(change: MapChange, trials: u64) -> anyhow::Result<Row> {
             path.cells[path.cells.len() - 1]
         };
         let here = walked(5.0);
-        let mut grid = empty_field(n);
+        let geometry = empty_field(n);
+        let mut changed_buoys = buoys.clone();
         match change {
             MapChange::Refined => {
                 let ahead: Vec<_> = (40..=120)
-                    .map(|k| grid.centre(walked(5.0 + k as f64 * 0.25)))
+                    .map(|k| geometry.centre(walked(5.0 + k as f64 * 0.25)))
                     .collect();
-                let nearest = (0..buoys.len())
-                    .min_by(|&a, &b| {
-                        let d = |k: usize| {
-                            ahead
-                                .iter()
-                                .map(|p| (p.x - buoys[k].0[0]).hypot(p.y - buoys[k].0[1]))
-                                .fold(f64::INFINITY, f64::min)
-                        };
-                        d(a).total_cmp(&d(b))
-                    })
+                let distance = |&(c, _): &([f64; 2], f64)| {
+                    ahead
+                        .iter()
+                        .map(|p| (p.x - c[0]).hypot(p.y - c[1]))
+                        .fold(f64::INFINITY, f64::min)
+                };
+                let nearest = changed_buoys
+                    .iter_mut()
+                    .min_by(|a, b| distance(a).total_cmp(&distance(b)))
                     .context("buoys")?;
-                for (k, &(c, r)) in buoys.iter().enumerate() {
-                    if k == nearest {
-                        mark_buoy(&mut grid, [c[0] + 0.25, c[1]], r + 0.1);
-                    } else {
-                        mark_buoy(&mut grid, c, r);
-                    }
-                }
+                *nearest = ([nearest.0[0] + 0.25, nearest.0[1]], nearest.1 + 0.1);
             }
             MapChange::NewOnPath => {
-                for &(c, r) in &buoys {
-                    mark_buoy(&mut grid, c, r);
-                }
-                let there = grid.centre(walked(15.0));
-                mark_buoy(&mut grid, [there.x, there.y], 0.4);
+                let there = geometry.centre(walked(15.0));
+                changed_buoys.push(([there.x, there.y], 0.4));
             }
         }
-        let changed = cost_grid(&grid, &clusters(&grid, &config), &config);
+        let changed = buoy_field(n, &changed_buoys);
         let changes = costs.changes_to(&changed).context("grids of one size")?;
         let before = d.expansions();
         let start = Instant::now();
@@ -971,7 +957,7 @@ pub fn dstar_initial_row(trials: u64) -> anyhow::Result<Row> {
     let (mut ours_exp, mut base_exp) = (Vec::new(), Vec::new());
     let mut equal = 0u64;
     for seed in 0..trials {
-        let costs = buoy_field(100 + seed, n, 150);
+        let costs = buoy_field(n, &random_buoys(100 + seed, n, 150));
         let start = Instant::now();
         let mut d = DStarLite::new(costs, 3, [4, n / 2], [n - 5, n / 2])?;
         d.plan();

@@ -12,7 +12,6 @@
 //! the nearest cell outside it; a goal inside one is refused (the vessel would have to touch
 //! the obstacle to get there), and the mission holds with that reason.
 
-use nalgebra::Vector2;
 use serde::{Deserialize, Serialize};
 use shared::messages::NorthEast;
 
@@ -323,15 +322,15 @@ fn nearest_open(costs: &CostGrid, cell: Cell) -> Option<Cell> {
     None
 }
 
-/// A point as a vector (north, east).
-pub fn vector(p: NorthEast) -> Vector2<f64> {
-    Vector2::new(p.north_m, p.east_m)
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::mapping::grid::GridConfig;
+    use nalgebra::Vector2;
+
+    fn vector(p: NorthEast) -> Vector2<f64> {
+        Vector2::new(p.north_m, p.east_m)
+    }
 
     fn ne(north_m: f64, east_m: f64) -> NorthEast {
         NorthEast { north_m, east_m }

@@ -395,19 +395,12 @@ pub async fn run_fleet(
                     lighting,
                 };
                 let seen = cameras[i].frames(&view);
-                for k in cameras[i].last_frame_cameras() {
-                    let mine: Vec<_> = seen
-                        .iter()
-                        .filter(|(c, _)| usize::from(*c) == k)
-                        .map(|(_, d)| d.clone())
-                        .collect();
-                    node.stack.on_camera_frame(
-                        k,
-                        time_s,
-                        &mine,
-                        Some((view.position_ned_m, view.rpy_rad)),
-                    );
-                }
+                node.stack.on_camera_frames(
+                    time_s,
+                    cameras[i].last_frame_cameras(),
+                    &seen,
+                    Some((view.position_ned_m, view.rpy_rad)),
+                );
                 let msg = detections_message(&node.stack, &seen, &pose);
                 report.bytes += node.detections.put(stamp_ns, msg).await? as u64;
                 report.messages += 1;

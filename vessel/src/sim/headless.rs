@@ -19,7 +19,6 @@ use crate::config::VesselSettings;
 use crate::control::PlanarMotion;
 use crate::estimation::models::NavState;
 use crate::services::fleet::PHYSICS_DT_S;
-use crate::vision::pipeline::VisionDetection;
 use shared::keys::VesselId;
 
 /// Heartbeat period of the generated shore, s (the ground station's rate).
@@ -116,15 +115,12 @@ impl HeadlessVessel {
             lighting: self.world.spec().file().lighting.after(time_s),
         };
         let seen = cameras.frames(&view);
-        for k in cameras.last_frame_cameras() {
-            let mine: Vec<VisionDetection> = seen
-                .iter()
-                .filter(|(c, _)| usize::from(*c) == k)
-                .map(|(_, d)| d.clone())
-                .collect();
-            self.stack
-                .on_camera_frame(k, time_s, &mine, Some((position, rpy)));
-        }
+        self.stack.on_camera_frames(
+            time_s,
+            cameras.last_frame_cameras(),
+            &seen,
+            Some((position, rpy)),
+        );
     }
 
     fn beat(&mut self) {
