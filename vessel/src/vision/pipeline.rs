@@ -297,22 +297,24 @@ impl Blob {
 /// image itself the equidistant lens curves upright edges and stretches spheres off the axis
 /// (by up to 14% at the wide cameras' edges), and the camera's roll tilts both.
 ///
-/// A blob's edge points go into this frame through a cubic in the image coordinates,
-/// least-squares fitted to the exact map at a 5 × 5 grid over the blob's box: the exact map
-/// (eq. 20, a rotation, atan2 and asin per point) doubled the cost of a frame. The test
-/// `the_level_frame_cubic_is_within_a_tenth_of_a_pixel` bounds its error (a quadratic was
-/// 0.5 px out over a 280 px box in a wide camera's corner).
+/// A blob's edge points go into this frame through a quartic in the image coordinates,
+/// least-squares fitted to the exact map at 5 × 5 Chebyshev-Lobatto nodes over the blob's
+/// box: the exact map (eq. 20, a rotation, atan2 and asin per point) doubled the cost of a
+/// frame. The test `the_level_frame_polynomial_is_within_a_tenth_of_a_pixel` bounds its
+/// error (a quadratic was 0.5 px out over a 280 px box in a wide camera's corner, a cubic
+/// on equally spaced nodes 0.19 px, on these nodes 0.15 px).
 #[derive(Debug, Clone, Copy)]
 struct LevelFrame {
     camera: SphericalCamera,
     /// R_c^L.
     r_cl: Matrix3<f64>,
     pitch_rad: f64,
-    /// The box's centre and half-size the cubic is written in.
+    /// The box's centre and half-size the polynomial is written in.
     centre: Point,
     scale: f64,
-    /// Per output coordinate, the coefficients of 1, x, y, x², xy, y², x³, x²y, xy², y³.
-    cubic: [[f64; 10]; 2],
+    /// Per output coordinate, the coefficients of the monomials of degree 0 to 4 (1, x, y, x², xy,
+    /// y², …, y⁴).
+    poly: [[f64; 15]; 2],
 }
 
 impl LevelFrame {
@@ -328,16 +330,16 @@ impl LevelFrame {
             pitch_rad: camera.pitch_rad[0],
             centre: Point::new((u0 + u1) / 2.0, (v0 + v1) / 2.0),
             scale: ((u1 - u0).max(v1 - v0) / 2.0).max(1.0),
-            cubic: [[0.0; 10]; 2],
+            poly: [[0.0; 15]; 2],
         };
-        let mut ata = nalgebra::SMatrix::<f64, 10, 10>::zeros();
-        let mut atb = [nalgebra::SVector::<f64, 10>::zeros(); 2];
+        let mut ata = nalgebra::SMatrix::<f64, 15, 15>::zeros();
+        let mut atb = [nalgebra::SVector::<f64, 15>::zeros(); 2];
+        // Chebyshev-Lobatto nodes (denser towards the edges): the fit's error is largest at the
+        // box's corners, where equally spaced nodes leave it twice as large.
+        let node = |k: u32| (1.0 - (std::f64::consts::PI * f64::from(k) / 4.0).cos()) / 2.0;
         for i in 0..5 {
             for j in 0..5 {
-                let p = Point::new(
-                    u0 + (u1 - u0) * f64::from(i) / 4.0,
-                    v0 + (v1 - v0) * f64::from(j) / 4.0,
-                );
+                let p = Point::new(u0 + (u1 - u0) * node(i), v0 + (v1 - v0) * node(j));
                 let basis = frame.basis(&p);
                 let exact = frame.exact(&p);
                 ata += basis * basis.transpose();
@@ -348,18 +350,18 @@ impl LevelFrame {
         if let Some(inverse) = ata.try_inverse() {
             for (k, rhs) in atb.iter().enumerate() {
                 let c = inverse * rhs;
-                frame.cubic[k].copy_from_slice(c.as_slice());
+                frame.poly[k].copy_from_slice(c.as_slice());
             }
         }
         frame
     }
 
-    fn basis(&self, p: &Point) -> nalgebra::SVector<f64, 10> {
+    fn basis(&self, p: &Point) -> nalgebra::SVector<f64, 15> {
         let (x, y) = (
             (p.x - self.centre.x) / self.scale,
             (p.y - self.centre.y) / self.scale,
         );
-        nalgebra::SVector::<f64, 10>::from([
+        nalgebra::SVector::<f64, 15>::from([
             1.0,
             x,
             y,
@@ -370,6 +372,11 @@ impl LevelFrame {
             x * x * y,
             x * y * y,
             y * y * y,
+            x * x * x * x,
+            x * x * x * y,
+            x * x * y * y,
+            x * y * y * y,
+            y * y * y * y,
         ])
     }
 
@@ -382,11 +389,11 @@ impl LevelFrame {
         )
     }
 
-    /// Image point to level-frame (azimuth, declination) / pitch, by the cubic.
+    /// Image point to level-frame (azimuth, declination) / pitch, by the quartic.
     fn upright(&self, p: &Point) -> Point {
         let b = self.basis(p);
-        let eval = |c: &[f64; 10]| c.iter().zip(b.iter()).map(|(c, b)| c * b).sum::<f64>();
-        Point::new(eval(&self.cubic[0]), eval(&self.cubic[1]))
+        let eval = |c: &[f64; 15]| c.iter().zip(b.iter()).map(|(c, b)| c * b).sum::<f64>();
+        Point::new(eval(&self.poly[0]), eval(&self.poly[1]))
     }
 
     /// Level-frame point back to the image, exactly.
@@ -1298,11 +1305,31 @@ mod tests {
     use super::*;
     use proptest::prelude::*;
 
+    #[test]
+    fn the_level_frame_polynomial_holds_in_the_image_corner_at_full_roll_and_pitch() {
+        // Found by the property below in CI: a cubic on equally spaced nodes was 0.19 px out.
+        let camera = SphericalCamera::with_fov(1280, 720, 110f64.to_radians());
+        let mount = CameraMount::looking(0.0, Vector3::new(0.0, 0.0, -1.2));
+        let r_cl = level_to_camera(
+            &mount,
+            9.488666813143237f64.to_radians(),
+            7.677261756260806f64.to_radians(),
+        );
+        let frame = LevelFrame::new(
+            camera,
+            r_cl,
+            (0.0, 0.0, 285.2177265035757, 312.0820848949034),
+        );
+        let p = Point::new(0.0, 0.0);
+        let err = (frame.upright(&p) - frame.exact(&p)).norm();
+        assert!(err < 0.1, "{err} px");
+    }
+
     proptest! {
         /// Over any blob box up to 320 px, anywhere on a wide or the long-focus camera, at any
-        /// attitude within 10°, the cubic is within a tenth of a pixel of the exact map.
+        /// attitude within 10°, the quartic is within a tenth of a pixel of the exact map.
         #[test]
-        fn the_level_frame_cubic_is_within_a_tenth_of_a_pixel(
+        fn the_level_frame_polynomial_is_within_a_tenth_of_a_pixel(
             fov in prop::sample::select(vec![40.0f64, 110.0]),
             yaw_deg in prop::sample::select(vec![0.0f64, 70.0, 180.0]),
             roll_deg in -10.0f64..10.0,
