@@ -155,6 +155,8 @@ pub struct VesselRecord {
     pub decode_errors: u64,
     /// The last decode error, for the operator.
     pub last_decode_error: Option<String>,
+    /// The vessel's occupancy grid as rebuilt from its `map` updates.
+    pub map: Option<shared::map::MapMirror>,
 }
 
 /// One row of `GET /api/fleet`.
@@ -334,9 +336,14 @@ impl FleetRegistry {
             Topic::Detections => {
                 decode::<shared::messages::Detections>(payload).map(|e| (e.seq, e.sent_ns))
             }
-            Topic::Map => {
-                decode::<shared::messages::MapUpdate>(payload).map(|e| (e.seq, e.sent_ns))
-            }
+            Topic::Map => decode::<shared::messages::MapUpdate>(payload).and_then(|e| {
+                shared::map::MapMirror::apply(&mut record.map, &e.body)
+                    .map_err(|err| DecodeError::InvalidContent {
+                        kind: "map",
+                        reason: err.to_string(),
+                    })
+                    .map(|()| (e.seq, e.sent_ns))
+            }),
             Topic::Path => {
                 decode::<shared::messages::PlannedPath>(payload).map(|e| (e.seq, e.sent_ns))
             }
@@ -375,7 +382,7 @@ impl FleetRegistry {
             },
         );
         match topic {
-            Topic::State | Topic::Health | Topic::Mission => Ingest::Stored,
+            Topic::State | Topic::Health | Topic::Mission | Topic::Map => Ingest::Stored,
             _ => Ingest::StoredRaw,
         }
     }
@@ -521,6 +528,58 @@ mod tests {
             },
         ))
         .expect("encodes")
+    }
+
+    fn map_payload(seq: u64, patch: shared::messages::MapPatch) -> Vec<u8> {
+        encode(&Envelope::new(
+            seq,
+            0,
+            0,
+            shared::messages::MapUpdate {
+                resolution_m: 0.25,
+                origin: shared::messages::NorthEast {
+                    north_m: -100.0,
+                    east_m: -100.0,
+                },
+                rows: 800,
+                cols: 800,
+                full: false,
+                patches: vec![patch],
+                hulls: None,
+                margin_m: 2.5,
+            },
+        ))
+        .expect("encodes")
+    }
+
+    #[test]
+    fn map_updates_build_the_vessel_map_and_a_bad_patch_changes_nothing() {
+        use shared::messages::MapPatch;
+        let mut r = FleetRegistry::new(None);
+        let good = MapPatch::encode(10, 20, 2, 2, &[64, 64, -6, 0]).expect("valid");
+        assert!(matches!(
+            r.on_message(0, &id(), Topic::Map, &map_payload(0, good)),
+            Ingest::Stored
+        ));
+        let map = r.get(&id()).and_then(|v| v.map.clone()).expect("a map");
+        assert_eq!(map.cells[10 * 800 + 20..10 * 800 + 22], [64, 64]);
+        let outside = MapPatch::encode(799, 799, 2, 2, &[1; 4]).expect("valid");
+        let mut corrupt = MapPatch::encode(0, 0, 1, 1, &[5]).expect("valid");
+        corrupt.cells = "eJwBAA==".into();
+        for (seq, bad) in [(1u64, outside), (2, corrupt)] {
+            assert!(matches!(
+                r.on_message(seq as i64, &id(), Topic::Map, &map_payload(seq, bad)),
+                Ingest::Rejected(DecodeError::InvalidContent { kind: "map", .. })
+            ));
+        }
+        let v = r.get(&id()).expect("known");
+        assert_eq!(v.map.as_ref(), Some(&map), "unchanged");
+        assert_eq!(v.decode_errors, 2);
+        assert!(
+            v.last_decode_error
+                .as_deref()
+                .is_some_and(|e| e.contains("map"))
+        );
     }
 
     #[test]

@@ -55,6 +55,9 @@ pub enum ApiError {
         /// Its reason.
         reason: String,
     },
+    /// Nothing of that kind yet.
+    #[error("{0}")]
+    NotFound(String),
     /// The vessel did not answer.
     #[error("{0} did not answer in time")]
     Timeout(VesselId),
@@ -67,7 +70,7 @@ impl IntoResponse for ApiError {
     fn into_response(self) -> Response {
         let status = match &self {
             ApiError::Unauthorized => StatusCode::UNAUTHORIZED,
-            ApiError::UnknownVessel(_) => StatusCode::NOT_FOUND,
+            ApiError::UnknownVessel(_) | ApiError::NotFound(_) => StatusCode::NOT_FOUND,
             ApiError::BadRequest(_) => StatusCode::BAD_REQUEST,
             ApiError::Refused { .. } => StatusCode::CONFLICT,
             ApiError::Timeout(_) => StatusCode::GATEWAY_TIMEOUT,
@@ -100,6 +103,7 @@ pub fn app(state: AppState) -> Router {
         .route("/style.css", get(style_css))
         .route("/api/fleet", get(fleet))
         .route("/api/vessels/{id}", get(vessel))
+        .route("/api/vessels/{id}/map", get(vessel_map))
         .route("/api/vessels/{id}/arm", post(arm))
         .route("/api/vessels/{id}/estop", post(estop))
         .route("/api/vessels/{id}/remote", post(remote))
@@ -190,6 +194,27 @@ async fn vessel(
     let vid = known_vessel(&state, &id)?;
     let summary = state.station.registry().summary(&vid, wall_clock_ns());
     Ok(axum::Json(summary).into_response())
+}
+
+/// Tile side of a map snapshot, cells (the vessel's own tiles).
+const MAP_SNAPSHOT_TILE: u32 = 32;
+
+/// `GET /api/vessels/{id}/map`: everything the station knows of the vessel's occupancy grid,
+/// as one `MapUpdate` body with `full` set (404 before the first update).
+async fn vessel_map(
+    State(state): State<AppState>,
+    Path(id): Path<String>,
+) -> Result<Response, ApiError> {
+    let vid = known_vessel(&state, &id)?;
+    let snapshot = state
+        .station
+        .registry()
+        .get(&vid)
+        .and_then(|r| r.map.as_ref().map(|m| m.snapshot(MAP_SNAPSHOT_TILE)));
+    match snapshot {
+        Some(s) => Ok(axum::Json(s).into_response()),
+        None => Err(ApiError::NotFound(format!("no map from {vid} yet"))),
+    }
 }
 
 async fn arm(

@@ -90,6 +90,15 @@ pub enum DecodeError {
         #[source]
         source: serde_json::Error,
     },
+    /// The body parses but says something impossible (a map patch outside its grid, cells
+    /// that do not inflate to the patch's size).
+    #[error("invalid {kind} content: {reason}")]
+    InvalidContent {
+        /// The kind being decoded.
+        kind: &'static str,
+        /// What was wrong.
+        reason: String,
+    },
 }
 
 /// Why a message could not be encoded.
@@ -332,13 +341,22 @@ mod tests {
             rows: 800,
             cols: 800,
             full: false,
-            patches: vec![MapPatch {
-                row: 10,
-                col: 20,
-                rows: 1,
-                cols: 2,
-                log_odds: vec![-5, 90],
-            }],
+            patches: vec![MapPatch::encode(10, 20, 1, 2, &[-5, 90]).expect("2 cells")],
+            hulls: Some(vec![vec![
+                NorthEast {
+                    north_m: 1.0,
+                    east_m: 2.0,
+                },
+                NorthEast {
+                    north_m: 3.0,
+                    east_m: 2.0,
+                },
+                NorthEast {
+                    north_m: 2.0,
+                    east_m: 4.0,
+                },
+            ]]),
+            margin_m: 2.5,
         });
         round_trip(PlannedPath {
             planner: "d*lite".into(),

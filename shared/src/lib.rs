@@ -9,6 +9,7 @@ pub mod bus;
 pub mod codec;
 pub mod geodesy;
 pub mod keys;
+pub mod map;
 pub mod messages;
 pub mod mission;
 pub mod schema;

@@ -230,6 +230,12 @@ impl Message for Detections {
     const KIND: &'static str = "detections";
 }
 
+/// Map cells travel as i8 log-odds in units of this (±4, the grid's clamp, is ±64).
+pub const MAP_LOG_ODDS_PER_UNIT: f32 = 1.0 / 16.0;
+
+/// The most cells one patch may hold (a decoder refuses more before inflating anything).
+pub const MAP_PATCH_MAX_CELLS: u32 = 1 << 16;
+
 /// A rectangular block of occupancy-grid cells.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
@@ -242,11 +248,102 @@ pub struct MapPatch {
     pub rows: u32,
     /// Columns in the patch.
     pub cols: u32,
-    /// Log-odds per cell, quantised to i8, row-major.
-    pub log_odds: Vec<i8>,
+    /// The cells' log-odds in units of [`MAP_LOG_ODDS_PER_UNIT`] as i8, row-major (north
+    /// the slow index), zlib-compressed (RFC 1950) and base64-encoded (RFC 4648 with
+    /// padding). Open water and unknown cells repeat, so a patch shrinks tens of times.
+    pub cells: String,
 }
 
-/// `fleet/{id}/map`: occupancy-grid changes since the last message, 1 Hz.
+/// Why a patch's cells cannot be read.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum MapPatchError {
+    /// Zero rows or columns, or more than [`MAP_PATCH_MAX_CELLS`].
+    #[error("patch of {rows}x{cols} cells: must be 1..={MAP_PATCH_MAX_CELLS} cells")]
+    Size {
+        /// Rows claimed.
+        rows: u32,
+        /// Columns claimed.
+        cols: u32,
+    },
+    /// The cells are not base64.
+    #[error("cells are not base64: {0}")]
+    Base64(String),
+    /// The cells are not a zlib stream, or it inflates to a different size than claimed.
+    #[error("cells inflate to {got} bytes, expected {expected}")]
+    Length {
+        /// rows × cols.
+        expected: usize,
+        /// What the stream held (up to one more than expected).
+        got: usize,
+    },
+    /// The zlib stream is corrupt.
+    #[error("cells are not a zlib stream: {0}")]
+    Zlib(String),
+}
+
+impl MapPatch {
+    /// The patch of `rows` × `cols` cells at (`row`, `col`) holding `cells` (row-major).
+    pub fn encode(
+        row: u32,
+        col: u32,
+        rows: u32,
+        cols: u32,
+        cells: &[i8],
+    ) -> Result<Self, MapPatchError> {
+        let n = Self::checked_size(rows, cols)?;
+        if cells.len() != n {
+            return Err(MapPatchError::Length {
+                expected: n,
+                got: cells.len(),
+            });
+        }
+        let bytes: Vec<u8> = cells.iter().map(|c| *c as u8).collect();
+        let mut z = flate2::write::ZlibEncoder::new(Vec::new(), flate2::Compression::default());
+        std::io::Write::write_all(&mut z, &bytes)
+            .map_err(|e| MapPatchError::Zlib(e.to_string()))?;
+        let packed = z.finish().map_err(|e| MapPatchError::Zlib(e.to_string()))?;
+        use base64::Engine;
+        Ok(Self {
+            row,
+            col,
+            rows,
+            cols,
+            cells: base64::engine::general_purpose::STANDARD.encode(packed),
+        })
+    }
+
+    fn checked_size(rows: u32, cols: u32) -> Result<usize, MapPatchError> {
+        let n = u64::from(rows) * u64::from(cols);
+        if n == 0 || n > u64::from(MAP_PATCH_MAX_CELLS) {
+            return Err(MapPatchError::Size { rows, cols });
+        }
+        Ok(n as usize)
+    }
+
+    /// The cells, row-major; inflates at most one byte more than the patch claims.
+    pub fn decode(&self) -> Result<Vec<i8>, MapPatchError> {
+        let n = Self::checked_size(self.rows, self.cols)?;
+        use base64::Engine;
+        let packed = base64::engine::general_purpose::STANDARD
+            .decode(&self.cells)
+            .map_err(|e| MapPatchError::Base64(e.to_string()))?;
+        let mut out = Vec::with_capacity(n + 1);
+        let z = flate2::read::ZlibDecoder::new(packed.as_slice());
+        std::io::Read::read_to_end(&mut std::io::Read::take(z, n as u64 + 1), &mut out)
+            .map_err(|e| MapPatchError::Zlib(e.to_string()))?;
+        if out.len() != n {
+            return Err(MapPatchError::Length {
+                expected: n,
+                got: out.len(),
+            });
+        }
+        Ok(out.into_iter().map(|b| b as i8).collect())
+    }
+}
+
+/// `fleet/{id}/map`: occupancy-grid changes, 1 Hz, within a byte budget: the tiles that
+/// changed most since they were last sent, then known tiles again in turn (so a receiver
+/// that joined late or lost a message converges), and the planner's obstacle hulls.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct MapUpdate {
@@ -258,10 +355,18 @@ pub struct MapUpdate {
     pub rows: u32,
     /// Grid columns (east).
     pub cols: u32,
-    /// True when the patches cover the whole grid (a key frame), false for a delta.
+    /// True when the patches cover every cell the vessel has seen (cells outside them are
+    /// unknown), false for a delta.
     pub full: bool,
     /// Changed cells.
     pub patches: Vec<MapPatch>,
+    /// The planner's obstacle clusters (paper §2.8.1): each a convex hull, counter-clockwise
+    /// (north, east), before the safety margin; absent when unchanged since the last update
+    /// that carried them (they are sent on change and every few seconds).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub hulls: Option<Vec<Vec<NorthEast>>>,
+    /// The margin the planner keeps from every hull, m.
+    pub margin_m: f64,
 }
 
 impl Message for MapUpdate {
@@ -501,4 +606,98 @@ pub enum CommandReply {
 
 impl Message for CommandReply {
     const KIND: &'static str = "command_reply";
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    #[test]
+    fn a_patch_of_open_water_compresses_and_bad_patches_are_refused() {
+        // A 32×32 tile of open water with one buoy: 1024 cells in well under 100 bytes.
+        let mut cells = vec![-64i8; 32 * 32];
+        for k in [400, 401, 432, 433] {
+            cells[k] = 64;
+        }
+        let p = MapPatch::encode(3, 4, 32, 32, &cells).expect("valid");
+        assert!(p.cells.len() < 100, "{} bytes", p.cells.len());
+        assert_eq!(p.decode().expect("decodes"), cells);
+
+        assert!(matches!(
+            MapPatch::encode(0, 0, 2, 2, &[1, 2, 3]),
+            Err(MapPatchError::Length { .. })
+        ));
+        assert!(matches!(
+            MapPatch::encode(0, 0, 0, 2, &[]),
+            Err(MapPatchError::Size { .. })
+        ));
+        let bad = |f: &dyn Fn(&mut MapPatch)| {
+            let mut q = p.clone();
+            f(&mut q);
+            q.decode()
+        };
+        assert!(matches!(
+            bad(&|q| q.cells = "not base64!".into()),
+            Err(MapPatchError::Base64(_))
+        ));
+        assert!(matches!(
+            bad(&|q| q.cells = "AAAA".into()),
+            Err(MapPatchError::Zlib(_))
+        ));
+        // Claims fewer or more cells than the stream holds.
+        assert!(matches!(
+            bad(&|q| q.rows = 16),
+            Err(MapPatchError::Length {
+                expected: 512,
+                got: 513
+            })
+        ));
+        assert!(matches!(
+            bad(&|q| q.rows = 33),
+            Err(MapPatchError::Length {
+                expected: 1056,
+                got: 1024
+            })
+        ));
+        assert!(matches!(
+            bad(&|q| q.cols = 1 << 20),
+            Err(MapPatchError::Size { .. })
+        ));
+    }
+
+    #[test]
+    fn a_zip_bomb_inflates_no_further_than_the_patch_claims() {
+        // 64 MiB of zeros compress to about 64 kB; a patch claiming 4 cells reads 5 bytes.
+        let zeros = vec![0u8; 64 << 20];
+        let mut z = flate2::write::ZlibEncoder::new(Vec::new(), flate2::Compression::best());
+        std::io::Write::write_all(&mut z, &zeros).expect("write");
+        use base64::Engine;
+        let p = MapPatch {
+            row: 0,
+            col: 0,
+            rows: 2,
+            cols: 2,
+            cells: base64::engine::general_purpose::STANDARD.encode(z.finish().expect("zlib")),
+        };
+        assert_eq!(
+            p.decode(),
+            Err(MapPatchError::Length {
+                expected: 4,
+                got: 5
+            })
+        );
+    }
+
+    proptest! {
+        #[test]
+        fn patches_round_trip(rows in 1u32..40, cols in 1u32..40, seed in any::<u64>()) {
+            let n = (rows * cols) as usize;
+            let cells: Vec<i8> = (0..n)
+                .map(|k| (((seed.rotate_left(k as u32 % 64) ^ k as u64) % 129) as i16 - 64) as i8)
+                .collect();
+            let p = MapPatch::encode(7, 9, rows, cols, &cells).expect("valid");
+            prop_assert_eq!(p.decode().expect("decodes"), cells);
+        }
+    }
 }

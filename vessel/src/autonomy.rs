@@ -146,6 +146,7 @@ pub struct VesselStack {
     allocation: Option<Allocation>,
     output: ActuatorOutput,
     map: ObstacleMap,
+    map_link: crate::mapping::link::MapDeltas,
     route: RoutePlanner,
     /// Vessel time of the next check of the plan against the map, s.
     next_route_check_s: f64,
@@ -181,6 +182,8 @@ impl VesselStack {
         );
         let map = ObstacleMap::new(c.mapping.clone(), &c.cameras).map_err(StackError::Mapping)?;
         let route = RoutePlanner::new(c.planner.clone()).map_err(StackError::Mapping)?;
+        let map_link =
+            crate::mapping::link::MapDeltas::new(map.grid().size(), c.rates.map_budget_bytes);
         let idle = ThrusterStatus {
             force_n: 0.0,
             angle_rad: 0.0,
@@ -206,6 +209,7 @@ impl VesselStack {
                 status: [idle; 2],
             },
             map,
+            map_link,
             route,
             next_route_check_s: f64::NEG_INFINITY,
         })
@@ -246,13 +250,43 @@ impl VesselStack {
         &self.map
     }
 
+    /// The next `map` message at vessel time `time_s`: the grid's changes and a refresh
+    /// within the link budget, and the planner's hulls (see [`crate::mapping::link`]).
+    pub fn map_update(&mut self, time_s: f64) -> shared::messages::MapUpdate {
+        // Idle, the route check does not run: bring the hulls up to date with the map here
+        // (nothing to do when the map did not change).
+        if let Err(e) = self.route.update_map(self.map.grid(), self.map.revision()) {
+            tracing::warn!(vessel = %self.id, "planner: {e}");
+        }
+        let hulls: Vec<Vec<NorthEast>> = self
+            .route
+            .clusters()
+            .iter()
+            .map(|c| {
+                c.hull
+                    .iter()
+                    .map(|p| NorthEast {
+                        north_m: p.x,
+                        east_m: p.y,
+                    })
+                    .collect()
+            })
+            .collect();
+        let revision = self.route.map_revision().unwrap_or(0);
+        let margin = self.route.config().obstacles.margin_m;
+        self.map_link
+            .next(self.map.grid(), time_s, (revision, &hulls), margin)
+    }
+
     /// The planner (its clusters and cost grid).
     pub fn route_planner(&self) -> &RoutePlanner {
         &self.route
     }
 
     /// Camera `camera` delivered a frame's detections at vessel time `time_s` (every frame,
-    /// also an empty one): the obstacle map takes them, placed by the vessel's own pose
+    /// also an empty one). When the map is due an update from this camera: with grid SLAM
+    /// on and steering by the estimate, the frame's beams first correct the pose against the
+    /// map as it stands (eq. 47); then the map takes the frame, placed by the corrected
     /// estimate (or, in simulation with navigation by truth, by `truth`: position and
     /// attitude). Before the filter has a pose and without truth, nothing is mapped.
     pub fn on_camera_frame(
@@ -262,12 +296,26 @@ impl VesselStack {
         detections: &[VisionDetection],
         truth: Option<(nalgebra::Vector3<f64>, [f64; 3])>,
     ) {
-        let pose = match (self.settings.get().navigation, self.navigator.estimate()) {
-            (NavigationSource::Truth, _) => truth,
-            (NavigationSource::Estimate, Some((x, _))) => {
+        if !self.map.due(camera, time_s) {
+            return;
+        }
+        let c = self.settings.get();
+        let by_estimate = c.navigation == NavigationSource::Estimate;
+        if by_estimate
+            && c.slam.enabled
+            && let (Some((x, _)), Some(rig)) = (self.navigator.estimate(), self.map.camera(camera))
+        {
+            let scan = crate::mapping::beams::measure(rig, &c.slam, [x[3], x[4]], detections);
+            let slam = c.slam;
+            self.navigator
+                .on_beams(time_s, &scan, self.map.grid(), &slam);
+        }
+        let pose = match (by_estimate, self.navigator.estimate()) {
+            (false, _) => truth,
+            (true, Some((x, _))) => {
                 Some((nalgebra::Vector3::new(x[0], x[1], x[2]), [x[3], x[4], x[5]]))
             }
-            (NavigationSource::Estimate, None) => None,
+            (true, None) => None,
         };
         if let Some((position, rpy)) = pose {
             self.map.on_frame(camera, time_s, detections, position, rpy);
@@ -616,6 +664,7 @@ impl VesselStack {
                         row("magnetometer", &s.magnetometer),
                         row("gps", &s.gps),
                         row("landmark", &s.landmark),
+                        row("beams", &s.beams),
                     ],
                     gps_resets: s.gps_resets,
                     failures: s.failures,

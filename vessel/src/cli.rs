@@ -55,6 +55,9 @@ pub struct ScoreArgs {
     /// What the controller steers by (overrides the config): `estimate` or `truth`.
     #[arg(long)]
     pub navigation: Option<String>,
+    /// Force a GPS outage, `FROM:SECONDS` (e.g. `30:120`).
+    #[arg(long = "gps-outage", value_name = "FROM:SECONDS")]
+    pub options: Option<crate::score::RunOptions>,
 }
 
 /// The flags that describe a simulated fleet, shared by `vessel sim` and `ground-station demo`.
@@ -191,7 +194,13 @@ pub async fn run(cli: Cli) -> anyhow::Result<()> {
                 settings = c.validate()?;
             }
             let report = tokio::task::spawn_blocking(move || {
-                crate::score::run(args.task, args.seed, world, settings)
+                crate::score::run_with(
+                    args.task,
+                    args.seed,
+                    world,
+                    settings,
+                    args.options.unwrap_or_default(),
+                )
             })
             .await
             .context("score task")??;

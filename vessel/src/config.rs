@@ -13,6 +13,7 @@ use crate::control::TrackingConfig;
 use crate::estimation::navigator::EstimatorConfig;
 use crate::guidance::route::PlannerConfig;
 use crate::guidance::trajectory::TrajectoryLimits;
+use crate::mapping::beams::BeamConfig;
 use crate::mapping::grid::GridConfig;
 use crate::mission::MissionConfig;
 use crate::safety::SafetyConfig;
@@ -50,6 +51,10 @@ pub struct RatesConfig {
     pub detections_hz: f64,
     /// `camera/{n}` thumbnails, Hz over all cameras (they take turns).
     pub thumbnail_hz: f64,
+    /// `map` updates, Hz.
+    pub map_hz: f64,
+    /// The most bytes one `map` update may carry (changed tiles first, then a refresh).
+    pub map_budget_bytes: usize,
 }
 
 impl Default for RatesConfig {
@@ -60,6 +65,8 @@ impl Default for RatesConfig {
             health_hz: 1.0,
             detections_hz: 5.0,
             thumbnail_hz: 1.0,
+            map_hz: 1.0,
+            map_budget_bytes: 4000,
         }
     }
 }
@@ -100,6 +107,8 @@ pub struct VesselConfig {
     pub mapping: GridConfig,
     /// The path planner (§2.8).
     pub planner: PlannerConfig,
+    /// Grid SLAM: the beams of eq. 47 correcting the pose against the map (§2.7.2).
+    pub slam: BeamConfig,
 }
 
 /// What the controller steers by.
@@ -135,6 +144,7 @@ impl Default for VesselConfig {
             vision: VisionConfig::default(),
             mapping: GridConfig::default(),
             planner: PlannerConfig::default(),
+            slam: BeamConfig::default(),
         }
     }
 }
@@ -280,6 +290,14 @@ impl VesselConfig {
         positive("rates.state_hz", self.rates.state_hz)?;
         positive("rates.health_hz", self.rates.health_hz)?;
         positive("rates.detections_hz", self.rates.detections_hz)?;
+        positive("rates.map_hz", self.rates.map_hz)?;
+        if self.rates.map_budget_bytes < 2048 {
+            return Err(ConfigError::Invalid {
+                field: "rates.map_budget_bytes",
+                value: self.rates.map_budget_bytes as f64,
+                why: "must be at least 2048 (one tile of mixed cells)",
+            });
+        }
         non_negative("rates.thumbnail_hz", self.rates.thumbnail_hz)?;
         if self.rates.thumbnail_hz > 1.0 {
             return Err(ConfigError::Invalid {
@@ -300,6 +318,7 @@ impl VesselConfig {
         self.vision.check().map_err(ConfigError::Section)?;
         self.mapping.check().map_err(ConfigError::Section)?;
         self.planner.check().map_err(ConfigError::Section)?;
+        self.slam.check().map_err(ConfigError::Section)?;
         let w = &self.tracking;
         positive("tracking.position_weight", w.position_weight)?;
         positive("tracking.heading_weight", w.heading_weight)?;

@@ -128,6 +128,50 @@ pub struct ScoreReport {
     pub estimate_rms_heading_error_deg: f64,
     /// Times the estimator reopened its position after rejecting fix after fix.
     pub estimator_gps_resets: u64,
+    /// The forced GPS outage, if any: start and length, s.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub gps_outage_s: Option<[f64; 2]>,
+    /// RMS horizontal error of the estimate during the outage, m.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub outage_rms_error_m: Option<f64>,
+    /// Largest horizontal error of the estimate during the outage, m.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub outage_max_error_m: Option<f64>,
+    /// Mean normalised horizontal position error during the outage, eᵀP⁻¹e with the
+    /// filter's own 2×2 covariance: 2 when the filter is honest about its error, far more
+    /// when it is overconfident.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub outage_position_nees: Option<f64>,
+    /// Grid SLAM updates the filter accepted (beams against the map, one per camera frame).
+    pub beam_updates: u64,
+}
+
+/// What a run varies beyond the task and seed.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct RunOptions {
+    /// A GPS outage: from this time, for this long, s (`--gps-outage FROM:SECONDS`).
+    pub gps_outage_s: Option<[f64; 2]>,
+}
+
+impl std::str::FromStr for RunOptions {
+    type Err = String;
+
+    /// `FROM:SECONDS`, the GPS outage.
+    fn from_str(s: &str) -> Result<Self, String> {
+        let (from, length) = s
+            .split_once(':')
+            .ok_or_else(|| format!("expected FROM:SECONDS, got {s:?}"))?;
+        let number = |v: &str| {
+            v.trim()
+                .parse::<f64>()
+                .ok()
+                .filter(|x| x.is_finite() && *x >= 0.0)
+                .ok_or_else(|| format!("{v:?} is not a non-negative number of seconds"))
+        };
+        Ok(Self {
+            gps_outage_s: Some([number(from)?, number(length)?]),
+        })
+    }
 }
 
 /// The task's weather, drawn from the seed: wind 2-6 m/s from anywhere with 1 m/s gusts, a
@@ -169,10 +213,19 @@ struct RunStats {
     est_h_sq: f64,
     est_n: u64,
     est_max: f64,
+    outage: Option<[f64; 2]>,
+    out_sq: f64,
+    out_n: u64,
+    out_max: f64,
+    out_nees: f64,
 }
 
 impl RunStats {
-    fn new(v: &HeadlessVessel) -> Self {
+    /// Starts measuring `v`, applying the options' GPS outage to its sensors.
+    fn new(v: &mut HeadlessVessel, options: RunOptions) -> Self {
+        if let Some([from, length]) = options.gps_outage_s {
+            v.sensors_mut().gps_outage(from, length);
+        }
         Self {
             kills: 0,
             was_killed: false,
@@ -183,6 +236,11 @@ impl RunStats {
             est_h_sq: 0.0,
             est_n: 0,
             est_max: 0.0,
+            outage: options.gps_outage_s,
+            out_sq: 0.0,
+            out_n: 0,
+            out_max: 0.0,
+            out_nees: 0.0,
         }
     }
 
@@ -194,6 +252,22 @@ impl RunStats {
             self.est_max = self.est_max.max(d2.sqrt());
             self.est_h_sq += wrap_angle(e.q.z - q.z).powi(2);
             self.est_n += 1;
+            let t = v.time_s();
+            if self
+                .outage
+                .is_some_and(|[from, length]| (from..from + length).contains(&t))
+            {
+                self.out_sq += d2;
+                self.out_n += 1;
+                self.out_max = self.out_max.max(d2.sqrt());
+                if let Some((_, p)) = v.stack().navigator().estimate() {
+                    let e = nalgebra::Vector2::new(e.q.x - q.x, e.q.y - q.y);
+                    let p2 = p.fixed_view::<2, 2>(0, 0).into_owned();
+                    if let Some(inv) = p2.try_inverse() {
+                        self.out_nees += e.dot(&(inv * e));
+                    }
+                }
+            }
         }
         self.distance_sailed_m += (q.xy() - self.last.xy()).norm();
         self.last = q;
@@ -250,6 +324,14 @@ impl RunStats {
             estimate_max_error_m: self.est_max,
             estimate_rms_heading_error_deg: (self.est_h_sq / n).sqrt().to_degrees(),
             estimator_gps_resets: v.stack().navigator().stats().gps_resets,
+            gps_outage_s: self.outage,
+            outage_rms_error_m: (self.out_n > 0).then(|| (self.out_sq / self.out_n as f64).sqrt()),
+            outage_max_error_m: (self.out_n > 0).then_some(self.out_max),
+            outage_position_nees: (self.out_n > 0).then(|| self.out_nees / self.out_n as f64),
+            beam_updates: {
+                let b = v.stack().navigator().stats().beams;
+                b.updates - b.rejected
+            },
         }
     }
 }
@@ -281,7 +363,11 @@ pub fn hull_clearance(
 /// the world with the measured noise), maps it and plans round it on its own estimate.
 /// Success: no kill, both gates passed between their buoys, no contact with any buoy, and
 /// the last point reached within the limit. Score: the time to reach it (lower is better).
-fn obstacle_field(seed: u64, settings: VesselSettings) -> anyhow::Result<ScoreReport> {
+fn obstacle_field(
+    seed: u64,
+    settings: VesselSettings,
+    options: RunOptions,
+) -> anyhow::Result<ScoreReport> {
     use crate::sim::cameras::VisionMode;
     use crate::sim::courses::{ENTRY_NORTH_M, EXIT_NORTH_M, GATE_HALF_WIDTH_M};
     let (spec, buoys) = crate::sim::courses::obstacle_field(seed)?;
@@ -313,7 +399,7 @@ fn obstacle_field(seed: u64, settings: VesselSettings) -> anyhow::Result<ScoreRe
     v.command(&Command::Mission {
         mission: MissionSpec::Waypoints { waypoints },
     })?;
-    let mut common = RunStats::new(&v);
+    let mut common = RunStats::new(&mut v, options);
     let mut touching = vec![false; objects.len()];
     let mut collisions = 0u32;
     let mut min_clearance = f64::INFINITY;
@@ -369,8 +455,19 @@ pub fn run(
     spec: WorldSpec,
     settings: VesselSettings,
 ) -> anyhow::Result<ScoreReport> {
+    run_with(task, seed, spec, settings, RunOptions::default())
+}
+
+/// [`run`] with `options`.
+pub fn run_with(
+    task: Task,
+    seed: u64,
+    spec: WorldSpec,
+    settings: VesselSettings,
+    options: RunOptions,
+) -> anyhow::Result<ScoreReport> {
     if task == Task::ObstacleField {
-        return obstacle_field(seed, settings);
+        return obstacle_field(seed, settings, options);
     }
     let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5c0_7e5);
     let env = weather(&mut rng);
@@ -412,7 +509,7 @@ pub fn run(
     let mut min_e = vec![f64::INFINITY; goals.len()];
     let (mut settled_max_d, mut settled_max_h, mut settled_sq, mut settled_n) =
         (0.0f64, 0.0f64, 0.0, 0u64);
-    let mut common = RunStats::new(&v);
+    let mut common = RunStats::new(&mut v, options);
     let mut completion_time_s = None;
     v.run_for(duration_s, |v| {
         common.observe(v);

@@ -18,6 +18,8 @@ use super::models::{
 };
 use super::ukf::{SigmaParams, Ukf, UkfError};
 use crate::control::PlanarMotion;
+use crate::mapping::beams::{self, BeamConfig, BeamScan};
+use crate::mapping::grid::OccupancyGrid;
 use crate::sim::sensors::{GpsFix, ImuReading, MagReading, Readings};
 
 /// Updates are rejected when their NIS exceeds the χ² quantile at this probability.
@@ -26,6 +28,19 @@ pub const GATE_PROBABILITY: f64 = 0.999;
 const CHI2_3_999: f64 = 16.266;
 /// χ²(6) at 0.999.
 const CHI2_6_999: f64 = 22.458;
+/// χ²(1) at 0.999.
+const CHI2_1_999: f64 = 10.828;
+/// The standard normal quantile at 0.999.
+const Z_999: f64 = 3.090_232;
+
+/// χ²(k) at 0.999 by Wilson and Hilferty's approximation, k (1 − 2/(9k) + z √(2/(9k)))³
+/// (16.25 for k = 3 against the exact 16.27; closer as k grows).
+pub fn chi2_999(k: usize) -> f64 {
+    let k = k.max(1) as f64;
+    let a = 2.0 / (9.0 * k);
+    k * (1.0 - a + Z_999 * a.sqrt()).powi(3)
+}
+
 /// The longest single prediction step, s (longer gaps are split).
 const MAX_PREDICT_STEP_S: f64 = 0.05;
 /// After this many GPS fixes in a row fail the gate, the filter has lost its position (a
@@ -105,6 +120,8 @@ pub struct EstimatorStats {
     pub gps: SensorStats,
     /// Landmark bearings.
     pub landmark: SensorStats,
+    /// Grid SLAM's beams against the map (one update per camera frame).
+    pub beams: SensorStats,
     /// Filter steps that failed (covariance lost definiteness, or a model went non-finite).
     pub failures: u64,
     /// Times the position was reopened after [`GPS_REJECTIONS_BEFORE_RESET`] rejections.
@@ -392,6 +409,86 @@ impl Navigator {
         )?;
         self.stats.landmark.record(inn.nis, inn.accepted);
         Ok(())
+    }
+
+    /// One camera frame's beams (eq. 47) against the obstacle map `grid` (grid SLAM): the
+    /// beams that met a detected obstacle are predicted by casting them through the map from
+    /// every sigma point (position and heading), and those whose prediction met a mapped
+    /// obstacle from every point (so no point straddles an obstacle's edge) and passes its own
+    /// χ²(1) gate form one joint update. Returns how many beams it used (0: none, or the
+    /// update was gated out).
+    pub fn on_beams(
+        &mut self,
+        time_s: f64,
+        scan: &BeamScan,
+        grid: &OccupancyGrid,
+        config: &BeamConfig,
+    ) -> usize {
+        match self.beams(time_s, scan, grid, config) {
+            Ok(used) => used,
+            Err(e) => {
+                self.note(Err(e));
+                0
+            }
+        }
+    }
+
+    fn beams(
+        &mut self,
+        time_s: f64,
+        scan: &BeamScan,
+        grid: &OccupancyGrid,
+        config: &BeamConfig,
+    ) -> Result<usize, UkfError> {
+        self.predict_to(time_s)?;
+        let Some(ukf) = self.ukf.as_mut() else {
+            return Ok(0);
+        };
+        let hits: Vec<usize> = scan.hits().collect();
+        if hits.is_empty() {
+            return Ok(0);
+        }
+        let points = ukf.sigma_points()?.to_vec();
+        let mut predicted = nalgebra::DMatrix::<f64>::zeros(hits.len(), points.len());
+        for (i, x) in points.iter().enumerate() {
+            let at = nalgebra::Vector2::new(x[models::NORTH], x[models::EAST]);
+            let column = beams::predict(grid, config, scan, &hits, at, x[models::YAW]);
+            predicted.set_column(i, &nalgebra::DVector::from_vec(column));
+        }
+        let wm = ukf.mean_weights().to_vec();
+        let spread_weights = ukf.covariance_weights().to_vec();
+        let keep: Vec<usize> = (0..hits.len())
+            .filter(|&k| {
+                let row = predicted.row(k);
+                // The beam must meet a mapped obstacle from the estimate itself.
+                if row[0] <= 0.0 {
+                    return false;
+                }
+                let mean: f64 = row.iter().zip(&wm).map(|(p, w)| p * w).sum();
+                let spread: f64 = row
+                    .iter()
+                    .zip(&spread_weights)
+                    .map(|(p, w)| w * (p - mean).powi(2))
+                    .sum();
+                let j = hits[k];
+                let s = scan.covariance[(j, j)] + spread;
+                (scan.inverse_depth[j] - mean).powi(2) / s <= CHI2_1_999
+            })
+            .collect();
+        if keep.is_empty() {
+            return Ok(0);
+        }
+        let y = nalgebra::DVector::from_iterator(
+            keep.len(),
+            keep.iter().map(|&k| scan.inverse_depth[hits[k]]),
+        );
+        let rows = predicted.select_rows(&keep);
+        let r = nalgebra::DMatrix::from_fn(keep.len(), keep.len(), |a, b| {
+            scan.covariance[(hits[keep[a]], hits[keep[b]])]
+        });
+        let inn = ukf.update_predicted(&y, &rows, &r, Some(chi2_999(keep.len())))?;
+        self.stats.beams.record(inn.nis, inn.accepted);
+        Ok(if inn.accepted { keep.len() } else { 0 })
     }
 
     fn initialise(&mut self, fix: &GpsFix) {

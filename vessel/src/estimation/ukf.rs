@@ -16,7 +16,7 @@
 //! states and a Cholesky per step this form is cheaper, and the property test and the
 //! consistency runs check that P stays symmetric positive definite.
 
-use nalgebra::{SMatrix, SVector};
+use nalgebra::{DMatrix, DVector, SMatrix, SVector};
 
 use crate::kinematics::wrap_angle;
 
@@ -55,6 +55,20 @@ pub enum UkfError {
     /// A model produced NaN or infinity.
     #[error("a model produced a non-finite value")]
     NonFinite,
+    /// Predictions, measurement and noise of different sizes.
+    #[error("measurement, predictions and noise differ in size")]
+    SizeMismatch,
+}
+
+/// The result of an update of a measurement whose size is known only at run time.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DynamicInnovation {
+    /// y − ŷ.
+    pub residual: DVector<f64>,
+    /// Normalised innovation squared (χ² with the measurement's size when consistent).
+    pub nis: f64,
+    /// False when the gate rejected the measurement (the state was not changed).
+    pub accepted: bool,
 }
 
 /// The result of one measurement update.
@@ -156,6 +170,11 @@ impl<const N: usize> Ukf<N> {
         &self.wm
     }
 
+    /// The covariance weights.
+    pub fn covariance_weights(&self) -> &[f64] {
+        &self.wc
+    }
+
     fn draw_sigmas(&mut self) -> Result<(), UkfError> {
         let scaled = self.p * (N as f64 + self.lambda);
         let l = scaled.cholesky().ok_or(UkfError::NotPositiveDefinite)?.l();
@@ -249,6 +268,77 @@ impl<const N: usize> Ukf<N> {
         Ok(Innovation {
             residual: nu,
             covariance: s,
+            nis,
+            accepted,
+        })
+    }
+}
+
+impl<const N: usize> Ukf<N> {
+    /// The sigma points of the present estimate, for a measurement model evaluated outside
+    /// the filter (one whose size, or whose components, depend on what the model returns at
+    /// the points, like the beams of grid SLAM). Hand the predictions to
+    /// [`Self::update_predicted`] before anything else changes the filter.
+    pub fn sigma_points(&mut self) -> Result<&[SVector<f64, N>], UkfError> {
+        self.draw_sigmas()?;
+        Ok(&self.sigmas)
+    }
+
+    /// Update with measurement `y` (no angle components) whose model, evaluated at the
+    /// points of [`Self::sigma_points`], gave `predicted` (one column per point, in their
+    /// order), with additive noise `r`; the gate as in [`Self::update`]. The same equations
+    /// as [`Self::update`], in run-time sized matrices.
+    pub fn update_predicted(
+        &mut self,
+        y: &DVector<f64>,
+        predicted: &DMatrix<f64>,
+        r: &DMatrix<f64>,
+        gate: Option<f64>,
+    ) -> Result<DynamicInnovation, UkfError> {
+        let m = y.len();
+        if predicted.shape() != (m, 2 * N + 1) || r.shape() != (m, m) {
+            return Err(UkfError::SizeMismatch);
+        }
+        if !predicted.iter().chain(y.iter()).all(|v| v.is_finite()) {
+            return Err(UkfError::NonFinite);
+        }
+        // The points `predicted` was evaluated at: the present (x, P) draws them again.
+        self.draw_sigmas()?;
+        let y_hat = predicted * DVector::from_column_slice(&self.wm);
+        let mut s = r.clone();
+        let mut pxy = DMatrix::<f64>::zeros(N, m);
+        for (i, (sig, w)) in self.sigmas.iter().zip(&self.wc).enumerate() {
+            let dy = predicted.column(i) - &y_hat;
+            let dx = residual(sig, &self.x, &self.state_angles);
+            s += &dy * dy.transpose() * *w;
+            pxy += DVector::from_column_slice(dx.as_slice()) * dy.transpose() * *w;
+        }
+        let s = (&s + s.transpose()) * 0.5;
+        let chol = s
+            .clone()
+            .cholesky()
+            .ok_or(UkfError::InnovationNotPositiveDefinite)?;
+        let nu = y - &y_hat;
+        let nis = nu.dot(&chol.solve(&nu));
+        let accepted = gate.is_none_or(|g| nis <= g);
+        if accepted {
+            let k = chol.solve(&pxy.transpose()).transpose();
+            let mut x = self.x + SVector::<f64, N>::from_column_slice((&k * &nu).as_slice());
+            for &i in &self.state_angles {
+                x[i] = wrap_angle(x[i]);
+            }
+            let kp = &k * pxy.transpose();
+            let change = &kp + kp.transpose() - &k * &s * k.transpose();
+            let p = self.p - SMatrix::<f64, N, N>::from_column_slice(change.as_slice());
+            let p = (p + p.transpose()) * 0.5;
+            if p.cholesky().is_none() {
+                return Err(UkfError::NotPositiveDefinite);
+            }
+            self.x = x;
+            self.p = p;
+        }
+        Ok(DynamicInnovation {
+            residual: nu,
             nis,
             accepted,
         })
@@ -355,6 +445,44 @@ mod tests {
             )
             .expect("update");
         assert!(inn.residual[0].abs() < 0.1, "{}", inn.residual[0]);
+    }
+
+    /// The run-time sized update equals the fixed-size one on the same nonlinear model.
+    #[test]
+    fn an_update_from_predictions_equals_the_fixed_size_update() {
+        let x0 = Vector4::new(3.0, -1.0, 0.2, 0.1);
+        let p0 = Matrix4::from_diagonal(&Vector4::new(0.5, 0.7, 0.1, 0.2));
+        let h = |s: &Vector4<f64>| Vector2::new(s[0].hypot(s[1]), s[0] * s[2] + s[3].sin());
+        let r = Matrix2::new(0.04, 0.01, 0.01, 0.09);
+        let y = Vector2::new(3.3, 0.9);
+        let mut fixed = Ukf::new(x0, p0, SigmaParams::default(), &[]);
+        let mut dynamic = fixed.clone();
+        let inn = fixed.update(&y, h, &r, &[], None).expect("update");
+        let points = dynamic.sigma_points().expect("points").to_vec();
+        let mut predicted = DMatrix::zeros(2, points.len());
+        for (i, p) in points.iter().enumerate() {
+            predicted.set_column(i, &h(p));
+        }
+        let dr = DMatrix::from_column_slice(2, 2, r.as_slice());
+        let dy = DVector::from_column_slice(y.as_slice());
+        let dinn = dynamic
+            .update_predicted(&dy, &predicted, &dr, None)
+            .expect("update");
+        assert!((dinn.nis - inn.nis).abs() < 1e-12);
+        assert!((dynamic.x - fixed.x).norm() < 1e-12);
+        assert!((dynamic.p - fixed.p).norm() < 1e-12);
+        // Gated out: nothing changes; sizes that disagree are refused.
+        let before = (dynamic.x, dynamic.p);
+        let far = DVector::from_column_slice(&[30.0, 0.9]);
+        let g = dynamic
+            .update_predicted(&far, &predicted, &dr, Some(9.0))
+            .expect("update");
+        assert!(!g.accepted);
+        assert_eq!((dynamic.x, dynamic.p), before);
+        assert_eq!(
+            dynamic.update_predicted(&DVector::zeros(3), &predicted, &dr, None),
+            Err(UkfError::SizeMismatch)
+        );
     }
 
     proptest! {

@@ -112,6 +112,11 @@ impl RoutePlanner {
         &self.clusters
     }
 
+    /// The map revision the clusters are of, once a map was seen.
+    pub fn map_revision(&self) -> Option<u64> {
+        self.map_revision
+    }
+
     /// The cost grid of the last map seen.
     pub fn cost_grid(&self) -> Option<&CostGrid> {
         self.costs.as_ref()

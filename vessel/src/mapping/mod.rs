@@ -2,7 +2,9 @@
 //! camera's detections (§2.7.1, eq. 43-46); [`ObstacleMap`] is the vessel's grid, fed one
 //! camera frame at a time.
 
+pub mod beams;
 pub mod grid;
+pub mod link;
 
 use nalgebra::Vector3;
 
@@ -36,6 +38,22 @@ impl ObstacleMap {
         &self.grid
     }
 
+    /// Camera `camera`'s configuration, if the rig has it.
+    pub fn camera(&self, camera: usize) -> Option<&CameraConfig> {
+        self.cameras.get(camera).map(|(c, _)| c)
+    }
+
+    /// Whether a frame of camera `camera` at `time_s` would update the map (a known camera
+    /// whose last update is at least a period old).
+    pub fn due(&self, camera: usize, time_s: f64) -> bool {
+        let period = 1.0 / self.grid.config().update_hz;
+        time_s.is_finite()
+            && self
+                .last_update_s
+                .get(camera)
+                .is_some_and(|last| last.is_none_or(|t| time_s - t >= period - 1e-6))
+    }
+
     /// Bumped by every frame that changed a cell.
     pub fn revision(&self) -> u64 {
         self.revision
@@ -53,17 +71,12 @@ impl ObstacleMap {
         position_ned_m: Vector3<f64>,
         rpy_rad: [f64; 3],
     ) -> UpdateCount {
-        let Some((config, model)) = self.cameras.get(camera) else {
-            return UpdateCount::default();
-        };
-        let finite = position_ned_m.iter().all(|v| v.is_finite())
-            && rpy_rad.iter().all(|v| v.is_finite())
-            && time_s.is_finite();
-        let period = 1.0 / self.grid.config().update_hz;
-        let due = self.last_update_s[camera].is_none_or(|t| time_s - t >= period - 1e-6);
-        if !(finite && due) {
+        let finite =
+            position_ned_m.iter().all(|v| v.is_finite()) && rpy_rad.iter().all(|v| v.is_finite());
+        if !(finite && self.due(camera, time_s)) {
             return UpdateCount::default();
         }
+        let (config, model) = &self.cameras[camera];
         self.last_update_s[camera] = Some(time_s);
         let pose = CameraPose::of(&config.mount(), position_ned_m, rpy_rad);
         let obstacles: Vec<Obstacle> = detections

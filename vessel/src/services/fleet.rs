@@ -140,6 +140,7 @@ struct Schedule {
     health_every: u64,
     path_every: u64,
     detections_every: u64,
+    map_every: u64,
     thumbnail_every: Option<u64>,
 }
 
@@ -175,6 +176,7 @@ impl Schedule {
             health_every: every(r.health_hz),
             path_every: every(1.0 / PATH_REPEAT_S),
             detections_every: every(r.detections_hz),
+            map_every: every(r.map_hz),
             thumbnail_every: (r.thumbnail_hz > 0.0).then(|| every(r.thumbnail_hz)),
         }
     }
@@ -421,6 +423,16 @@ pub async fn run_fleet(
                         report.messages += 1;
                     }
                 }
+            }
+        }
+
+        if step.is_multiple_of(schedule.map_every) {
+            let stamp_ns = epoch_ns + (world.time_s() * 1e9) as i64;
+            let time_s = world.time_s();
+            for node in nodes.iter_mut() {
+                let msg = node.stack.map_update(time_s);
+                report.bytes += node.map.put(stamp_ns, msg).await? as u64;
+                report.messages += 1;
             }
         }
 

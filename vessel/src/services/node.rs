@@ -11,7 +11,8 @@ use shared::bus::{Qos, TypedPublisher, encoding};
 use shared::codec::{Envelope, Sequencer, decode, encode, wall_clock_ns};
 use shared::keys::{self, ParsedKey, Topic};
 use shared::messages::{
-    CameraFrame, Command, CommandReply, Detections, Health, Heartbeat, PlannedPath, VesselState,
+    CameraFrame, Command, CommandReply, Detections, Health, Heartbeat, MapUpdate, PlannedPath,
+    VesselState,
 };
 use shared::mission::MissionStatus;
 use tokio::sync::{mpsc, oneshot};
@@ -70,6 +71,8 @@ pub struct VesselNode {
     pub path: TypedPublisher<PlannedPath>,
     /// `fleet/{id}/detections`.
     pub detections: TypedPublisher<Detections>,
+    /// `fleet/{id}/map`.
+    pub map: TypedPublisher<MapUpdate>,
     /// `fleet/{id}/camera/{n}`, per camera of the rig.
     pub cameras: Vec<TypedPublisher<CameraFrame>>,
     /// What could not be decoded.
@@ -142,6 +145,8 @@ impl VesselNode {
             Qos::TELEMETRY,
         )
         .await?;
+        let map =
+            TypedPublisher::declare(&session, keys::telemetry(&id, Topic::Map), Qos::BULK).await?;
         let mut cameras = Vec::new();
         for n in 0..stack.settings().get().cameras.len() {
             let n = u8::try_from(n).context("camera index")?;
@@ -169,6 +174,7 @@ impl VesselNode {
             mission,
             path,
             detections,
+            map,
             cameras,
             errors,
             session,

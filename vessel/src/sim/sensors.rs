@@ -300,6 +300,8 @@ pub struct SensorSuite {
     next_mag_s: f64,
     next_gps_s: f64,
     gps_out_until_s: f64,
+    /// A forced outage: [from, until), s.
+    gps_outage_s: [f64; 2],
     landmarks: Vec<Vector3<f64>>,
     next_landmark_s: f64,
     imu_queue: VecDeque<(f64, ImuReading)>,
@@ -344,6 +346,7 @@ impl SensorSuite {
             next_mag_s: 0.0,
             next_gps_s: 0.0,
             gps_out_until_s: f64::NEG_INFINITY,
+            gps_outage_s: [f64::NEG_INFINITY; 2],
             landmarks: Vec::new(),
             next_landmark_s: 0.0,
             imu_queue: VecDeque::new(),
@@ -368,14 +371,16 @@ impl SensorSuite {
         self.accel_body
     }
 
-    /// True while the GPS is in a dropout at `t`.
+    /// True while the GPS is in a dropout or the forced outage at `t`.
     pub fn gps_out(&self, t: f64) -> bool {
-        t < self.gps_out_until_s
+        let [from, until] = self.gps_outage_s;
+        t < self.gps_out_until_s || (from..until).contains(&t)
     }
 
-    /// Force a GPS outage from `from_s` for `duration_s` (tests, rehearsals).
+    /// Force a GPS outage from `from_s` for `duration_s` (tests, rehearsals; replaces an
+    /// earlier forced one).
     pub fn gps_outage(&mut self, from_s: f64, duration_s: f64) {
-        self.gps_out_until_s = from_s + duration_s;
+        self.gps_outage_s = [from_s, from_s + duration_s];
     }
 
     /// Measure the motion at `t` (call every physics step); returns what is delivered now.
