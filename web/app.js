@@ -45,9 +45,12 @@ let view = { north: 0, east: 0, pxPerM: 4 };
 let fitted = false;
 let selected = null;
 let wsOpen = false;
+const layers = { grid: true, hulls: true, detections: true };
 let planning = null;         // { vessel, points: [[n, e]] } while an operator plans a mission (map frame)
 
 const $ = (sel) => document.querySelector(sel);
+// The dashboard's state, for the browser console and the browser tests.
+window.dashboard = { vessels, layers };
 const canvas = $('#map');
 const ctx = canvas.getContext('2d');
 const tokenInput = $('#token');
@@ -91,9 +94,99 @@ function onTelemetry(frame) {
   } else if (frame.topic === 'detections') {
     v.detections = frame.msg.body.objects;
     v.detectionsMs = Date.now();
+  } else if (frame.topic === 'map') {
+    onMap(frame.vessel, v, frame.msg.body);
   } else if (frame.topic.startsWith('camera/')) {
     showThumbnail(frame.vessel, frame.msg.body);
   }
+}
+
+// ---- occupancy grid and obstacle hulls (fleet/{id}/map) ----
+// The vessel sends changed 32x32 tiles of i8 log-odds (1/16 per unit), zlib + base64; the
+// station keeps the whole grid, fetched once when a vessel's first update arrives here.
+const MAP_UNIT = 1 / 16;
+async function inflate(b64) {
+  const bytes = Uint8Array.from(atob(b64), (c) => c.charCodeAt(0));
+  const stream = new Blob([bytes]).stream().pipeThrough(new DecompressionStream('deflate'));
+  return new Int8Array(await new Response(stream).arrayBuffer());
+}
+function gridFor(v, u) {
+  const g = v.grid;
+  if (g && g.rows === u.rows && g.cols === u.cols && g.res === u.resolution_m
+      && g.north === u.origin.north_m && g.east === u.origin.east_m) return g;
+  const c = document.createElement('canvas');
+  c.width = u.cols; c.height = u.rows;
+  v.grid = { rows: u.rows, cols: u.cols, res: u.resolution_m, north: u.origin.north_m, east: u.origin.east_m,
+             canvas: c, ctx: c.getContext('2d'), hulls: [], margin: 0, known: 0, occupied: 0, cells: new Int8Array(u.rows * u.cols) };
+  return v.grid;
+}
+// Open water pale and faint, obstacles dark red, both by how sure the cell is; unknown clear.
+function cellColour(q, out, k) {
+  if (q === 0) { out[k + 3] = 0; return; }
+  const p = 1 / (1 + Math.exp(-q * MAP_UNIT));
+  if (q < 0) { out[k] = 120; out[k + 1] = 190; out[k + 2] = 230; out[k + 3] = Math.round(110 * (1 - p)); }
+  else { out[k] = 230; out[k + 1] = 70; out[k + 2] = 50; out[k + 3] = Math.round(255 * p); }
+}
+async function applyMap(v, u) {
+  const g = gridFor(v, u);
+  for (const p of u.patches) {
+    let cells;
+    try { cells = await inflate(p.cells); } catch (e) { console.warn('map patch', e); continue; }
+    if (cells.length !== p.rows * p.cols || p.row + p.rows > g.rows || p.col + p.cols > g.cols) continue;
+    const img = g.ctx.createImageData(p.cols, p.rows);
+    for (let r = 0; r < p.rows; r++) {
+      for (let c = 0; c < p.cols; c++) {
+        const q = cells[r * p.cols + c];
+        const at = (p.row + r) * g.cols + p.col + c;
+        const was = g.cells[at];
+        g.known += (q !== 0) - (was !== 0); g.occupied += (q > 0) - (was > 0);
+        g.cells[at] = q;
+        // Image rows run south from the top: row r of the patch is image row rows-1-(row+r).
+        cellColour(q, img.data, ((p.rows - 1 - r) * p.cols + c) * 4);
+      }
+    }
+    g.ctx.putImageData(img, p.col, g.rows - p.row - p.rows);
+  }
+  if (u.hulls) g.hulls = u.hulls;
+  g.margin = u.margin_m;
+}
+async function onMap(id, v, u) {
+  if (!v.gridSynced) {
+    v.gridSynced = true;
+    try {
+      const r = await fetch(`/api/vessels/${encodeURIComponent(id)}/map`);
+      if (r.ok) await applyMap(v, await r.json());
+    } catch (e) { v.gridSynced = false; }
+  }
+  await applyMap(v, u);
+}
+function drawOccupancy(v) {
+  const g = v.grid;
+  if (!g || !layers.grid) return;
+  const sw = vesselToMap(v, g.north, g.east);
+  if (!sw) return;
+  const [x0, y0] = toScreen(sw[0] + g.rows * g.res, sw[1]);
+  const px = view.pxPerM * devicePixelRatio * g.res;
+  ctx.imageSmoothingEnabled = px < 1;
+  ctx.drawImage(g.canvas, x0, y0, g.cols * px, g.rows * px);
+}
+// Each cluster's convex hull, and the safety margin round it as a wide translucent stroke
+// (a stroke of width 2m with round joins is the hull grown by m).
+function drawHulls(v) {
+  const g = v.grid;
+  if (!g || !layers.hulls || !g.hulls.length) return;
+  const dpr = devicePixelRatio;
+  const toMap = (p) => vesselToMap(v, p.north_m, p.east_m);
+  ctx.save(); ctx.lineJoin = 'round';
+  for (const h of g.hulls) {
+    const pts = h.map(toMap).filter(Boolean);
+    if (pts.length < 1) continue;
+    ctx.strokeStyle = 'rgba(240,180,41,0.18)'; ctx.lineWidth = Math.max(2 * g.margin * view.pxPerM * dpr, 1);
+    drawPolyline(pts.length > 1 ? pts : [pts[0], pts[0]], true);
+    ctx.strokeStyle = '#f0b429'; ctx.lineWidth = 1.5 * dpr;
+    drawPolyline(pts, true);
+  }
+  ctx.restore();
 }
 
 // ---- detections and camera thumbnails ----
@@ -126,7 +219,7 @@ function showThumbnail(id, cam) {
 // Detections placed by the vessel's estimate: a faint sight line from the vessel, and a marker
 // by class (buoy circle, totem square, placard diamond, light buoy triangle) in its colour.
 function drawDetections(v) {
-  if (!v.detections || Date.now() - v.detectionsMs > DETECTION_STALE_MS) return;
+  if (!layers.detections || !v.detections || Date.now() - v.detectionsMs > DETECTION_STALE_MS) return;
   const dpr = devicePixelRatio;
   const [vx, vy] = toScreen(v.north, v.east);
   for (const d of v.detections) {
@@ -206,6 +299,7 @@ function renderPanels() {
           <dt>estimate σ</dt><dd class="sigma"></dd>
           <dt>mission</dt><dd class="mission"></dd>
           <dt>detections</dt><dd class="detections"></dd>
+          <dt>map</dt><dd class="map-summary"></dd>
         </dl>
         <div class="cameras"></div>
         <div class="actions">
@@ -254,6 +348,10 @@ function renderPanels() {
     el.querySelector('.mission').innerHTML = missionText(s, v.mission);
     const fresh = v.detections && Date.now() - v.detectionsMs < DETECTION_STALE_MS;
     el.querySelector('.detections').textContent = fresh ? detectionSummary(v.detections) : '—';
+    const g = v.grid;
+    el.querySelector('.map-summary').textContent = g
+      ? `${Math.round(g.known * g.res * g.res)} m² seen · ${g.occupied} obstacle cells · ${g.hulls.length} hull${g.hulls.length === 1 ? '' : 's'}`
+      : '—';
     el.querySelector('.sigma').textContent = s.position_std_m === null || s.position_std_m === undefined
       ? '—' : `${s.position_std_m.toFixed(2)} m · steering by ${(s.steering_by || '—').replace('_', ' ')}`;
     const planningThis = planning && planning.vessel === id;
@@ -329,6 +427,9 @@ document.addEventListener('keydown', (ev) => {
 });
 
 // ---- map ----
+for (const box of document.querySelectorAll('#layers input[data-layer]')) {
+  box.addEventListener('change', () => { layers[box.dataset.layer] = box.checked; });
+}
 function resize() {
   const r = canvas.getBoundingClientRect();
   canvas.width = Math.round(r.width * devicePixelRatio);
@@ -518,7 +619,9 @@ function frame() {
     view.north = vessels.get(selected).north; view.east = vessels.get(selected).east;
   }
   ctx.clearRect(0, 0, canvas.width, canvas.height);
+  for (const v of vessels.values()) drawOccupancy(v);
   drawGrid();
+  for (const v of vessels.values()) drawHulls(v);
   for (const v of vessels.values()) drawMission(v);
   for (const v of vessels.values()) if (v.north !== undefined) drawDetections(v);
   drawPlan();
@@ -532,7 +635,11 @@ requestAnimationFrame(frame);
 function connect() {
   const ws = new WebSocket(`${location.protocol === 'https:' ? 'wss' : 'ws'}://${location.host}/ws`);
   const status = $('#link-status');
-  ws.onopen = () => { wsOpen = true; status.textContent = 'live'; status.className = 'badge ok'; };
+  ws.onopen = () => {
+    wsOpen = true; status.textContent = 'live'; status.className = 'badge ok';
+    // Map updates may have been missed while away: fetch each grid whole again.
+    for (const v of vessels.values()) v.gridSynced = false;
+  };
   ws.onclose = () => {
     wsOpen = false; status.textContent = 'station unreachable'; status.className = 'badge bad';
     setTimeout(connect, 1000);

@@ -106,6 +106,48 @@ async fn dashboard_shows_the_fleet_and_its_estop_buttons_work() -> anyhow::Resul
         })
         .await?;
 
+        // The start gate's buoys are mapped: the panel counts obstacle cells and the
+        // planner's hulls from the map updates, and the station serves the whole grid.
+        let summary = wait_for(Duration::from_secs(20), "wamv-1's map", || async {
+            let dd = browser
+                .find(Locator::Css("[data-vessel=\"wamv-1\"] .map-summary"))
+                .await
+                .ok()?;
+            let text = dd.text().await.ok()?;
+            let count = |k: usize| -> Option<u32> {
+                text.split(" · ").nth(k)?.split(' ').next()?.parse().ok()
+            };
+            (count(1)? > 0 && count(2)? > 0).then_some(text)
+        })
+        .await?;
+        eprintln!("wamv-1's map: {summary}");
+        // The grid's image holds painted obstacle cells (opaque red) and open water.
+        let js = "const g = window.dashboard.vessels.get('wamv-1').grid; \
+                  const d = g.ctx.getImageData(0, 0, g.cols, g.rows).data; \
+                  let red = 0, water = 0; \
+                  for (let k = 0; k < d.length; k += 4) { \
+                    if (d[k + 3] > 128 && d[k] > 200) red++; else if (d[k + 3] > 0) water++; } \
+                  return [red, water];";
+        let painted = browser.execute(js, vec![]).await?;
+        let (red, water) = (
+            painted[0].as_u64().unwrap_or(0),
+            painted[1].as_u64().unwrap_or(0),
+        );
+        assert!(
+            red > 0 && water > 1000,
+            "painted {red} obstacle and {water} water cells"
+        );
+        let grid: serde_json::Value =
+            reqwest::get(format!("http://{}/api/vessels/wamv-1/map", running.http))
+                .await?
+                .json()
+                .await?;
+        assert_eq!(grid["full"], true, "a snapshot");
+        assert!(
+            grid["patches"].as_array().is_some_and(|p| !p.is_empty()),
+            "the station holds the vessel's grid"
+        );
+
         // Plan two waypoints north of the fleet by clicking the map.
         let button =
             |action: &str| format!("button[data-action=\"{action}\"][data-vessel=\"wamv-1\"]");

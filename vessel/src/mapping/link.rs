@@ -1,7 +1,8 @@
 //! The occupancy grid on its way to shore (`fleet/{id}/map`, 1 Hz, `DataLow`, dropped when
 //! the link is congested): the grid is cut into tiles of [`TILE_CELLS`]², each remembered as
 //! last sent, and each message carries, within a byte budget, first the tiles that changed
-//! most since they were sent, then known tiles again in turn. The refresh makes the shore's
+//! most since they were sent (a cell that is or was an obstacle counting 16 of water), then
+//! known tiles again in turn. The refresh makes the shore's
 //! copy converge although messages are dropped and although a ground station may start
 //! after the vessel; a tile that did not change costs nothing until its refresh turn.
 //!
@@ -139,9 +140,19 @@ impl MapDeltas {
         let mut changed: Vec<(usize, usize, Vec<i8>)> = (0..self.sent.len())
             .filter_map(|t| {
                 let now = self.tile_cells(grid, t);
-                let differing = match &self.sent[t] {
-                    Some(before) => before.iter().zip(&now).filter(|(a, b)| a != b).count(),
-                    None => now.iter().filter(|v| **v != 0).count(),
+                // Obstacles first: a changed cell that is or was occupied weighs 16.
+                let weight = |before: i8, after: i8| {
+                    if before == after {
+                        0
+                    } else if before > 0 || after > 0 {
+                        16
+                    } else {
+                        1
+                    }
+                };
+                let differing: usize = match &self.sent[t] {
+                    Some(before) => before.iter().zip(&now).map(|(a, b)| weight(*a, *b)).sum(),
+                    None => now.iter().map(|v| weight(0, *v)).sum(),
                 };
                 (differing > 0).then_some((differing, t, now))
             })
