@@ -150,6 +150,8 @@ pub struct VesselStack {
     route: RoutePlanner,
     /// Vessel time of the next check of the plan against the map, s.
     next_route_check_s: f64,
+    /// When `map_update` last brought the planner's hulls up to date, s.
+    hulls_updated_s: f64,
 }
 
 fn state_name(s: SafetyState) -> &'static str {
@@ -212,6 +214,7 @@ impl VesselStack {
             map_link,
             route,
             next_route_check_s: f64::NEG_INFINITY,
+            hulls_updated_s: f64::NEG_INFINITY,
         })
     }
 
@@ -253,10 +256,13 @@ impl VesselStack {
     /// The next `map` message at vessel time `time_s`: the grid's changes and a refresh
     /// within the link budget, and the planner's hulls (see [`crate::mapping::link`]).
     pub fn map_update(&mut self, time_s: f64) -> shared::messages::MapUpdate {
-        // Idle, the route check does not run: bring the hulls up to date with the map here
-        // (nothing to do when the map did not change).
-        if let Err(e) = self.route.update_map(self.map.grid(), self.map.revision()) {
-            tracing::warn!(vessel = %self.id, "planner: {e}");
+        // Idle, the route check does not run: bring the hulls up to date with the map here,
+        // every few seconds (clustering the whole grid costs milliseconds).
+        if time_s - self.hulls_updated_s >= crate::mapping::link::HULL_REFRESH_S {
+            self.hulls_updated_s = time_s;
+            if let Err(e) = self.route.update_map(self.map.grid(), self.map.revision()) {
+                tracing::warn!(vessel = %self.id, "planner: {e}");
+            }
         }
         let hulls: Vec<Vec<NorthEast>> = self
             .route

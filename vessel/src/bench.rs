@@ -929,6 +929,105 @@ pub fn grid_update_row(frames: usize) -> anyhow::Result<Row> {
     })
 }
 
+/// `map_link_per_second`: the map's updates along the obstacle-field course of seed 1, all
+/// four cameras mapping at 2 Hz on the vessel's path at 1 m/s, against sending every known
+/// tile whole each second. Bytes are the JSON bodies; the run checks that the shore's copy
+/// built from our updates equals the vessel's grid once it stops mapping.
+pub fn map_link_row(seconds: usize) -> anyhow::Result<Row> {
+    use crate::mapping::grid::{CameraView, GridConfig, Obstacle, OccupancyGrid};
+    use crate::mapping::link::{MapDeltas, quantise};
+    use crate::sim::detector::{DetectionNoise, SimulatedDetector};
+    use crate::vision::camera::CameraPose;
+    use shared::map::MapMirror;
+    let rig = crate::vision::camera::default_rig();
+    let (spec, _) = crate::sim::courses::obstacle_field(1)?;
+    let mut detector = SimulatedDetector::new(
+        DetectionNoise::committed().map_err(|e| anyhow!(e))?,
+        &rig,
+        1,
+    );
+    let models: Vec<_> = rig.iter().map(|c| c.model()).collect();
+    let mut grid = OccupancyGrid::new(GridConfig::default()).map_err(|e| anyhow!(e))?;
+    let budget = crate::config::RatesConfig::default().map_budget_bytes;
+    let mut deltas = MapDeltas::new(grid.size(), budget);
+    let mut shore = None;
+    let mut vessel_copy = None;
+    let (mut ours_bytes, mut base_bytes, mut ours_ms, mut base_ms) =
+        (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    for second in 0..seconds {
+        for half in 0..2 {
+            let t = second as f64 + half as f64 * 0.5;
+            let at = nalgebra::Vector3::new(-55.0 + t, 0.0, 0.0);
+            let rpy = [0.0, 0.0, 0.0];
+            for (k, camera) in rig.iter().enumerate() {
+                let seen = detector.frame(k, &spec.file().objects, &[], at, rpy, t);
+                let pose = CameraPose::of(&camera.mount(), at, rpy);
+                let obstacles: Vec<Obstacle> = seen
+                    .iter()
+                    .filter_map(|d| Obstacle::from_detection(&pose, d))
+                    .collect();
+                grid.update(&CameraView {
+                    camera: &models[k],
+                    pose,
+                    obstacles: &obstacles,
+                });
+            }
+        }
+        let start = Instant::now();
+        let update = deltas.next(&grid, second as f64, (0, &[]), 2.5);
+        ours_ms.push(start.elapsed().as_secs_f64() * 1e3);
+        ours_bytes.push(serde_json::to_string(&update)?.len() as f64);
+        MapMirror::apply(&mut shore, &update)?;
+        // The baseline: every known tile, whole, every second.
+        let start = Instant::now();
+        let whole = shared::messages::MapUpdate {
+            full: true,
+            patches: Vec::new(),
+            ..update.clone()
+        };
+        MapMirror::apply(&mut vessel_copy, &whole)?;
+        let copy = vessel_copy.as_mut().context("made")?;
+        for (c, l) in copy.cells.iter_mut().zip(grid.cells()) {
+            *c = quantise(*l);
+        }
+        let key_frame = copy.snapshot(crate::mapping::link::TILE_CELLS as u32);
+        base_ms.push(start.elapsed().as_secs_f64() * 1e3);
+        base_bytes.push(serde_json::to_string(&key_frame)?.len() as f64);
+    }
+    let mut settled = None;
+    for extra in 0..600 {
+        let update = deltas.next(&grid, (seconds + extra) as f64, (0, &[]), 2.5);
+        MapMirror::apply(&mut shore, &update)?;
+        let target = vessel_copy.as_ref().map(|c| &c.cells);
+        if shore.as_ref().map(|m| &m.cells) == target {
+            settled = Some(extra);
+            break;
+        }
+    }
+    let settled = settled.context("the shore's copy never matched the vessel's grid")?;
+    let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len().max(1) as f64;
+    let max = |v: &[f64]| v.iter().copied().fold(0.0, f64::max);
+    let (om, _) = timed_percentiles(ours_ms);
+    let (bm, _) = timed_percentiles(base_ms);
+    Ok(Row {
+        name: "map_link_per_second",
+        figures: vec![
+            ("mean_bytes", mean(&ours_bytes)),
+            ("max_bytes", max(&ours_bytes)),
+            ("budget_bytes", budget as f64),
+            ("median_ms", om),
+            ("shore_equal_after_s", settled as f64),
+        ],
+        baseline: "every_known_tile_each_second",
+        baseline_figures: vec![
+            ("mean_bytes", mean(&base_bytes)),
+            ("max_bytes", max(&base_bytes)),
+            ("median_ms", bm),
+        ],
+        ratio: mean(&base_bytes) / mean(&ours_bytes).max(1.0),
+    })
+}
+
 /// The median of `v` (the upper one of an even count).
 fn median(mut v: Vec<f64>) -> f64 {
     v.sort_by(f64::total_cmp);
@@ -1044,6 +1143,9 @@ pub async fn run(args: BenchArgs) -> anyhow::Result<()> {
     if wanted("grid") {
         print_row(&grid_update_row(40)?, args.json);
     }
+    if wanted("map_link") {
+        print_row(&map_link_row(110)?, args.json);
+    }
     if wanted("dstar_lite_replan") {
         print_row(&dstar_replan_row(MapChange::Refined, 20)?, args.json);
         print_row(&dstar_replan_row(MapChange::NewOnPath, 20)?, args.json);
@@ -1123,6 +1225,16 @@ mod tests {
         let j = grid_update_row(2).expect("runs").to_json();
         assert!(j["median_ms"].as_f64().expect("ours") > 0.0);
         assert!(j["baseline"]["median_ms"].as_f64().expect("baseline") > 0.0);
+    }
+
+    #[test]
+    fn map_link_row_rebuilds_the_grid_on_shore_within_the_budget() {
+        let j = map_link_row(8).expect("runs").to_json();
+        assert!(
+            j["max_bytes"].as_f64().expect("ours")
+                <= j["budget_bytes"].as_f64().expect("b") + 400.0
+        );
+        assert!(j["baseline"]["mean_bytes"].as_f64().expect("baseline") > 0.0);
     }
 
     #[test]

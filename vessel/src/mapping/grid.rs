@@ -283,6 +283,9 @@ pub struct UpdateCount {
     pub free: usize,
 }
 
+/// Side of the blocks whose last write the grid stamps, cells.
+pub const STAMP_BLOCK: usize = 32;
+
 /// The log-odds occupancy grid.
 #[derive(Debug, Clone)]
 pub struct OccupancyGrid {
@@ -291,6 +294,10 @@ pub struct OccupancyGrid {
     size: [usize; 2],
     /// Log-odds, row-major with north the slow index.
     cells: Vec<f32>,
+    /// Writes so far (updates that changed a cell, and cells set).
+    writes: u64,
+    /// Per block of [`STAMP_BLOCK`]² cells (north-major), the write that last touched it.
+    stamps: Vec<u64>,
 }
 
 impl OccupancyGrid {
@@ -299,11 +306,35 @@ impl OccupancyGrid {
         config.check()?;
         let n = |[lo, hi]: [f64; 2]| ((hi - lo) / config.resolution_m).ceil() as usize;
         let size = [n(config.north_m), n(config.east_m)];
+        let blocks = size[0].div_ceil(STAMP_BLOCK) * size[1].div_ceil(STAMP_BLOCK);
         Ok(Self {
             cells: vec![0.0; size[0] * size[1]],
             size,
             config,
+            writes: 0,
+            stamps: vec![0; blocks],
         })
+    }
+
+    /// Writes so far: each update that changed a cell, and each cell set, counts one.
+    pub fn writes(&self) -> u64 {
+        self.writes
+    }
+
+    /// Per block of [`STAMP_BLOCK`]² cells (north-major, blocks along east the fast index),
+    /// the [`Self::writes`] count of the last write that may have changed it.
+    pub fn block_stamps(&self) -> &[u64] {
+        &self.stamps
+    }
+
+    fn stamp(&mut self, rows: (usize, usize), cols: (usize, usize)) {
+        self.writes += 1;
+        let per_row = self.size[1].div_ceil(STAMP_BLOCK);
+        for bi in rows.0 / STAMP_BLOCK..=rows.1 / STAMP_BLOCK {
+            for bj in cols.0 / STAMP_BLOCK..=cols.1 / STAMP_BLOCK {
+                self.stamps[bi * per_row + bj] = self.writes;
+            }
+        }
     }
 
     /// The settings.
@@ -343,6 +374,7 @@ impl OccupancyGrid {
     pub fn set_log_odds(&mut self, [i, j]: [usize; 2], log_odds: f32) {
         let c = &self.config;
         self.cells[i * self.size[1] + j] = log_odds.clamp(c.min_log_odds, c.max_log_odds);
+        self.stamp((i, i), (j, j));
     }
 
     /// The occupancy probability of cell [i, j].
@@ -411,6 +443,9 @@ impl OccupancyGrid {
                 let cell = &mut self.cells[i * self.size[1] + j];
                 *cell = (*cell + delta).clamp(min, max);
             }
+        }
+        if count.occupied + count.free > 0 {
+            self.stamp((i0, i1), (j0, j1));
         }
         count
     }

@@ -12,13 +12,14 @@
 
 use shared::messages::{MAP_LOG_ODDS_PER_UNIT, MapPatch, MapUpdate, NorthEast};
 
-use super::grid::OccupancyGrid;
+use super::grid::{OccupancyGrid, STAMP_BLOCK};
 
-/// Tile side, cells (32 × 0.25 m = 8 m).
-pub const TILE_CELLS: usize = 32;
+/// Tile side, cells (32 × 0.25 m = 8 m): the grid's stamp blocks, so only the tiles written
+/// since the last message are read.
+pub const TILE_CELLS: usize = STAMP_BLOCK;
 
 /// Bytes a patch costs in the message beyond its cells (field names and numbers).
-const PATCH_OVERHEAD_BYTES: usize = 64;
+const PATCH_OVERHEAD_BYTES: usize = 80;
 
 /// Hulls are sent when they change and at least this often, s.
 pub const HULL_REFRESH_S: f64 = 5.0;
@@ -39,6 +40,10 @@ pub struct MapDeltas {
     sent: Vec<Option<Vec<i8>>>,
     /// The next tile to refresh.
     cursor: usize,
+    /// The grid's write count when it was last read.
+    seen_writes: u64,
+    /// Tiles written since they were last compared (or that did not fit the budget).
+    dirty: Vec<bool>,
     budget_bytes: usize,
     hulls_sent: Option<(u64, f64)>,
 }
@@ -54,6 +59,8 @@ impl MapDeltas {
             tiles,
             sent: vec![None; tiles[0] * tiles[1]],
             cursor: 0,
+            seen_writes: 0,
+            dirty: vec![false; tiles[0] * tiles[1]],
             budget_bytes,
             hulls_sent: None,
         }
@@ -136,8 +143,14 @@ impl MapDeltas {
             update.hulls = Some(rounded);
             self.hulls_sent = Some((revision, time_s));
         }
-        // Changed tiles, most changed first.
+        // Changed tiles, most changed first; only tiles written since they were last looked
+        // at can have changed.
+        for (d, stamp) in self.dirty.iter_mut().zip(grid.block_stamps()) {
+            *d |= *stamp > self.seen_writes;
+        }
+        self.seen_writes = grid.writes();
         let mut changed: Vec<(usize, usize, Vec<i8>)> = (0..self.sent.len())
+            .filter(|&t| self.dirty[t])
             .filter_map(|t| {
                 let now = self.tile_cells(grid, t);
                 // Obstacles first: a changed cell that is or was occupied weighs 16.
@@ -157,17 +170,24 @@ impl MapDeltas {
                 (differing > 0).then_some((differing, t, now))
             })
             .collect();
+        self.dirty.fill(false);
         changed.sort_by(|a, b| b.0.cmp(&a.0).then(a.1.cmp(&b.1)));
         let mut carried = vec![false; self.sent.len()];
         let mut all_changes_fit = true;
         for (_, t, cells) in changed {
+            // Too little left for any tile: the rest wait (compressing them would be wasted).
+            if !all_changes_fit && used + 2 * PATCH_OVERHEAD_BYTES > self.budget_bytes {
+                self.dirty[t] = true;
+                continue;
+            }
             let Some(p) = self.patch(t, &cells) else {
                 continue;
             };
             let cost = p.cells.len() + PATCH_OVERHEAD_BYTES;
             if used + cost > self.budget_bytes && !update.patches.is_empty() {
                 all_changes_fit = false;
-                break;
+                self.dirty[t] = true;
+                continue;
             }
             used += cost;
             update.patches.push(p);
