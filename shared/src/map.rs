@@ -98,22 +98,18 @@ impl MapMirror {
     /// Applies `update` to `mirror` (starting a new mirror when there is none or the grid
     /// changed). Every patch is checked before any is written: a bad update changes nothing.
     pub fn apply(mirror: &mut Option<Self>, update: &MapUpdate) -> Result<(), MapMirrorError> {
-        let mut fresh = match mirror.take() {
-            Some(m) if m.same_grid(update) => Ok(m),
-            other => {
-                let made = Self::for_grid(update);
-                if made.is_err() {
-                    *mirror = other;
-                }
-                made
-            }
-        }?;
-        let decoded: Result<Vec<(&MapPatch, Vec<i8>)>, MapMirrorError> = update
+        // A new grid geometry needs a new mirror; check it can be made before anything else.
+        let fresh = match mirror.as_ref() {
+            Some(m) if m.same_grid(update) => None,
+            _ => Some(Self::for_grid(update)?),
+        };
+        let (rows, cols) = (u64::from(update.rows), u64::from(update.cols));
+        let decoded = update
             .patches
             .iter()
             .map(|p| {
-                let fits = u64::from(p.row) + u64::from(p.rows) <= u64::from(fresh.rows)
-                    && u64::from(p.col) + u64::from(p.cols) <= u64::from(fresh.cols);
+                let fits = u64::from(p.row) + u64::from(p.rows) <= rows
+                    && u64::from(p.col) + u64::from(p.cols) <= cols;
                 if !fits {
                     return Err(MapMirrorError::OutOfGrid {
                         row: p.row,
@@ -124,7 +120,7 @@ impl MapMirror {
                 }
                 Ok((p, p.decode()?))
             })
-            .collect();
+            .collect::<Result<Vec<(&MapPatch, Vec<i8>)>, MapMirrorError>>()?;
         let hull_ok = update
             .hulls
             .iter()
@@ -132,28 +128,35 @@ impl MapMirror {
             .flatten()
             .all(|p| p.north_m.is_finite() && p.east_m.is_finite())
             && update.margin_m.is_finite();
-        let result = match (decoded, hull_ok) {
-            (Ok(decoded), true) => {
-                let cols = fresh.cols as usize;
-                for (p, cells) in decoded {
-                    for r in 0..p.rows as usize {
-                        let at = (p.row as usize + r) * cols + p.col as usize;
-                        let from = r * p.cols as usize;
-                        fresh.cells[at..at + p.cols as usize]
-                            .copy_from_slice(&cells[from..from + p.cols as usize]);
-                    }
-                }
-                if let Some(h) = &update.hulls {
-                    fresh.hulls = h.clone();
-                }
-                fresh.margin_m = update.margin_m;
-                Ok(())
+        if !hull_ok {
+            return Err(MapMirrorError::Hull);
+        }
+        // Everything checked: only now is anything written.
+        let m = match (fresh, mirror) {
+            (Some(made), slot) => slot.insert(made),
+            (None, Some(m)) => m,
+            (None, None) => {
+                return Err(MapMirrorError::Grid {
+                    rows: update.rows,
+                    cols: update.cols,
+                    resolution_m: update.resolution_m,
+                });
             }
-            (Err(e), _) => Err(e),
-            (Ok(_), false) => Err(MapMirrorError::Hull),
         };
-        *mirror = Some(fresh);
-        result
+        let width = m.cols as usize;
+        for (p, cells) in decoded {
+            for r in 0..p.rows as usize {
+                let at = (p.row as usize + r) * width + p.col as usize;
+                let from = r * p.cols as usize;
+                m.cells[at..at + p.cols as usize]
+                    .copy_from_slice(&cells[from..from + p.cols as usize]);
+            }
+        }
+        if let Some(h) = &update.hulls {
+            m.hulls = h.clone();
+        }
+        m.margin_m = update.margin_m;
+        Ok(())
     }
 
     /// Everything known, as one update: every tile of `tile` × `tile` cells holding a known
@@ -240,7 +243,7 @@ mod tests {
         corrupt.cells = "????".into();
         for bad in [
             update(vec![good.clone(), outside]),
-            update(vec![good.clone(), corrupt]),
+            update(vec![good.clone(), corrupt.clone()]),
             MapUpdate {
                 hulls: Some(vec![vec![NorthEast {
                     north_m: f64::NAN,
@@ -251,6 +254,11 @@ mod tests {
             MapUpdate {
                 rows: 0,
                 ..update(vec![])
+            },
+            // A new geometry with a bad patch: the old mirror stays.
+            MapUpdate {
+                resolution_m: 0.25,
+                ..update(vec![corrupt.clone()])
             },
             MapUpdate {
                 resolution_m: f64::INFINITY,

@@ -312,9 +312,8 @@ impl VesselStack {
             && let (Some((x, _)), Some(rig)) = (self.navigator.estimate(), self.map.camera(camera))
         {
             let scan = crate::mapping::beams::measure(rig, &c.slam, [x[3], x[4]], detections);
-            let slam = c.slam;
             self.navigator
-                .on_beams(time_s, &scan, self.map.grid(), &slam);
+                .on_beams(time_s, &scan, self.map.grid(), &c.slam);
         }
         let pose = match (by_estimate, self.navigator.estimate()) {
             (false, _) => truth,

@@ -717,20 +717,7 @@ pub fn buoy_field(n: usize, buoys: &[([f64; 2], f64)]) -> crate::guidance::plann
 
 /// Marks the cells of a buoy at (north, east) of `radius` occupied.
 pub fn mark_buoy(grid: &mut crate::mapping::grid::OccupancyGrid, centre: [f64; 2], radius: f64) {
-    let r = grid.config().resolution_m;
-    let [rows, cols] = grid.size();
-    let span = |c: f64, lo: f64, n: usize| {
-        let a = ((c - radius - lo) / r).floor().max(0.0) as usize;
-        a.min(n)..(((c + radius - lo) / r).ceil().max(0.0) as usize + 1).min(n)
-    };
-    for i in span(centre[0], grid.config().north_m[0], rows) {
-        for j in span(centre[1], grid.config().east_m[0], cols) {
-            let g = grid.centre([i, j]);
-            if (g.x - centre[0]).hypot(g.y - centre[1]) < radius {
-                grid.set_log_odds([i, j], 3.0);
-            }
-        }
-    }
+    grid.set_disc(nalgebra::Vector2::from(centre), radius, 3.0);
 }
 
 /// A* from scratch (the `pathfinding` crate) over the planner's transitions: cost and the
@@ -980,17 +967,17 @@ pub fn map_link_row(seconds: usize) -> anyhow::Result<Row> {
         MapMirror::apply(&mut shore, &update)?;
         // The baseline: every known tile, whole, every second.
         let start = Instant::now();
-        let whole = shared::messages::MapUpdate {
-            full: true,
-            patches: Vec::new(),
-            ..update.clone()
+        let copy = MapMirror {
+            resolution_m: update.resolution_m,
+            origin: update.origin,
+            rows: update.rows,
+            cols: update.cols,
+            cells: grid.cells().iter().map(|l| quantise(*l)).collect(),
+            hulls: Vec::new(),
+            margin_m: update.margin_m,
         };
-        MapMirror::apply(&mut vessel_copy, &whole)?;
-        let copy = vessel_copy.as_mut().context("made")?;
-        for (c, l) in copy.cells.iter_mut().zip(grid.cells()) {
-            *c = quantise(*l);
-        }
         let key_frame = copy.snapshot(crate::mapping::link::TILE_CELLS as u32);
+        vessel_copy = Some(copy);
         base_ms.push(start.elapsed().as_secs_f64() * 1e3);
         base_bytes.push(serde_json::to_string(&key_frame)?.len() as f64);
     }
@@ -998,8 +985,7 @@ pub fn map_link_row(seconds: usize) -> anyhow::Result<Row> {
     for extra in 0..600 {
         let update = deltas.next(&grid, (seconds + extra) as f64, (0, &[]), 2.5);
         MapMirror::apply(&mut shore, &update)?;
-        let target = vessel_copy.as_ref().map(|c| &c.cells);
-        if shore.as_ref().map(|m| &m.cells) == target {
+        if shore.as_ref().map(|m| &m.cells) == vessel_copy.as_ref().map(|c| &c.cells) {
             settled = Some(extra);
             break;
         }

@@ -92,17 +92,8 @@ fn one_scan_of_mapped_buoys_pulls_an_offset_estimate_towards_the_truth() {
         ..GridConfig::default()
     })
     .expect("valid");
-    let [rows, cols] = grid.size();
-    for i in 0..rows {
-        for j in 0..cols {
-            let g = grid.centre([i, j]);
-            if buoys
-                .iter()
-                .any(|&(n, e, r)| (g - Vector2::new(n, e)).norm() < r)
-            {
-                grid.set_log_odds([i, j], 4.0);
-            }
-        }
+    for &(n, e, r) in &buoys {
+        grid.set_disc(Vector2::new(n, e), r, 4.0);
     }
     let pose = CameraPose::of(
         &camera.mount(),

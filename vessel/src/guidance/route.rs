@@ -348,14 +348,8 @@ mod tests {
             ..GridConfig::default()
         })
         .expect("a valid grid");
-        let [rows, cols] = grid.size();
-        for i in 0..rows {
-            for j in 0..cols {
-                let g = grid.centre([i, j]);
-                if buoys.iter().any(|&(n, e, r)| (g.x - n).hypot(g.y - e) < r) {
-                    grid.set_log_odds([i, j], 3.0);
-                }
-            }
+        for &(n, e, r) in buoys {
+            grid.set_disc(Vector2::new(n, e), r, 3.0);
         }
         grid
     }

@@ -192,25 +192,26 @@ pub fn measure(
             stopped_by[j] = Some(k);
         }
     }
+    // Per pair of beams that stopped: the shared range error of one circle; the map's error:
+    // a shift δ of every mapped obstacle moves each beam's end by about dir_j · δ, so ρ_j by
+    // −ρ_j² dir_j · δ; on the diagonal, each beam's own (ρ² σ_b)².
+    let m2 = config.map_std_m.powi(2);
     let mut covariance = DMatrix::zeros(n, n);
     for i in 0..n {
         let Some(ki) = stopped_by[i] else { continue };
         for j in 0..n {
-            if stopped_by[j] == Some(ki) {
-                covariance[(i, j)] = inverse_depth[i] * inverse_depth[j] * circles[ki].2;
+            let Some(kj) = stopped_by[j] else { continue };
+            let (ri, rj) = (inverse_depth[i], inverse_depth[j]);
+            let cos = (azimuth_rad[i] - azimuth_rad[j]).cos();
+            let mut c = if ki == kj {
+                ri * rj * circles[ki].2
+            } else {
+                0.0
+            };
+            if i == j {
+                c += (ri * ri * config.beam_std_m).powi(2);
             }
-        }
-        covariance[(i, i)] += (inverse_depth[i].powi(2) * config.beam_std_m).powi(2);
-    }
-    // The map's error: a shift δ of every mapped obstacle moves each beam's end by about
-    // dir_j · δ, so ρ_j by −ρ_j² dir_j · δ.
-    let m2 = config.map_std_m.powi(2);
-    for i in 0..n {
-        for j in 0..n {
-            if stopped_by[i].is_some() && stopped_by[j].is_some() {
-                let cos = (azimuth_rad[i] - azimuth_rad[j]).cos();
-                covariance[(i, j)] += (inverse_depth[i] * inverse_depth[j]).powi(2) * m2 * cos;
-            }
+            covariance[(i, j)] = c + (ri * rj).powi(2) * m2 * cos;
         }
     }
     BeamScan {
@@ -322,18 +323,6 @@ mod tests {
         .expect("valid")
     }
 
-    /// Marks every cell whose centre is within `radius` of (n, e).
-    fn disc(grid: &mut OccupancyGrid, n: f64, e: f64, radius: f64) {
-        let [rows, cols] = grid.size();
-        for i in 0..rows {
-            for j in 0..cols {
-                if (grid.centre([i, j]) - Vector2::new(n, e)).norm() < radius {
-                    grid.set_log_odds([i, j], 4.0);
-                }
-            }
-        }
-    }
-
     /// The reference: march the beam in steps of 1 mm.
     fn marched(grid: &OccupancyGrid, origin: Vector2<f64>, azimuth: f64, max: f64) -> f64 {
         let dir = Vector2::new(azimuth.cos(), azimuth.sin());
@@ -356,7 +345,7 @@ mod tests {
         let mut rng = ChaCha8Rng::seed_from_u64(47);
         for _ in 0..12 {
             let (n, e) = (rng.random_range(-15.0..15.0), rng.random_range(-15.0..15.0));
-            disc(&mut grid, n, e, rng.random_range(0.2..1.0));
+            grid.set_disc(Vector2::new(n, e), rng.random_range(0.2..1.0), 4.0);
         }
         let mut hits = 0;
         for _ in 0..2000 {
@@ -379,7 +368,7 @@ mod tests {
         assert!(hits > 200, "the scene is hit often: {hits}");
         // Axis-aligned beams (a zero direction component).
         let mut grid = small_grid();
-        disc(&mut grid, 10.0, 0.1, 0.6);
+        grid.set_disc(Vector2::new(10.0, 0.1), 0.6, 4.0);
         let at = Vector2::new(0.1, 0.1);
         let rho = cast(&grid, at, 0.0, 25.0, 2.0);
         assert!((1.0 / rho - marched(&grid, at, 0.0, 25.0).recip()).abs() < 2e-3);
@@ -503,7 +492,7 @@ mod tests {
         );
         let mut dets = Vec::new();
         for &(n, e, radius) in &world {
-            disc(&mut grid, n, e, radius);
+            grid.set_disc(Vector2::new(n, e), radius, 4.0);
             let rel = Vector2::new(n, e) - pose.position_ned_m.xy();
             let range = rel.norm();
             dets.push(detection_at(

@@ -377,6 +377,26 @@ impl OccupancyGrid {
         self.stamp((i, i), (j, j));
     }
 
+    /// Sets every cell whose centre lies within `radius_m` of `centre` (north, east) to
+    /// `log_odds` (a hand-built scene: a buoy mapped where it is).
+    pub fn set_disc(&mut self, centre: Vector2<f64>, radius_m: f64, log_odds: f32) {
+        let c = &self.config;
+        let r = c.resolution_m;
+        let span = |mid: f64, lo: f64, n: usize| {
+            let a = ((mid - radius_m - lo) / r).floor().max(0.0) as usize;
+            a.min(n)..(((mid + radius_m - lo) / r).ceil().max(0.0) as usize + 1).min(n)
+        };
+        let rows = span(centre.x, c.north_m[0], self.size[0]);
+        let cols = span(centre.y, c.east_m[0], self.size[1]);
+        for i in rows {
+            for j in cols.clone() {
+                if (self.centre([i, j]) - centre).norm() < radius_m {
+                    self.set_log_odds([i, j], log_odds);
+                }
+            }
+        }
+    }
+
     /// The occupancy probability of cell [i, j].
     pub fn probability(&self, cell: [usize; 2]) -> f64 {
         1.0 / (1.0 + (-f64::from(self.log_odds(cell))).exp())
