@@ -2,6 +2,7 @@
 //! 2014 paper, with its simulator. One module per paper section; pure cores that take time as
 //! an argument; the async shell in [`services`].
 
+pub mod acoustics;
 pub mod allocation;
 pub mod autonomy;
 pub mod bench;

@@ -3,6 +3,7 @@
 //! in a world without a bus. Pure and deterministic: time is passed in
 //! and randomness comes from the world's seeded generator.
 
+pub mod acoustics;
 pub mod camera_scenes;
 pub mod cameras;
 pub mod courses;

@@ -1,0 +1,224 @@
+//! The pinger and the hydrophones: what four channels sampled at 500 kHz hear.
+//!
+//! The pinger emits a tone of [`PingerSpec::pulse_s`] every [`PingerSpec::period_s`], its
+//! envelope ringing up and down with time constant Q / (π f) (a transducer of quality Q =
+//! [`PingerSpec::ring_cycles`]). Each hydrophone hears two paths: the direct one, and the
+//! surface reflection from the image source at the mirrored depth, inverted (a pressure-release
+//! surface) and weakened by the surface's roughness with Rayleigh's coherent reflection
+//! coefficient μ = exp(−2 (k σ sin θ)²) (σ the waves' RMS height, θ the grazing angle). Each
+//! path's pressure falls with range as R^{−n/2} (intensity as R⁻ⁿ, eq. 48) and with
+//! absorption. The delay of every sample is computed from where the hydrophone is at that
+//! sample (the vessel moves and turns during a ping, so Doppler and the array's rotation are
+//! in the samples). Then white ambient noise and a 16-bit ADC that clips.
+//!
+//! The front end hands the processor one window of [`WINDOW_S`] per ping, the ping landing a
+//! random 3-8 ms after its start (a recorder that keeps a ring buffer and cuts a block each
+//! period); windows of noise alone are what the detector's tests feed it.
+
+use nalgebra::Vector3;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rand_distr::StandardNormal;
+use serde::{Deserialize, Serialize};
+
+use crate::acoustics::geometry::rotation;
+use crate::acoustics::signal::PingWindow;
+use crate::acoustics::{AcousticsConfig, HYDROPHONES};
+
+/// One recorded window, s.
+pub const WINDOW_S: f64 = 0.02;
+
+/// A pinger and the water it is in (the world file's `[pinger]`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PingerSpec {
+    /// Where it is, m north of the datum.
+    pub north_m: f64,
+    /// m east.
+    pub east_m: f64,
+    /// m below the surface.
+    pub depth_m: f64,
+    /// Its tone, Hz.
+    pub frequency_hz: f64,
+    /// Each ping's length, s.
+    pub pulse_s: f64,
+    /// Time between pings, s.
+    pub period_s: f64,
+    /// When the first ping leaves, s.
+    pub first_ping_s: f64,
+    /// The pressure amplitude 1 m from it, in ADC codes (the hydrophones' gain folded in).
+    pub amplitude_at_1m: f64,
+    /// The transducer's quality factor (its ring-up), cycles.
+    pub ring_cycles: f64,
+    /// The water's speed of sound, m/s.
+    pub sound_speed_mps: f64,
+    /// Absorption, dB/m (seawater at 37 kHz: about 0.01).
+    pub absorption_db_per_m: f64,
+    /// Eq. 48's n on intensity: 2 spherical spreading, 1 cylindrical (shallow water).
+    pub spreading_exponent: f64,
+    /// RMS of the ambient noise at each hydrophone, ADC codes.
+    pub noise_rms: f64,
+    /// RMS height of the surface's roughness (waves), m.
+    pub surface_rms_m: f64,
+}
+
+impl Default for PingerSpec {
+    fn default() -> Self {
+        Self {
+            north_m: 0.0,
+            east_m: 0.0,
+            depth_m: 3.0,
+            frequency_hz: 37_500.0,
+            pulse_s: 0.004,
+            period_s: 2.0,
+            first_ping_s: 0.5,
+            amplitude_at_1m: 8000.0,
+            ring_cycles: 3.0,
+            sound_speed_mps: 1500.0,
+            absorption_db_per_m: 0.01,
+            spreading_exponent: 2.0,
+            noise_rms: 30.0,
+            surface_rms_m: 0.05,
+        }
+    }
+}
+
+impl PingerSpec {
+    /// Its position in NED, m.
+    pub fn position_ned(&self) -> Vector3<f64> {
+        Vector3::new(self.north_m, self.east_m, self.depth_m)
+    }
+
+    /// When ping `k` leaves, s.
+    pub fn emission_s(&self, k: u64) -> f64 {
+        self.first_ping_s + k as f64 * self.period_s
+    }
+
+    /// Everything physical is physical.
+    pub fn validate(&self) -> Result<(), String> {
+        let positive = [
+            ("depth_m", self.depth_m),
+            ("frequency_hz", self.frequency_hz),
+            ("pulse_s", self.pulse_s),
+            ("period_s", self.period_s),
+            ("amplitude_at_1m", self.amplitude_at_1m),
+            ("ring_cycles", self.ring_cycles),
+            ("sound_speed_mps", self.sound_speed_mps),
+            ("spreading_exponent", self.spreading_exponent),
+        ];
+        for (name, v) in positive {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(format!("pinger.{name} must be positive, got {v}"));
+            }
+        }
+        let non_negative = [
+            ("north_m", self.north_m.abs()),
+            ("east_m", self.east_m.abs()),
+            ("first_ping_s", self.first_ping_s),
+            ("absorption_db_per_m", self.absorption_db_per_m),
+            ("noise_rms", self.noise_rms),
+            ("surface_rms_m", self.surface_rms_m),
+        ];
+        for (name, v) in non_negative {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(format!(
+                    "pinger.{name} must be finite and not negative, got {v}"
+                ));
+            }
+        }
+        if self.pulse_s + 0.01 > self.period_s || self.pulse_s > 0.01 {
+            return Err("pinger.pulse_s must be at most 10 ms and well inside the period".into());
+        }
+        Ok(())
+    }
+}
+
+/// The vessel's true pose at a time: body origin in NED, roll, pitch, yaw.
+pub type TruePose = (Vector3<f64>, [f64; 3]);
+
+/// Four hydrophones on the hull and their ADC.
+#[derive(Debug, Clone)]
+pub struct HydrophoneArray {
+    body: [[f64; 3]; HYDROPHONES],
+    sample_rate_hz: f64,
+    rng: ChaCha8Rng,
+}
+
+impl HydrophoneArray {
+    /// The array of `config` (its mounts and sample rate), noise from `seed`.
+    pub fn new(config: &AcousticsConfig, seed: u64) -> Self {
+        Self {
+            body: config.hydrophones_m,
+            sample_rate_hz: config.sample_rate_hz,
+            rng: ChaCha8Rng::seed_from_u64(seed ^ 0xac0_5715),
+        }
+    }
+
+    /// The window recorded round the ping `pinger` emits at `emission_s`, the vessel's true
+    /// pose at a time given by `pose_at` (read when the window opens and closes, and moved
+    /// linearly between); noise alone when `silent` (for the detector's tests).
+    pub fn record(
+        &mut self,
+        pinger: &PingerSpec,
+        emission_s: f64,
+        pose_at: impl Fn(f64) -> TruePose,
+        silent: bool,
+    ) -> PingWindow {
+        let fs = self.sample_rate_hz;
+        let n = (WINDOW_S * fs).round() as usize;
+        let s = pinger.position_ned();
+        let image = Vector3::new(s.x, s.y, -s.z);
+        let c = pinger.sound_speed_mps;
+        let (p_mid, rpy_mid) = pose_at(emission_s);
+        let centre = p_mid + rotation(rpy_mid) * Vector3::from(self.body[0]);
+        let pre = self.rng.random_range(0.003..0.008);
+        let start_s = emission_s + (centre - s).norm() / c - pre;
+        let end_s = start_s + n as f64 / fs;
+        let at = |t: f64| {
+            let (p, rpy) = pose_at(t);
+            let r = rotation(rpy);
+            self.body.map(|h| p + r * Vector3::from(h))
+        };
+        let (h_start, h_end) = (at(start_s), at(end_s));
+        let omega = 2.0 * std::f64::consts::PI * pinger.frequency_hz;
+        let k_wave = omega / c;
+        let ring = pinger.ring_cycles / (std::f64::consts::PI * pinger.frequency_hz);
+        let envelope = |tau: f64| {
+            if tau <= 0.0 {
+                0.0
+            } else if tau < pinger.pulse_s {
+                1.0 - (-tau / ring).exp()
+            } else {
+                (1.0 - (-pinger.pulse_s / ring).exp()) * (-(tau - pinger.pulse_s) / ring).exp()
+            }
+        };
+        let spread = |d: f64| {
+            pinger.amplitude_at_1m
+                * d.max(0.1).powf(-pinger.spreading_exponent / 2.0)
+                * 10f64.powf(-pinger.absorption_db_per_m * d / 20.0)
+        };
+        let mut samples: [Vec<i16>; HYDROPHONES] = std::array::from_fn(|_| Vec::with_capacity(n));
+        for (ch, out) in samples.iter_mut().enumerate() {
+            for i in 0..n {
+                let frac = i as f64 / n as f64;
+                let h = h_start[ch] + (h_end[ch] - h_start[ch]) * frac;
+                let t = start_s + i as f64 / fs;
+                let mut p = 0.0;
+                if !silent {
+                    let d = (h - s).norm();
+                    let tau = t - emission_s - d / c;
+                    p += spread(d) * envelope(tau) * (omega * tau).sin();
+                    let d_image = (h - image).norm();
+                    let grazing = ((s.z + h.z.max(0.0)) / d_image).clamp(0.0, 1.0);
+                    let mu = (-2.0 * (k_wave * pinger.surface_rms_m * grazing).powi(2)).exp();
+                    let tau = t - emission_s - d_image / c;
+                    p -= mu * spread(d_image) * envelope(tau) * (omega * tau).sin();
+                }
+                let noise: f64 = self.rng.sample(StandardNormal);
+                p += pinger.noise_rms * noise;
+                out.push(p.round().clamp(i16::MIN as f64, i16::MAX as f64) as i16);
+            }
+        }
+        PingWindow { start_s, samples }
+    }
+}
