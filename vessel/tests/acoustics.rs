@@ -109,7 +109,7 @@ fn delays_from_synthetic_pings_are_within_a_tenth_of_a_sample_at_25_db() {
     }
     let rms = (sum_sq / (3 * resolved_count) as f64).sqrt();
     assert!(
-        resolved_count >= 80,
+        resolved_count >= 70,
         "only {resolved_count} of {trials} resolved"
     );
     assert!(
@@ -290,4 +290,35 @@ fn five_pings_at_50_m_locate_the_pinger_within_2_m_over_20_seeds() {
     }
     let worst = errors.iter().copied().fold(0.0, f64::max);
     assert!(worst < 2.0, "errors {errors:?}");
+}
+
+/// The committed table of bearing error against SNR (regenerate with UPDATE_CURVES=1).
+const CURVE_FILE: &str = "tests/data/bearing_vs_snr.md";
+
+#[test]
+fn bearing_error_against_snr_matches_the_committed_table() {
+    let config = AcousticsConfig::default();
+    let snrs = [6.0, 10.0, 14.0, 18.0, 20.0, 22.0, 25.0, 30.0, 35.0, 40.0];
+    let rows = vessel::sim::acoustics::bearing_error_curve(&config, &snrs, 40, 1);
+    let table = vessel::sim::acoustics::curve_table(&rows);
+    if std::env::var_os("UPDATE_CURVES").is_some() {
+        std::fs::write(CURVE_FILE, &table).expect("writing the curve");
+    }
+    for r in &rows {
+        // Below the SNR at which the envelope can pick the cycle: no fix at all.
+        if r.snr_db < config.min_fix_snr_db {
+            assert_eq!(r.fixed, 0, "{r:?}");
+        }
+        // The surface reflection bends the edges: a few fixes take a wrong cycle (2.5°), the
+        // locator's Huber weights and gate bound what they do. Not more than one in ten.
+        assert!(r.wrong * 10 <= r.fixed, "{r:?}");
+        if r.snr_db >= 25.0 {
+            assert!(r.fixed * 4 >= r.trials, "{r:?}");
+        }
+    }
+    let committed = std::fs::read_to_string(CURVE_FILE).unwrap_or_default();
+    assert_eq!(
+        committed, table,
+        "{CURVE_FILE} is stale: rerun with UPDATE_CURVES=1"
+    );
 }

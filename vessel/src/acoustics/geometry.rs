@@ -29,9 +29,15 @@ use super::{AcousticsConfig, HYDROPHONES};
 /// The best set of whole cycles must score this much (a χ²-like sum) below the next best.
 pub const RESOLVE_MARGIN: f64 = 6.0;
 
-/// How far from unit length a plane-wave direction may be (curvature of the wavefront near
-/// the pinger, the sound speed), as a sigma.
-pub const UNIT_NORM_STD: f64 = 0.05;
+/// How far from unit length a plane-wave direction may be, as a sigma: the wavefront's
+/// curvature near the pinger, the sound speed, and above all the surface reflection, which
+/// biases the deep hydrophone's delay (a tight constraint there made the resolver trade a
+/// cycle on a good horizontal baseline for the deep one's bias, turning the bearing 2.5°).
+pub const UNIT_NORM_STD: f64 = 0.2;
+
+/// The envelope edges' error no ping is better than: the surface reflection arrives within
+/// tens of µs at range and bends the edges, s.
+pub const EDGE_FLOOR_S: f64 = 3e-6;
 
 /// The three baselines h_c − h₀ as rows.
 pub fn baselines(h: &[[f64; 3]; HYDROPHONES]) -> Matrix3<f64> {
@@ -141,7 +147,8 @@ pub fn resolve(
                 }
                 let mut score = 0.0;
                 for m in 0..3 {
-                    score += ((tau[m] - obs.edge_delay_s[m]) / obs.edge_std_s[m]).powi(2);
+                    let std = obs.edge_std_s[m].hypot(EDGE_FLOOR_S);
+                    score += ((tau[m] - obs.edge_delay_s[m]) / std).powi(2);
                 }
                 let u = -c * (b_inv * tau);
                 score += ((u.norm() - 1.0) / UNIT_NORM_STD).powi(2);
@@ -284,7 +291,7 @@ pub fn fix(
         b_inv * rhs
     };
     let range = amplitude_range(obs, delays, config)
-        .filter(|&(r0, _)| (cosine(r0).norm() - 1.0).abs() < 2.0 * UNIT_NORM_STD);
+        .filter(|&(r0, _)| (cosine(r0).norm() - 1.0).abs() < 0.1);
     let u_body = match range {
         Some((r0, _)) => cosine(r0),
         None => -c * (b_inv * delays.delay_s),

@@ -79,7 +79,7 @@ impl Default for AcousticsConfig {
             edge_cycles: 2.0,
             decimation: 4,
             detection_snr_db: 12.0,
-            min_fix_snr_db: 20.0,
+            min_fix_snr_db: 22.0,
             min_pulse_s: 1.0e-3,
             spreading_exponent: 2.0,
             timing_floor_s: 0.2e-6,

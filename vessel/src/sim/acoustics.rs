@@ -222,3 +222,132 @@ impl HydrophoneArray {
         PingWindow { start_s, samples }
     }
 }
+
+/// One SNR's row of the bearing-error curve.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CurveRow {
+    /// The in-band SNR at the array, dB (set by the pinger's amplitude).
+    pub snr_db: f64,
+    /// Windows in which a ping was detected, of `trials`.
+    pub detected: usize,
+    /// Pings that gave a fix (cycles resolved).
+    pub fixed: usize,
+    /// RMS bearing error of the fixes, degrees.
+    pub bearing_rms_deg: f64,
+    /// RMS elevation error of the fixes, degrees.
+    pub elevation_rms_deg: f64,
+    /// Fixes more than 2° off in bearing (a wrong fix, where none is the right answer).
+    pub wrong: usize,
+    /// Trials.
+    pub trials: usize,
+}
+
+/// Bearing error against SNR: a pinger 50 m off at 3 m depth, the vessel still with a level
+/// array at a random heading (the truth pose given to the processing: this is the acoustics
+/// alone), surface reflection on; the SNR is set by the pinger's amplitude against the fixed
+/// noise, measured in the fine band as [`crate::acoustics::signal::PingDetector::in_band_snr_db`].
+pub fn bearing_error_curve(
+    config: &AcousticsConfig,
+    snrs_db: &[f64],
+    trials: usize,
+    seed: u64,
+) -> Vec<CurveRow> {
+    use crate::acoustics::geometry::{self, ArrayPose};
+    use crate::acoustics::signal::PingDetector;
+    let mut detector = PingDetector::new(config);
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let base = PingerSpec::default();
+    let range = 50.0;
+    snrs_db
+        .iter()
+        .map(|&snr| {
+            // The direct path's amplitude at 50 m that gives this SNR.
+            let noise = base.noise_rms;
+            let at_range =
+                2.0 * noise * (10f64.powf(snr / 10.0) / detector.band_len() as f64).sqrt();
+            let amplitude_at_1m =
+                at_range * range * 10f64.powf(base.absorption_db_per_m * range / 20.0);
+            let (mut detected, mut fixed, mut wrong) = (0, 0, 0);
+            let (mut b2, mut e2) = (0.0, 0.0);
+            for t in 0..trials {
+                let bearing: f64 = rng.random_range(-std::f64::consts::PI..std::f64::consts::PI);
+                let yaw: f64 = rng.random_range(-std::f64::consts::PI..std::f64::consts::PI);
+                let pinger = PingerSpec {
+                    north_m: range * bearing.cos(),
+                    east_m: range * bearing.sin(),
+                    amplitude_at_1m,
+                    first_ping_s: 0.0,
+                    ..base.clone()
+                };
+                let pose_at = |_t: f64| (Vector3::zeros(), [0.0, 0.0, yaw]);
+                let mut array = HydrophoneArray::new(config, seed ^ (t as u64) << 8);
+                let window = array.record(&pinger, 0.0, pose_at, false);
+                let Ok(obs) = detector.observe(&window) else {
+                    continue;
+                };
+                detected += 1;
+                let Ok(resolved) = geometry::resolve(&obs, config, None) else {
+                    continue;
+                };
+                fixed += 1;
+                let pose = ArrayPose {
+                    position_ned_m: Vector3::zeros(),
+                    rpy_rad: [0.0, 0.0, yaw],
+                    position_cov: nalgebra::Matrix3::zeros(),
+                    rpy_std_rad: [0.0; 3],
+                };
+                let fix = geometry::fix(&obs, &resolved, &pose, config);
+                let h0 = fix.origin_ned_m;
+                let s = pinger.position_ned();
+                let true_bearing = (s.y - h0.y).atan2(s.x - h0.x);
+                let true_elevation = ((s.z - h0.z) / (s - h0).norm()).asin();
+                let eb = crate::kinematics::wrap_angle(fix.bearing_rad - true_bearing);
+                let ee = fix.elevation_rad - true_elevation;
+                if eb.abs() > 2f64.to_radians() {
+                    wrong += 1;
+                }
+                b2 += eb * eb;
+                e2 += ee * ee;
+            }
+            let n = fixed.max(1) as f64;
+            CurveRow {
+                snr_db: snr,
+                detected,
+                fixed,
+                bearing_rms_deg: (b2 / n).sqrt().to_degrees(),
+                elevation_rms_deg: (e2 / n).sqrt().to_degrees(),
+                wrong,
+                trials,
+            }
+        })
+        .collect()
+}
+
+/// The curve as the Markdown table committed in `docs/acoustics.md`.
+pub fn curve_table(rows: &[CurveRow]) -> String {
+    let mut out = String::from(
+        "| in-band SNR (dB) | detected | fixed | bearing RMS (°) | elevation RMS (°) | wrong fixes |\n\
+         |---:|---:|---:|---:|---:|---:|\n",
+    );
+    for r in rows {
+        let rms = |v: f64| {
+            if r.fixed > 0 {
+                format!("{v:.3}")
+            } else {
+                "—".into()
+            }
+        };
+        out.push_str(&format!(
+            "| {:.0} | {}/{} | {}/{} | {} | {} | {} |\n",
+            r.snr_db,
+            r.detected,
+            r.trials,
+            r.fixed,
+            r.trials,
+            rms(r.bearing_rms_deg),
+            rms(r.elevation_rms_deg),
+            r.wrong
+        ));
+    }
+    out
+}
