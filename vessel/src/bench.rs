@@ -27,6 +27,8 @@
 //!   change (a known buoy re-estimated; a new buoy on the plan) against A* from scratch (the
 //!   `pathfinding` crate over the same transitions) on the changed grid.
 //! - `dstar_lite_initial_1000x1000`: the first plan across 250 m against the same A*.
+//! - `acoustic_ping_4ch_500khz`: one ping window from raw samples to a fix, against a
+//!   time-domain cross-correlation of the raw samples at every lag.
 
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -1074,6 +1076,78 @@ pub fn dstar_initial_row(trials: u64) -> anyhow::Result<Row> {
     })
 }
 
+/// `acoustic_ping_4ch_500khz`: one ping window (4 channels × 20 ms at 500 kHz, a pinger 50 m
+/// off, surface reflection on) from raw samples to a fix (detection, delays, cycles, the
+/// direction), against a time-domain cross-correlation of the raw samples at every lag the
+/// array allows for the same three pairs. `realtime_factor` is signal seconds per
+/// processing second.
+pub fn acoustic_ping_row(pings: u64) -> anyhow::Result<Row> {
+    use crate::acoustics::AcousticsConfig;
+    use crate::acoustics::geometry::{self, ArrayPose};
+    use crate::acoustics::signal::{PingDetector, brute_force_delays};
+    use crate::sim::acoustics::{HydrophoneArray, PingerSpec, WINDOW_S};
+    let config = AcousticsConfig::default();
+    let mut detector = PingDetector::new(&config);
+    let max_lag = (geometry::baselines(&config.hydrophones_m)
+        .row_iter()
+        .map(|r| r.norm())
+        .fold(0.0, f64::max)
+        / config.sound_speed_mps
+        * config.sample_rate_hz)
+        .ceil() as usize
+        + 2;
+    let (mut ours_us, mut base_us) = (Vec::new(), Vec::new());
+    let mut heard = 0u64;
+    for k in 0..pings {
+        let bearing = k as f64 * 0.7;
+        let pinger = PingerSpec {
+            north_m: 50.0 * bearing.cos(),
+            east_m: 50.0 * bearing.sin(),
+            first_ping_s: 0.0,
+            ..PingerSpec::default()
+        };
+        let mut array = HydrophoneArray::new(&config, k);
+        let pose_at = |_t: f64| (nalgebra::Vector3::zeros(), [0.0, 0.0, 0.0]);
+        let window = array.record(&pinger, 0.0, pose_at, false);
+        let pose = ArrayPose {
+            position_ned_m: nalgebra::Vector3::zeros(),
+            rpy_rad: [0.0; 3],
+            position_cov: nalgebra::Matrix3::zeros(),
+            rpy_std_rad: [0.0; 3],
+        };
+        let start = Instant::now();
+        let fix = detector.observe(&window).ok().and_then(|obs| {
+            geometry::resolve(&obs, &config, None)
+                .ok()
+                .map(|r| geometry::fix(&obs, &r, &pose, &config))
+        });
+        ours_us.push(start.elapsed().as_secs_f64() * 1e6);
+        heard += u64::from(fix.is_some());
+        let start = Instant::now();
+        std::hint::black_box(brute_force_delays(&window, max_lag, config.sample_rate_hz));
+        base_us.push(start.elapsed().as_secs_f64() * 1e6);
+    }
+    anyhow::ensure!(heard > 0, "no ping gave a fix");
+    let (om, op) = timed_percentiles(ours_us);
+    let (bm, bp) = timed_percentiles(base_us);
+    Ok(Row {
+        name: "acoustic_ping_4ch_500khz",
+        figures: vec![
+            ("median_us", om),
+            ("p99_us", op),
+            ("realtime_factor", WINDOW_S * 1e6 / om),
+            ("fixes_per_ping", heard as f64 / pings as f64),
+        ],
+        baseline: "time_domain_xcorr_all_lags",
+        baseline_figures: vec![
+            ("median_us", bm),
+            ("p99_us", bp),
+            ("realtime_factor", WINDOW_S * 1e6 / bm),
+        ],
+        ratio: bm / om,
+    })
+}
+
 fn print_row(row: &Row, json: bool) {
     if json {
         println!("{}", row.to_json());
@@ -1138,6 +1212,9 @@ pub async fn run(args: BenchArgs) -> anyhow::Result<()> {
     }
     if wanted("dstar_lite_initial") {
         print_row(&dstar_initial_row(5)?, args.json);
+    }
+    if wanted("acoustic") {
+        print_row(&acoustic_ping_row(20)?, args.json);
     }
     if wanted("sim") {
         print_row(&sim_fleet_row(args.sim_seconds).await?, args.json);
@@ -1235,6 +1312,13 @@ mod tests {
             assert!(j["median_ms"].as_f64().expect("ours") > 0.0);
             assert!(j["baseline"]["median_ms"].as_f64().expect("A*") > 0.0);
         }
+    }
+
+    #[test]
+    fn acoustic_row_times_both_paths_on_the_same_windows() {
+        let row = acoustic_ping_row(2).expect("row");
+        assert!(row.ratio > 0.0 && row.ratio.is_finite());
+        assert!(row.figures[3].1 > 0.0, "the bench's pings give fixes");
     }
 
     #[test]

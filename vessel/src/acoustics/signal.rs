@@ -232,7 +232,10 @@ impl PingDetector {
         let power: Vec<f64> = (0..count)
             .map(|k| bands.iter().map(|b| b.fine[k].norm_sqr()).sum())
             .collect();
-        let noise = median(&power) * 4.0 / GAMMA4_MEDIAN / 4.0;
+        // Neighbouring samples share most of their boxcar: every fourth is as good for a
+        // median and a quarter of the work.
+        let sparse: Vec<f64> = power.iter().step_by(4).copied().collect();
+        let noise = median(&sparse) * 4.0 / GAMMA4_MEDIAN / 4.0;
         let noise = noise.max(f64::MIN_POSITIVE);
         let threshold = noise * 10f64.powf(self.config.detection_snr_db / 10.0);
         // The longest run above the threshold, bridging dips shorter than the filter.
@@ -289,11 +292,13 @@ impl PingDetector {
         let mut edge_noise = [0.0; HYDROPHONES];
         for (c, b) in bands.iter().enumerate() {
             let outside: Vec<f64> = (0..count)
+                .step_by(4)
                 .filter(|&k| k + guard < k0 || k > k1 + guard)
                 .map(|k| b.fine[k].norm_sqr())
                 .collect();
             let noise_c = median(&outside) / std::f64::consts::LN_2;
             let edge_outside: Vec<f64> = (0..count)
+                .step_by(4)
                 .filter(|&k| k + guard < k0 || k > k1 + guard)
                 .map(|k| b.edge[k] * b.edge[k])
                 .collect();
