@@ -1088,14 +1088,7 @@ pub fn acoustic_ping_row(pings: u64) -> anyhow::Result<Row> {
     use crate::sim::acoustics::{HydrophoneArray, PingerSpec, WINDOW_S};
     let config = AcousticsConfig::default();
     let mut detector = PingDetector::new(&config);
-    let max_lag = (geometry::baselines(&config.hydrophones_m)
-        .row_iter()
-        .map(|r| r.norm())
-        .fold(0.0, f64::max)
-        / config.sound_speed_mps
-        * config.sample_rate_hz)
-        .ceil() as usize
-        + 2;
+    let max_lag = (detector.max_delay_s() * config.sample_rate_hz).ceil() as usize + 2;
     let (mut ours_us, mut base_us) = (Vec::new(), Vec::new());
     let mut heard = 0u64;
     for k in 0..pings {

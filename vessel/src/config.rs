@@ -23,6 +23,15 @@ use crate::sim::thruster::{Side, ThrusterConfig};
 use crate::vision::camera::{CameraConfig, default_rig};
 use crate::vision::pipeline::VisionConfig;
 
+/// `Err("{section}.{name} must be positive, got {v}")` for the first field that is not a
+/// finite positive number.
+pub fn check_positive(section: &str, fields: &[(&str, f64)]) -> Result<(), String> {
+    match fields.iter().find(|(_, v)| !(v.is_finite() && *v > 0.0)) {
+        Some((name, v)) => Err(format!("{section}.{name} must be positive, got {v}")),
+        None => Ok(()),
+    }
+}
+
 /// RobotX remote operation.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]

@@ -93,22 +93,20 @@ impl Default for AcousticsConfig {
 impl AcousticsConfig {
     /// Everything the processing divides by or indexes with is sane.
     pub fn validate(&self) -> Result<(), String> {
-        let positive = [
-            ("frequency_hz", self.frequency_hz),
-            ("sample_rate_hz", self.sample_rate_hz),
-            ("sound_speed_mps", self.sound_speed_mps),
-            ("band_cycles", self.band_cycles),
-            ("edge_cycles", self.edge_cycles),
-            ("min_pulse_s", self.min_pulse_s),
-            ("spreading_exponent", self.spreading_exponent),
-            ("timing_floor_s", self.timing_floor_s),
-            ("amplitude_floor", self.amplitude_floor),
-        ];
-        for (name, v) in positive {
-            if !(v.is_finite() && v > 0.0) {
-                return Err(format!("acoustics.{name} must be positive, got {v}"));
-            }
-        }
+        crate::config::check_positive(
+            "acoustics",
+            &[
+                ("frequency_hz", self.frequency_hz),
+                ("sample_rate_hz", self.sample_rate_hz),
+                ("sound_speed_mps", self.sound_speed_mps),
+                ("band_cycles", self.band_cycles),
+                ("edge_cycles", self.edge_cycles),
+                ("min_pulse_s", self.min_pulse_s),
+                ("spreading_exponent", self.spreading_exponent),
+                ("timing_floor_s", self.timing_floor_s),
+                ("amplitude_floor", self.amplitude_floor),
+            ],
+        )?;
         if self.frequency_hz * 4.0 > self.sample_rate_hz {
             return Err(format!(
                 "acoustics: {} Hz is too close to the {} Hz sample rate's Nyquist limit",

@@ -28,8 +28,8 @@ use nalgebra::Complex;
 
 use super::{AcousticsConfig, HYDROPHONES};
 
-/// The median of a sum of four unit-mean exponentials (Gamma(4, 1/4)), times 4: the summed
-/// power's median over its mean is this / 4.
+/// The median of a sum of four unit-mean exponentials (Gamma(4, 1)): the summed power's
+/// median over one channel's mean noise power.
 const GAMMA4_MEDIAN: f64 = 3.672_060_748;
 
 /// One recorded window of the four channels.
@@ -109,6 +109,8 @@ pub struct PingDetector {
     config: AcousticsConfig,
     band_len: usize,
     edge_len: usize,
+    /// The longest delay the array allows between two hydrophones, s.
+    max_delay_s: f64,
     /// cos, −sin of the carrier at each sample of a window.
     oscillator: Vec<(f32, f32)>,
 }
@@ -129,10 +131,15 @@ impl PingDetector {
         if (band_len - edge_len) % 2 == 1 {
             edge_len -= 1;
         }
+        let max_baseline = super::geometry::baselines(&config.hydrophones_m)
+            .row_iter()
+            .map(|r| r.norm())
+            .fold(0.0, f64::max);
         Self {
             config: config.clone(),
             band_len,
             edge_len: edge_len.max(1),
+            max_delay_s: max_baseline / config.sound_speed_mps,
             oscillator: Vec::new(),
         }
     }
@@ -140,6 +147,11 @@ impl PingDetector {
     /// The configuration.
     pub fn config(&self) -> &AcousticsConfig {
         &self.config
+    }
+
+    /// The longest delay the array allows between hydrophone 0 and another, s.
+    pub fn max_delay_s(&self) -> f64 {
+        self.max_delay_s
     }
 
     /// The fine band-pass's length, samples.
@@ -235,8 +247,8 @@ impl PingDetector {
         // Neighbouring samples share most of their boxcar: every fourth is as good for a
         // median and a quarter of the work.
         let sparse: Vec<f64> = power.iter().step_by(4).copied().collect();
-        let noise = median(&sparse) * 4.0 / GAMMA4_MEDIAN / 4.0;
-        let noise = noise.max(f64::MIN_POSITIVE);
+        // One channel's mean noise power; the threshold is over it.
+        let noise = (median(&sparse) / GAMMA4_MEDIAN).max(f64::MIN_POSITIVE);
         let threshold = noise * 10f64.powf(self.config.detection_snr_db / 10.0);
         // The longest run above the threshold, bridging dips shorter than the filter.
         let bridge = (self.band_len as f64 / d).ceil() as usize;
@@ -267,14 +279,7 @@ impl PingDetector {
         }
         // The plateau: the fine boxcar wholly inside the pulse at every hydrophone (the
         // run starts with the first to hear it, and ends with the last).
-        let max_baseline = (1..HYDROPHONES)
-            .map(|c| {
-                super::geometry::baselines(&self.config.hydrophones_m)
-                    .row(c - 1)
-                    .norm()
-            })
-            .fold(0.0, f64::max);
-        let max_lag = (max_baseline / self.config.sound_speed_mps * fs / d).ceil() as isize + 2;
+        let max_lag = (self.max_delay_s * fs / d).ceil() as isize + 2;
         let lag = max_lag as usize;
         let (p0, p1) = (k0 + bridge + 1 + lag, k1.saturating_sub(bridge + 1 + lag));
         if p1 <= p0 + 2 {
@@ -290,18 +295,14 @@ impl PingDetector {
         let mut amplitude_std = [0.0; HYDROPHONES];
         let mut snr_sum = 0.0;
         let mut edge_noise = [0.0; HYDROPHONES];
+        let outside: Vec<usize> = (0..count)
+            .step_by(4)
+            .filter(|&k| k + guard < k0 || k > k1 + guard)
+            .collect();
         for (c, b) in bands.iter().enumerate() {
-            let outside: Vec<f64> = (0..count)
-                .step_by(4)
-                .filter(|&k| k + guard < k0 || k > k1 + guard)
-                .map(|k| b.fine[k].norm_sqr())
-                .collect();
-            let noise_c = median(&outside) / std::f64::consts::LN_2;
-            let edge_outside: Vec<f64> = (0..count)
-                .step_by(4)
-                .filter(|&k| k + guard < k0 || k > k1 + guard)
-                .map(|k| b.edge[k] * b.edge[k])
-                .collect();
+            let fine_outside: Vec<f64> = outside.iter().map(|&k| b.fine[k].norm_sqr()).collect();
+            let noise_c = median(&fine_outside) / std::f64::consts::LN_2;
+            let edge_outside: Vec<f64> = outside.iter().map(|&k| b.edge[k] * b.edge[k]).collect();
             edge_noise[c] = median(&edge_outside) / std::f64::consts::LN_2;
             let mean_power =
                 plateau.clone().map(|k| b.fine[k].norm_sqr()).sum::<f64>() / (p1 - p0) as f64;

@@ -96,21 +96,19 @@ impl PingerSpec {
 
     /// Everything physical is physical.
     pub fn validate(&self) -> Result<(), String> {
-        let positive = [
-            ("depth_m", self.depth_m),
-            ("frequency_hz", self.frequency_hz),
-            ("pulse_s", self.pulse_s),
-            ("period_s", self.period_s),
-            ("amplitude_at_1m", self.amplitude_at_1m),
-            ("ring_cycles", self.ring_cycles),
-            ("sound_speed_mps", self.sound_speed_mps),
-            ("spreading_exponent", self.spreading_exponent),
-        ];
-        for (name, v) in positive {
-            if !(v.is_finite() && v > 0.0) {
-                return Err(format!("pinger.{name} must be positive, got {v}"));
-            }
-        }
+        crate::config::check_positive(
+            "pinger",
+            &[
+                ("depth_m", self.depth_m),
+                ("frequency_hz", self.frequency_hz),
+                ("pulse_s", self.pulse_s),
+                ("period_s", self.period_s),
+                ("amplitude_at_1m", self.amplitude_at_1m),
+                ("ring_cycles", self.ring_cycles),
+                ("sound_speed_mps", self.sound_speed_mps),
+                ("spreading_exponent", self.spreading_exponent),
+            ],
+        )?;
         let non_negative = [
             ("north_m", self.north_m.abs()),
             ("east_m", self.east_m.abs()),

@@ -111,25 +111,23 @@ impl Default for VisionConfig {
 impl VisionConfig {
     /// Why these settings cannot be used, if they cannot.
     pub fn check(&self) -> Result<(), String> {
-        let positive = [
-            ("target_width_m", self.target_width_m),
-            ("target_height_m", self.target_height_m),
-            ("max_range_m", self.max_range_m),
-            ("inlier_px", self.inlier_px),
-            ("edge_sigma_px", self.edge_sigma_px),
-            ("attitude_sigma_deg", self.attitude_sigma_deg),
-            ("totem_radius_m", self.totem_radius_m),
-            ("totem_height_m", self.totem_height_m),
-            ("placard_half_width_m", self.placard_half_width_m),
-            ("placard_top_m", self.placard_top_m),
-            ("lamp_radius_m", self.lamp_radius_m),
-            ("lamp_top_m", self.lamp_top_m),
-        ];
-        for (name, v) in positive {
-            if !(v.is_finite() && v > 0.0) {
-                return Err(format!("vision.{name} must be positive, got {v}"));
-            }
-        }
+        crate::config::check_positive(
+            "vision",
+            &[
+                ("target_width_m", self.target_width_m),
+                ("target_height_m", self.target_height_m),
+                ("max_range_m", self.max_range_m),
+                ("inlier_px", self.inlier_px),
+                ("edge_sigma_px", self.edge_sigma_px),
+                ("attitude_sigma_deg", self.attitude_sigma_deg),
+                ("totem_radius_m", self.totem_radius_m),
+                ("totem_height_m", self.totem_height_m),
+                ("placard_half_width_m", self.placard_half_width_m),
+                ("placard_top_m", self.placard_top_m),
+                ("lamp_radius_m", self.lamp_radius_m),
+                ("lamp_top_m", self.lamp_top_m),
+            ],
+        )?;
         if !(0.0..=30.0).contains(&self.attitude_margin_deg) {
             return Err("vision.attitude_margin_deg must be 0-30".into());
         }
