@@ -331,6 +331,7 @@ fn check_mission(state: &AppState, id: &VesselId, spec: &MissionSpec) -> Result<
         } => position.to_local(0, &frame).map(|w| vec![w]),
         MissionSpec::StationKeep { position: None }
         | MissionSpec::ReturnHome
+        | MissionSpec::FindPinger
         | MissionSpec::Abort => return Ok(()),
     }
     .map_err(|e| ApiError::BadRequest(e.to_string()))?;

@@ -67,6 +67,9 @@ pub enum MissionSpec {
     },
     /// Go back to where the vessel was first armed and hold there.
     ReturnHome,
+    /// Listen for the acoustic pinger, go to its surface position as the estimate firms up,
+    /// and hold there (the hydroacoustic task).
+    FindPinger,
     /// Stop the mission and hold where the vessel is now.
     Abort,
 }
@@ -331,6 +334,8 @@ pub enum MissionKind {
     StationKeep,
     /// Going home.
     ReturnHome,
+    /// Going to (or holding over) the pinger's estimated position.
+    FindPinger,
 }
 
 /// `fleet/{id}/mission`: the mission's progress, 1 Hz and at once when it changes.

@@ -152,6 +152,10 @@ pub struct VesselStack {
     next_route_check_s: f64,
     /// When `map_update` last brought the planner's hulls up to date, s.
     hulls_updated_s: f64,
+    /// The hydrophones' processing and the pinger's estimate (§2.9).
+    acoustics: crate::acoustics::PingerTracker,
+    /// Where a find-pinger mission was last sent.
+    pinger_goal: Option<NorthEast>,
 }
 
 fn state_name(s: SafetyState) -> &'static str {
@@ -186,6 +190,7 @@ impl VesselStack {
         let route = RoutePlanner::new(c.planner.clone()).map_err(StackError::Mapping)?;
         let map_link =
             crate::mapping::link::MapDeltas::new(map.grid().size(), c.rates.map_budget_bytes);
+        let acoustics = crate::acoustics::PingerTracker::new(&c.acoustics);
         let idle = ThrusterStatus {
             force_n: 0.0,
             angle_rad: 0.0,
@@ -215,6 +220,8 @@ impl VesselStack {
             route,
             next_route_check_s: f64::NEG_INFINITY,
             hulls_updated_s: f64::NEG_INFINITY,
+            acoustics,
+            pinger_goal: None,
         })
     }
 
@@ -251,6 +258,68 @@ impl VesselStack {
     /// The obstacle map.
     pub fn obstacle_map(&self) -> &ObstacleMap {
         &self.map
+    }
+
+    /// The hydrophones' processing and the pinger's estimate.
+    pub fn acoustics(&self) -> &crate::acoustics::PingerTracker {
+        &self.acoustics
+    }
+
+    /// One window of the four hydrophones, heard at the navigation filter's present pose (the
+    /// window ends at most 20 ms before it). A fix that moves the pinger's estimate sends a
+    /// find-pinger mission on to the new surface position.
+    pub fn on_ping_window(
+        &mut self,
+        window: &crate::acoustics::signal::PingWindow,
+    ) -> crate::acoustics::PingOutcome {
+        use crate::estimation::models::{DOWN, EAST, NORTH, PITCH, ROLL, YAW};
+        if !self.settings.get().acoustics.enabled {
+            return crate::acoustics::PingOutcome::NoFix;
+        }
+        let Some((x, p)) = self.navigator.estimate() else {
+            return crate::acoustics::PingOutcome::NoFix;
+        };
+        let pose = crate::acoustics::geometry::ArrayPose {
+            position_ned_m: nalgebra::Vector3::new(x[NORTH], x[EAST], x[DOWN]),
+            rpy_rad: [x[ROLL], x[PITCH], x[YAW]],
+            position_cov: p.fixed_view::<3, 3>(NORTH, NORTH).into_owned(),
+            rpy_std_rad: [ROLL, PITCH, YAW].map(|k| p[(k, k)].max(0.0).sqrt()),
+        };
+        let outcome = self.acoustics.on_window(window, &pose);
+        if let crate::acoustics::PingOutcome::Fused(_, estimate) = outcome {
+            self.seek_pinger(&estimate);
+        }
+        outcome
+    }
+
+    /// Sends a find-pinger mission to `estimate`'s surface position when it has moved by
+    /// 0.3 m or a fifth of the way still to go since the mission was last sent (each new plan
+    /// starts from rest: replanning on every ping's jitter would keep the vessel turning).
+    fn seek_pinger(&mut self, estimate: &crate::acoustics::locator::PingerEstimate) {
+        let Some(nav) = self.nav else {
+            return;
+        };
+        let goal = NorthEast {
+            north_m: estimate.position_ned_m.x,
+            east_m: estimate.position_ned_m.y,
+        };
+        let to_go = (goal.north_m - nav.q.x).hypot(goal.east_m - nav.q.y);
+        if let Some(g) = self.pinger_goal {
+            let moved = (g.north_m - goal.north_m).hypot(g.east_m - goal.east_m);
+            if moved < (0.2 * to_go).max(0.3) {
+                return;
+            }
+        }
+        let here = Pose2 {
+            north_m: nav.q.x,
+            east_m: nav.q.y,
+            yaw_rad: nav.q.z,
+        };
+        if self.mission.kind() == shared::mission::MissionKind::FindPinger
+            && self.mission.seek(here, goal).is_ok()
+        {
+            self.pinger_goal = Some(goal);
+        }
     }
 
     /// The next `map` message at vessel time `time_s`: the grid's changes and a refresh
@@ -456,6 +525,10 @@ impl VesselStack {
                 };
                 self.mission.start(mission, here)?;
                 self.remote = None;
+                self.pinger_goal = None;
+                if let Some(estimate) = self.acoustics.estimate().copied() {
+                    self.seek_pinger(&estimate);
+                }
             }
         }
         Ok(())

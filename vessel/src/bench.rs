@@ -1077,7 +1077,8 @@ pub fn dstar_initial_row(trials: u64) -> anyhow::Result<Row> {
 }
 
 /// `acoustic_ping_4ch_500khz`: one ping window (4 channels × 20 ms at 500 kHz, a pinger 50 m
-/// off, surface reflection on) from raw samples to a fix (detection, delays, cycles, the
+/// off, surface reflection on; 100 of them at different bearings, after one untimed warm-up)
+/// from raw samples to a fix (detection, delays, cycles, the
 /// direction), against a time-domain cross-correlation of the raw samples at every lag the
 /// array allows for the same three pairs. `realtime_factor` is signal seconds per
 /// processing second.
@@ -1108,6 +1109,10 @@ pub fn acoustic_ping_row(pings: u64) -> anyhow::Result<Row> {
             position_cov: nalgebra::Matrix3::zeros(),
             rpy_std_rad: [0.0; 3],
         };
+        if k == 0 {
+            // Warm-up: the oscillator table is built on the first window.
+            std::hint::black_box(detector.observe(&window).ok());
+        }
         let start = Instant::now();
         let fix = detector.observe(&window).ok().and_then(|obs| {
             geometry::resolve(&obs, &config, None)
@@ -1207,7 +1212,7 @@ pub async fn run(args: BenchArgs) -> anyhow::Result<()> {
         print_row(&dstar_initial_row(5)?, args.json);
     }
     if wanted("acoustic") {
-        print_row(&acoustic_ping_row(20)?, args.json);
+        print_row(&acoustic_ping_row(100)?, args.json);
     }
     if wanted("sim") {
         print_row(&sim_fleet_row(args.sim_seconds).await?, args.json);

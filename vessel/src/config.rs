@@ -118,6 +118,8 @@ pub struct VesselConfig {
     pub planner: PlannerConfig,
     /// Grid SLAM: the beams of eq. 47 correcting the pose against the map (§2.7.2).
     pub slam: BeamConfig,
+    /// The hydrophone array and its processing (§2.9).
+    pub acoustics: crate::acoustics::AcousticsConfig,
 }
 
 /// What the controller steers by.
@@ -154,6 +156,7 @@ impl Default for VesselConfig {
             mapping: GridConfig::default(),
             planner: PlannerConfig::default(),
             slam: BeamConfig::default(),
+            acoustics: crate::acoustics::AcousticsConfig::default(),
         }
     }
 }
@@ -328,6 +331,7 @@ impl VesselConfig {
         self.mapping.check().map_err(ConfigError::Section)?;
         self.planner.check().map_err(ConfigError::Section)?;
         self.slam.check().map_err(ConfigError::Section)?;
+        self.acoustics.validate().map_err(ConfigError::Section)?;
         let w = &self.tracking;
         positive("tracking.position_weight", w.position_weight)?;
         positive("tracking.heading_weight", w.heading_weight)?;

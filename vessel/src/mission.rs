@@ -5,6 +5,8 @@
 //! - **Waypoints**: visit them in order, then hold the last one (station keeping).
 //! - **Station keep**: go to a pose (or stay where the vessel is) and hold it.
 //! - **Return home**: go back to where the vessel was first armed and hold there.
+//! - **Find pinger**: hold and listen; each time the pinger's estimate moves, go to its
+//!   surface position ([`Mission::seek`]) and hold there.
 //! - **Abort**: hold where the vessel is now.
 //!
 //! A mission is refused, and nothing changes, if a waypoint is not finite, out of range, outside
@@ -158,6 +160,22 @@ impl Mission {
             ),
             MissionSpec::StationKeep { position: None } | MissionSpec::Abort => {
                 self.hold_here(here, None);
+                return Ok(());
+            }
+            MissionSpec::FindPinger => {
+                // Hold and listen; the stack sends the vessel on with `seek` as the pinger's
+                // estimate comes.
+                let hold = LocalWaypoint {
+                    north_m: here.north_m,
+                    east_m: here.east_m,
+                    yaw_rad: Some(here.yaw_rad),
+                };
+                self.begin(
+                    MissionKind::FindPinger,
+                    vec![hold],
+                    Trajectory::hold(here),
+                    None,
+                );
                 return Ok(());
             }
             MissionSpec::ReturnHome => {
@@ -349,6 +367,29 @@ impl Mission {
             a.first_waypoint = target;
             a.via = detour.len();
         }
+        Ok(())
+    }
+
+    /// What the running mission is.
+    pub fn kind(&self) -> MissionKind {
+        self.active.as_ref().map_or(MissionKind::Idle, |a| a.kind)
+    }
+
+    /// A find-pinger mission's goal: go from `here` to `goal` (the pinger's surface position
+    /// as now estimated) and hold there. Only a find-pinger mission moves; a goal outside the
+    /// geofence is refused and nothing changes.
+    pub fn seek(&mut self, here: Pose2, goal: NorthEast) -> Result<(), MissionRefusal> {
+        if self.kind() != MissionKind::FindPinger {
+            return Ok(());
+        }
+        let waypoint = LocalWaypoint {
+            north_m: goal.north_m,
+            east_m: goal.east_m,
+            yaw_rad: None,
+        };
+        self.fence.check_route(here.north_east(), &[waypoint])?;
+        let trajectory = Trajectory::through(here, &[waypoint], &self.limits);
+        self.begin(MissionKind::FindPinger, vec![waypoint], trajectory, None);
         Ok(())
     }
 

@@ -12,8 +12,11 @@
 //! - **Wayfinding**: four goal poses 10-40 m from the start; the vessel is sent them as one
 //!   waypoint mission at t = 0, and the score is the mean over the goals of the smallest e
 //!   reached. Success: no kill and every goal reached within e < 1 before the time limit.
+//! - **Obstacle field** and **acoustic**: see [`obstacle_field`] and [`acoustic`].
 
 use std::f64::consts::PI;
+
+use anyhow::Context;
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -45,6 +48,8 @@ pub enum Task {
     Wayfinding,
     /// Cross a field of buoys from the entry gate to the exit gate without touching one.
     ObstacleField,
+    /// Find the acoustic pinger and stop within 1 m of its surface position.
+    Acoustic,
 }
 
 impl Task {
@@ -54,6 +59,7 @@ impl Task {
             Task::StationKeeping => "station-keeping",
             Task::Wayfinding => "wayfinding",
             Task::ObstacleField => "obstacle-field",
+            Task::Acoustic => "acoustic",
         }
     }
 }
@@ -111,6 +117,22 @@ pub struct ScoreReport {
     /// Obstacle field: the closest the hull came to a buoy's surface, m.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub min_clearance_m: Option<f64>,
+    /// Acoustic: the pinger's horizontal distance from the start and its depth, m.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub pinger_range_depth_m: Option<[f64; 2]>,
+    /// Acoustic: when the hull's centre first came within 1 m of the pinger's surface
+    /// position, s.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub time_to_1m_s: Option<f64>,
+    /// Acoustic: the distance from the pinger's surface position at the end, m.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub final_error_m: Option<f64>,
+    /// Acoustic: the locator's horizontal error at the end, m.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub pinger_estimate_error_m: Option<f64>,
+    /// Acoustic: windows with a ping detected, fixes, fixes fused.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub pings_fixes_fused: Option<[u64; 3]>,
     /// Why the mission stopped early, if it did (the mission's own report).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub mission_aborted: Option<String>,
@@ -313,6 +335,11 @@ impl RunStats {
             collisions: None,
             gates_passed: None,
             min_clearance_m: None,
+            pinger_range_depth_m: None,
+            time_to_1m_s: None,
+            final_error_m: None,
+            pinger_estimate_error_m: None,
+            pings_fixes_fused: None,
             mission_aborted: v.stack().mission_status().aborted,
             distance_sailed_m: self.distance_sailed_m,
             max_slack_n: self.max_slack_n,
@@ -447,8 +474,74 @@ fn obstacle_field(
     })
 }
 
-/// Run `task` drawn from `seed` in `spec` with `settings` (the obstacle field draws its own
-/// course from the seed and ignores `spec`).
+/// The acoustic task's time limit, s.
+pub const ACOUSTIC_LIMIT_S: f64 = 300.0;
+/// The acoustic task: how long the vessel must then hold over the pinger, s.
+pub const ACOUSTIC_HOLD_S: f64 = 30.0;
+
+/// The hydroacoustic course of `seed` (see [`crate::sim::courses::acoustic_course`]): the
+/// vessel, armed, is sent a find-pinger mission at once; it hears the pinger through its four
+/// simulated hydrophones, locates it on its own estimate and goes to it. The run ends
+/// [`ACOUSTIC_HOLD_S`] after the hull's centre first comes within 1 m of the pinger's surface
+/// position, or at the limit. Score (VRX's): the time to within 1 m (the limit if never).
+/// Success: no kill and the final distance within 1 m.
+fn acoustic(
+    seed: u64,
+    settings: VesselSettings,
+    options: RunOptions,
+) -> anyhow::Result<ScoreReport> {
+    let spec = crate::sim::courses::acoustic_course(seed)?;
+    let pinger = spec
+        .file()
+        .pinger
+        .clone()
+        .context("the acoustic course has a pinger")?;
+    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5c0_7e5);
+    let env = weather(&mut rng);
+    let mut v = HeadlessVessel::new(spec, env, settings, seed)?;
+    v.enable_acoustics(seed);
+    v.command(&Command::Arm)?;
+    v.command(&Command::Mission {
+        mission: MissionSpec::FindPinger,
+    })?;
+    let mut common = RunStats::new(&mut v, options);
+    let start = v.navigation().q;
+    let range = (start.x - pinger.north_m).hypot(start.y - pinger.east_m);
+    let distance = |v: &HeadlessVessel| {
+        let q = v.navigation().q;
+        (q.x - pinger.north_m).hypot(q.y - pinger.east_m)
+    };
+    let mut time_to_1m_s = None;
+    while v.time_s() < ACOUSTIC_LIMIT_S
+        && time_to_1m_s.is_none_or(|t: f64| v.time_s() < t + ACOUSTIC_HOLD_S)
+    {
+        v.step();
+        common.observe(&v);
+        if time_to_1m_s.is_none() && distance(&v) < 1.0 {
+            time_to_1m_s = Some(v.time_s());
+        }
+    }
+    let final_error = distance(&v);
+    let tracker = v.stack().acoustics();
+    let stats = tracker.stats();
+    let estimate_error = tracker
+        .estimate()
+        .map(|e| (e.position_ned_m.x - pinger.north_m).hypot(e.position_ned_m.y - pinger.east_m));
+    let base = common.report(Task::Acoustic, seed, v.time_s(), &env, &v);
+    Ok(ScoreReport {
+        success: common.kills == 0 && final_error < 1.0,
+        score: time_to_1m_s.unwrap_or(ACOUSTIC_LIMIT_S),
+        pinger_range_depth_m: Some([range, pinger.depth_m]),
+        time_to_1m_s,
+        final_error_m: Some(final_error),
+        pinger_estimate_error_m: estimate_error,
+        pings_fixes_fused: Some([stats.pings, stats.fixes, stats.fused]),
+        ..base
+    })
+}
+
+/// Run `task` drawn from `seed` in `spec` with `settings` (the obstacle field and the
+/// acoustic task draw their own courses from the seed and ignore `spec`).
 pub fn run(
     task: Task,
     seed: u64,
@@ -466,8 +559,10 @@ pub fn run_with(
     settings: VesselSettings,
     options: RunOptions,
 ) -> anyhow::Result<ScoreReport> {
-    if task == Task::ObstacleField {
-        return obstacle_field(seed, settings, options);
+    match task {
+        Task::ObstacleField => return obstacle_field(seed, settings, options),
+        Task::Acoustic => return acoustic(seed, settings, options),
+        Task::StationKeeping | Task::Wayfinding => {}
     }
     let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5c0_7e5);
     let env = weather(&mut rng);
@@ -478,7 +573,7 @@ pub fn run_with(
     };
     let goals: Vec<LocalWaypoint> = match task {
         Task::StationKeeping => vec![goal_near(&mut rng, start, 5.0, 10.0)],
-        Task::Wayfinding | Task::ObstacleField => (0..4)
+        Task::Wayfinding | Task::ObstacleField | Task::Acoustic => (0..4)
             .map(|_| goal_near(&mut rng, start, 10.0, 40.0))
             .collect(),
     };
@@ -488,7 +583,7 @@ pub fn run_with(
         Task::StationKeeping => MissionSpec::StationKeep {
             position: Some(Waypoint::Local(goals[0])),
         },
-        Task::Wayfinding | Task::ObstacleField => MissionSpec::Waypoints {
+        Task::Wayfinding | Task::ObstacleField | Task::Acoustic => MissionSpec::Waypoints {
             waypoints: goals.iter().copied().map(Waypoint::Local).collect(),
         },
     };
@@ -496,7 +591,7 @@ pub fn run_with(
 
     let duration_s = match task {
         Task::StationKeeping => STATION_KEEPING_S,
-        Task::Wayfinding | Task::ObstacleField => WAYFINDING_LIMIT_S,
+        Task::Wayfinding | Task::ObstacleField | Task::Acoustic => WAYFINDING_LIMIT_S,
     };
     let errors = |v: &HeadlessVessel, g: &LocalWaypoint| {
         let q = v.navigation().q;
@@ -526,7 +621,7 @@ pub fn run_with(
                     settled_n += 1;
                 }
             }
-            Task::Wayfinding | Task::ObstacleField => {
+            Task::Wayfinding | Task::ObstacleField | Task::Acoustic => {
                 for (m, g) in min_e.iter_mut().zip(&goals) {
                     let (d, h) = errors(v, g);
                     *m = m.min(pose_error(d, h));
@@ -551,7 +646,7 @@ pub fn run_with(
             settled_rms_distance_m: Some((settled_sq / settled_n.max(1) as f64).sqrt()),
             ..base
         },
-        Task::Wayfinding | Task::ObstacleField => ScoreReport {
+        Task::Wayfinding | Task::ObstacleField | Task::Acoustic => ScoreReport {
             success: common.kills == 0
                 && completion_time_s.is_some()
                 && min_e.iter().all(|&e| e < 1.0),

@@ -26,7 +26,8 @@ use nalgebra::{Matrix3, Vector3};
 use super::signal::PingObservation;
 use super::{AcousticsConfig, HYDROPHONES};
 
-/// The best set of whole cycles must score this much (a χ²-like sum) below the next best.
+/// The best set of whole cycles must score this much (a χ²-like sum) below the next best; a
+/// baseline whose own cycle does not is left open (at most one may be).
 pub const RESOLVE_MARGIN: f64 = 6.0;
 
 /// How far from unit length a plane-wave direction may be, as a sigma: the wavefront's
@@ -89,7 +90,10 @@ pub struct ResolvedDelays {
     pub cov: Matrix3<f64>,
     /// The whole cycles added to the phase delays.
     pub cycles: [i64; 3],
-    /// How much better the chosen cycles scored than the next best.
+    /// Baselines whose cycle was left open (their variance holds a whole period²).
+    pub open: [bool; 3],
+    /// How much better the chosen cycles scored than the next best that changes a resolved
+    /// baseline.
     pub margin: f64,
 }
 
@@ -162,15 +166,44 @@ pub fn resolve(
     }
     scored.sort_by(|a, b| a.0.total_cmp(&b.0));
     let (best, cycles) = *scored.first().ok_or(Unresolved::Unphysical)?;
-    let margin = scored.get(1).map_or(f64::INFINITY, |s| s.0 - best);
-    if margin < RESOLVE_MARGIN {
-        return Err(Unresolved::Ambiguous { margin });
+    // Per baseline: how much worse the best alternative that changes only its cycle is. A
+    // baseline below the margin keeps its phase but not its cycle: its variance takes a whole
+    // period², so the locator leans on it as little as it deserves. (The deep hydrophone's
+    // cycle is the one the surface reflection most often leaves open at range: near the
+    // horizontal, unit length cannot tell its cycles apart.)
+    let alone: [f64; 3] = std::array::from_fn(|m| {
+        scored
+            .iter()
+            .filter(|(_, c)| c[m] != cycles[m] && (0..3).all(|k| k == m || c[k] == cycles[k]))
+            .map(|(score, _)| score - best)
+            .fold(f64::INFINITY, f64::min)
+    });
+    // Only a baseline between hydrophones at different depths may stay open: the reflection
+    // bends both ends' edges alike on a level one, so doubt there is a real ambiguity.
+    let open: Vec<usize> = (0..3)
+        .filter(|&m| alone[m] < RESOLVE_MARGIN && b[(m, 2)].abs() > 0.1 * b.row(m).norm())
+        .collect();
+    // Every alternative that changes a baseline taken as resolved must lose by the margin.
+    let margin = scored[1..]
+        .iter()
+        .filter(|(_, c)| (0..3).any(|m| c[m] != cycles[m] && !open.contains(&m)))
+        .map(|(score, _)| score - best)
+        .fold(f64::INFINITY, f64::min);
+    if open.len() > 1 || margin < RESOLVE_MARGIN {
+        return Err(Unresolved::Ambiguous {
+            margin: margin.min(alone.iter().copied().fold(f64::INFINITY, f64::min)),
+        });
     }
     let delay_s = Vector3::from_fn(|m, _| obs.phase_delay_s[m] + cycles[m] as f64 * period);
+    let mut cov = measured;
+    for &m in &open {
+        cov[(m, m)] += period * period;
+    }
     Ok(ResolvedDelays {
         delay_s,
-        cov: measured,
+        cov,
         cycles,
+        open: std::array::from_fn(|m| open.contains(&m)),
         margin,
     })
 }

@@ -38,8 +38,10 @@ pub const GATE_AFTER_PINGS: usize = 8;
 pub const RESET_AFTER_REJECTIONS: u32 = 4;
 /// Huber's threshold on a ping's normalised residual.
 pub const HUBER_K: f64 = 3.0;
-/// The pinger is at least this deep, m.
-pub const MIN_DEPTH_M: f64 = 0.2;
+/// The pinger is at least this deep, m: it sits on the bottom (RobotX's are metres down),
+/// and the solutions that a few pings' delays allow just under the array (a shallow pinger
+/// a few metres off fits one ping's wavefront curvature) are ruled out.
+pub const MIN_DEPTH_M: f64 = 1.5;
 
 /// One ping as the locator keeps it.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -166,11 +168,21 @@ impl PingerLocator {
         while self.pings.len() > self.config.max_pings {
             self.pings.pop_front();
         }
-        let start = self
-            .estimate
-            .map(|e| e.position_ned_m)
-            .unwrap_or_else(|| self.initial_guess(fix));
-        let estimate = self.solve(start);
+        // From the estimate so far and from this ping's own ray: the delays of a few pings
+        // have local minima (a pinger close under the array fits the wavefront's curvature
+        // of one ping), so the lower cost wins.
+        let fresh = self.solve(self.initial_guess(fix));
+        let estimate = match self.estimate {
+            Some(e) => {
+                let kept = self.solve(e.position_ned_m);
+                if self.cost_at(&kept.position_ned_m) <= self.cost_at(&fresh.position_ned_m) {
+                    kept
+                } else {
+                    fresh
+                }
+            }
+            None => fresh,
+        };
         self.estimate = Some(estimate);
         Ok(estimate)
     }
@@ -219,56 +231,72 @@ impl PingerLocator {
         cov
     }
 
-    /// Levenberg-Marquardt from `start` over every kept ping.
-    fn solve(&self, start: Vector3<f64>) -> PingerEstimate {
-        let c = self.config.sound_speed_mps;
-        let [depth_mean, depth_std] = self.config.depth_prior_m;
-        let weights: Vec<Matrix3<f64>> = self
-            .pings
+    /// Each kept ping's weight (its effective covariance's inverse) with the pinger at `s`.
+    fn weights(&self, s: &Vector3<f64>) -> Vec<Matrix3<f64>> {
+        self.pings
             .iter()
             .map(|p| {
-                self.effective_cov(p, &start)
+                self.effective_cov(p, s)
                     .try_inverse()
                     .unwrap_or_else(Matrix3::zeros)
             })
-            .collect();
-        // Normal matrix, gradient and cost at s (Huber-weighted).
-        let normal = |s: &Vector3<f64>| {
-            let mut h = Matrix3::zeros();
-            let mut g = Vector3::zeros();
-            let mut cost = 0.0;
-            for (p, w) in self.pings.iter().zip(&weights) {
-                let hyd = p.pose.hydrophones_ned(&self.config.hydrophones_m);
-                let (tau, j) = model(s, &hyd, c);
-                let r = p.delays.delay_s - tau;
-                let m2 = r.dot(&(w * r));
-                let m = m2.sqrt();
-                let k = if m > HUBER_K { HUBER_K / m } else { 1.0 };
-                cost += if m > HUBER_K {
-                    2.0 * HUBER_K * m - HUBER_K * HUBER_K
-                } else {
-                    m2
-                };
-                h += k * j.transpose() * w * j;
-                g += k * j.transpose() * w * r;
-                if let Some((range, std)) = p.range_m {
-                    let d = s - hyd[0];
-                    let dist = d.norm().max(1e-6);
-                    let jr = d / dist;
-                    let rr = range - dist;
-                    let wr = 1.0 / (std * std);
-                    cost += wr * rr * rr;
-                    h += wr * jr * jr.transpose();
-                    g += wr * jr * rr;
-                }
+            .collect()
+    }
+
+    /// The Huber-weighted normal matrix, gradient and cost with the pinger at `s`.
+    fn normal(
+        &self,
+        s: &Vector3<f64>,
+        weights: &[Matrix3<f64>],
+    ) -> (Matrix3<f64>, Vector3<f64>, f64) {
+        let c = self.config.sound_speed_mps;
+        let [depth_mean, depth_std] = self.config.depth_prior_m;
+        let mut h = Matrix3::zeros();
+        let mut g = Vector3::zeros();
+        let mut cost = 0.0;
+        for (p, w) in self.pings.iter().zip(weights) {
+            let hyd = p.pose.hydrophones_ned(&self.config.hydrophones_m);
+            let (tau, j) = model(s, &hyd, c);
+            let r = p.delays.delay_s - tau;
+            let m2 = r.dot(&(w * r));
+            let m = m2.sqrt();
+            let k = if m > HUBER_K { HUBER_K / m } else { 1.0 };
+            cost += if m > HUBER_K {
+                2.0 * HUBER_K * m - HUBER_K * HUBER_K
+            } else {
+                m2
+            };
+            h += k * j.transpose() * w * j;
+            g += k * j.transpose() * w * r;
+            if let Some((range, std)) = p.range_m {
+                let d = s - hyd[0];
+                let dist = d.norm().max(1e-6);
+                let jr = d / dist;
+                let rr = range - dist;
+                let wr = 1.0 / (std * std);
+                cost += wr * rr * rr;
+                h += wr * jr * jr.transpose();
+                g += wr * jr * rr;
             }
-            let wd = 1.0 / (depth_std * depth_std);
-            let rd = depth_mean - s.z;
-            cost += wd * rd * rd;
-            h[(2, 2)] += wd;
-            g.z += wd * rd;
-            (h, g, cost)
-        };
+        }
+        let wd = 1.0 / (depth_std * depth_std);
+        let rd = depth_mean - s.z;
+        cost += wd * rd * rd;
+        h[(2, 2)] += wd;
+        g.z += wd * rd;
+        (h, g, cost)
+    }
+
+    /// The cost of the pinger at `s`, every ping weighted as it would be there: what tells
+    /// two local minima apart.
+    fn cost_at(&self, s: &Vector3<f64>) -> f64 {
+        self.normal(s, &self.weights(s)).2
+    }
+
+    /// Levenberg-Marquardt from `start` over every kept ping (weights fixed at `start`).
+    fn solve(&self, start: Vector3<f64>) -> PingerEstimate {
+        let weights = self.weights(&start);
+        let normal = |s: &Vector3<f64>| self.normal(s, &weights);
         let mut s = start;
         let (mut h, mut g, mut cost) = normal(&s);
         let mut lambda = 1e-3;

@@ -22,6 +22,10 @@ use serde::{Deserialize, Serialize};
 /// Hydrophones in the array.
 pub const HYDROPHONES: usize = 4;
 
+/// A fix's ray may rise at most this far above the horizontal (the array's roll and pitch
+/// errors); a ray that rises more gives no fix, rad.
+pub const MAX_RISE_RAD: f64 = 2.0 * std::f64::consts::PI / 180.0;
+
 /// The array and its processing.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -135,5 +139,101 @@ impl AcousticsConfig {
             );
         }
         Ok(())
+    }
+}
+
+/// What one window came to.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum PingOutcome {
+    /// No ping in it, or too weak / ambiguous for a fix.
+    NoFix,
+    /// A fix, fused into the estimate.
+    Fused(geometry::PingFix, locator::PingerEstimate),
+    /// A fix the locator's gate turned away (it disagreed with the estimate).
+    Rejected(geometry::PingFix),
+}
+
+/// Counts of what the windows came to.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct AcousticStats {
+    /// Windows processed.
+    pub windows: u64,
+    /// Windows with a ping detected.
+    pub pings: u64,
+    /// Pings with their cycles resolved (a fix).
+    pub fixes: u64,
+    /// Fixes fused into the estimate.
+    pub fused: u64,
+}
+
+/// The whole chain for one vessel: detector, cycle resolution, fix, locator.
+#[derive(Debug, Clone)]
+pub struct PingerTracker {
+    config: AcousticsConfig,
+    detector: signal::PingDetector,
+    locator: locator::PingerLocator,
+    stats: AcousticStats,
+    last_fix: Option<geometry::PingFix>,
+}
+
+impl PingerTracker {
+    /// Nothing heard yet.
+    pub fn new(config: &AcousticsConfig) -> Self {
+        Self {
+            config: config.clone(),
+            detector: signal::PingDetector::new(config),
+            locator: locator::PingerLocator::new(config),
+            stats: AcousticStats::default(),
+            last_fix: None,
+        }
+    }
+
+    /// One window, heard with the vessel at `pose`.
+    pub fn on_window(
+        &mut self,
+        window: &signal::PingWindow,
+        pose: &geometry::ArrayPose,
+    ) -> PingOutcome {
+        self.stats.windows += 1;
+        let Ok(obs) = self.detector.observe(window) else {
+            return PingOutcome::NoFix;
+        };
+        self.stats.pings += 1;
+        let prediction = self.locator.predict(pose);
+        let Ok(delays) =
+            geometry::resolve(&obs, &self.config, prediction.as_ref().map(|(p, s)| (p, s)))
+        else {
+            return PingOutcome::NoFix;
+        };
+        let fix = geometry::fix(&obs, &delays, pose, &self.config);
+        // The pinger is under the water, below the array: a ray above the horizontal is the
+        // surface reflection's image (or a slipped cycle on the vertical baseline).
+        if fix.elevation_rad < -MAX_RISE_RAD {
+            return PingOutcome::NoFix;
+        }
+        self.stats.fixes += 1;
+        self.last_fix = Some(fix);
+        match self.locator.add(&fix, &delays, pose) {
+            Ok(estimate) => {
+                self.stats.fused += 1;
+                PingOutcome::Fused(fix, estimate)
+            }
+            Err(_) => PingOutcome::Rejected(fix),
+        }
+    }
+
+    /// The pinger's estimate.
+    pub fn estimate(&self) -> Option<&locator::PingerEstimate> {
+        self.locator.estimate()
+    }
+
+    /// The latest fix.
+    pub fn last_fix(&self) -> Option<&geometry::PingFix> {
+        self.last_fix.as_ref()
+    }
+
+    /// Counts.
+    pub fn stats(&self) -> AcousticStats {
+        self.stats
     }
 }

@@ -3,8 +3,9 @@
 //! 1. **Band-pass.** Each channel is mixed down by the pinger frequency f (x·e^{−j2πfn/fₛ})
 //!    and averaged over a boxcar of [`AcousticsConfig::band_cycles`] carrier cycles: a
 //!    band-pass about f of width ≈ f/cycles whose first null falls on the mixing product at
-//!    2f. One prefix sum per channel gives the boxcar at every length at once, so the fine
-//!    band and the short edge band ([`AcousticsConfig::edge_cycles`]) cost one pass. The
+//!    2f. One prefix sum per channel, over blocks of [`AcousticsConfig::decimation`] samples
+//!    (the boxcars are whole blocks long), gives both the fine band and the short edge band
+//!    ([`AcousticsConfig::edge_cycles`]) in one pass. The
 //!    baseband keeps one sample in [`AcousticsConfig::decimation`].
 //! 2. **Detect.** The in-band power summed over the channels against its median (the noise
 //!    floor: the ping fills a fifth of a window); the ping is the longest run above
@@ -113,6 +114,8 @@ pub struct PingDetector {
     max_delay_s: f64,
     /// cos, −sin of the carrier at each sample of a window.
     oscillator: Vec<(f32, f32)>,
+    /// Scratch: one channel's prefix sums.
+    prefix: Vec<(f64, f64)>,
 }
 
 /// One channel's baseband: the fine band and the edge band on the same time base.
@@ -124,13 +127,21 @@ struct Baseband {
 impl PingDetector {
     /// A detector for `config` (already validated).
     pub fn new(config: &AcousticsConfig) -> Self {
+        // Both boxcars are whole numbers of decimation blocks, centred on the same sample: the
+        // band-pass then runs on block sums (a quarter of the prefix sums).
+        let d = config.decimation;
         let per_cycle = config.sample_rate_hz / config.frequency_hz;
-        let band_len = ((config.band_cycles * per_cycle).round() as usize).max(2);
-        let mut edge_len = ((config.edge_cycles * per_cycle).round() as usize).clamp(2, band_len);
-        // Centred on the same sample as the fine band: the lengths differ by an even number.
-        if (band_len - edge_len) % 2 == 1 {
-            edge_len -= 1;
+        let band_blocks = ((config.band_cycles * per_cycle / d as f64).round() as usize).max(2);
+        let mut edge_blocks =
+            ((config.edge_cycles * per_cycle / d as f64).round() as usize).clamp(1, band_blocks);
+        if (band_blocks - edge_blocks) % 2 == 1 {
+            edge_blocks = if edge_blocks > 1 {
+                edge_blocks - 1
+            } else {
+                2.min(band_blocks)
+            };
         }
+        let (band_len, edge_len) = (band_blocks * d, edge_blocks * d);
         let max_baseline = super::geometry::baselines(&config.hydrophones_m)
             .row_iter()
             .map(|r| r.norm())
@@ -138,9 +149,10 @@ impl PingDetector {
         Self {
             config: config.clone(),
             band_len,
-            edge_len: edge_len.max(1),
+            edge_len,
             max_delay_s: max_baseline / config.sound_speed_mps,
             oscillator: Vec::new(),
+            prefix: Vec::new(),
         }
     }
 
@@ -183,39 +195,46 @@ impl PingDetector {
     /// Mixes `x` down and filters it into both bands, one sample in `decimation`.
     fn baseband(&mut self, x: &[i16]) -> Baseband {
         let n = x.len();
-        let (band, edge, d) = (self.band_len, self.edge_len, self.config.decimation);
-        let osc = self.oscillator(n);
-        let mut prefix = Vec::with_capacity(n + 1);
-        let (mut re, mut im) = (0.0f64, 0.0f64);
+        let d = self.config.decimation;
+        let (band, edge) = (self.band_len / d, self.edge_len / d);
+        self.oscillator(n);
+        // Prefix sums of the mixed signal over whole blocks of `d` samples (f32 within a block,
+        // where the codes are exact; f64 across), in a buffer kept from window to window.
+        let blocks = n / d;
+        let mut prefix = std::mem::take(&mut self.prefix);
+        prefix.clear();
+        prefix.reserve(blocks + 1);
         prefix.push((0.0, 0.0));
-        // In blocks: f32 sums within a block, f64 across blocks (the codes are exact in f32).
-        for (xs, os) in x.chunks(64).zip(osc.chunks(64)) {
+        let (mut re, mut im) = (0.0f64, 0.0f64);
+        for (xs, os) in x
+            .chunks_exact(d)
+            .zip(self.oscillator[..blocks * d].chunks_exact(d))
+        {
             let (mut bre, mut bim) = (0.0f32, 0.0f32);
             for (&v, &(c, s)) in xs.iter().zip(os) {
                 let v = f32::from(v);
                 bre += v * c;
                 bim += v * s;
-                prefix.push((re + f64::from(bre), im + f64::from(bim)));
             }
             re += f64::from(bre);
             im += f64::from(bim);
+            prefix.push((re, im));
         }
-        let count = (n - band) / d + 1;
+        let count = blocks + 1 - band;
         let offset = (band - edge) / 2;
+        let (per_band, per_edge) = (1.0 / self.band_len as f64, 1.0 / self.edge_len as f64);
         let mut fine = Vec::with_capacity(count);
         let mut edges = Vec::with_capacity(count);
         for k in 0..count {
-            let a = k * d;
-            let (r0, i0) = prefix[a];
-            let (r1, i1) = prefix[a + band];
-            fine.push(Complex::new(
-                (r1 - r0) / band as f64,
-                (i1 - i0) / band as f64,
-            ));
-            let (r0, i0) = prefix[a + offset];
-            let (r1, i1) = prefix[a + offset + edge];
-            edges.push(((r1 - r0).hypot(i1 - i0)) / edge as f64);
+            let (r0, i0) = prefix[k];
+            let (r1, i1) = prefix[k + band];
+            fine.push(Complex::new((r1 - r0) * per_band, (i1 - i0) * per_band));
+            let (r0, i0) = prefix[k + offset];
+            let (r1, i1) = prefix[k + offset + edge];
+            let (re, im) = (r1 - r0, i1 - i0);
+            edges.push((re * re + im * im).sqrt() * per_edge);
         }
+        self.prefix = prefix;
         Baseband { fine, edge: edges }
     }
 
@@ -341,18 +360,18 @@ impl PingDetector {
                 .clone()
                 .map(|k| ((e0[k + 1] - e0[k - 1]) / 2.0 / level[0]).powi(2))
                 .sum();
+            let reference: Vec<f64> = window.clone().map(|k| e0[k] / level[0]).collect();
             for c in 1..HYDROPHONES {
-                let ec = &bands[c].edge;
-                let cost = |l: isize| -> f64 {
-                    window
-                        .clone()
-                        .map(|k| {
-                            let j = (k as isize + l) as usize;
-                            (e0[k] / level[0] - ec[j] / level[c]).powi(2)
-                        })
+                let span = (lo - max_lag) as usize..=(hi + max_lag) as usize;
+                let scaled: Vec<f64> = bands[c].edge[span].iter().map(|v| v / level[c]).collect();
+                let cost = |shift: usize| -> f64 {
+                    reference
+                        .iter()
+                        .zip(&scaled[shift..])
+                        .map(|(a, b)| (a - b) * (a - b))
                         .sum()
                 };
-                let costs: Vec<f64> = (-max_lag..=max_lag).map(cost).collect();
+                let costs: Vec<f64> = (0..=2 * max_lag as usize).map(cost).collect();
                 let (best, _) = costs
                     .iter()
                     .enumerate()
@@ -377,9 +396,9 @@ impl PingDetector {
                 // independent value per boxcar length.
                 let correlated = self.edge_len as f64 / d;
                 // Calibrated on simulated pings (the normalised errors' RMS is 1 at 20-30 dB
-                // with the factor 1.5: the ring-up and the fit's own bias).
+                // with the factor 2: the ring-up and the fit's own bias).
                 edge_var_samples[c][side] =
-                    1.5 * noise * correlated / slope2.max(f64::MIN_POSITIVE);
+                    2.0 * noise * correlated / slope2.max(f64::MIN_POSITIVE);
             }
         }
         let mut phase_delay_s = [0.0; 3];

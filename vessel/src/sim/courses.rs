@@ -7,6 +7,9 @@
 //! so it must have a way through: two buoys that close would leave less than the boat's
 //! length between them, and the planner joins those into one obstacle anyway). The vessel
 //! starts 10 m south of the entry gate, heading north, in the Marina Bay world's weather.
+//!
+//! **Hydroacoustics** (the 2014 pinger task): the Marina Bay world without its objects and a
+//! pinger (37.5 kHz, 4 ms every 2 s) 30-60 m from the spawn at any bearing, 2-5 m deep.
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -71,6 +74,28 @@ pub fn obstacle_field(seed: u64) -> Result<(WorldSpec, usize), WorldError> {
         ..base
     })?;
     Ok((spec, field.len()))
+}
+
+/// The hydroacoustic course of `seed`: its world (with the pinger in it).
+pub fn acoustic_course(seed: u64) -> Result<WorldSpec, WorldError> {
+    let base = WorldSpec::default_world().file().clone();
+    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0xac0_0571c);
+    let spawn = WorldSpec::default_world().spawn(0);
+    let range = rng.random_range(30.0..60.0);
+    let bearing = rng.random_range(0.0..std::f64::consts::TAU);
+    let pinger = super::acoustics::PingerSpec {
+        north_m: spawn.north_m + range * bearing.cos(),
+        east_m: spawn.east_m + range * bearing.sin(),
+        depth_m: rng.random_range(2.0..5.0),
+        first_ping_s: rng.random_range(0.0..2.0),
+        ..super::acoustics::PingerSpec::default()
+    };
+    WorldSpec::from_file(WorldFile {
+        name: format!("acoustic-{seed}"),
+        objects: Vec::new(),
+        pinger: Some(pinger),
+        ..base
+    })
 }
 
 #[cfg(test)]

@@ -9,6 +9,7 @@ use nalgebra::Vector3;
 use shared::geodesy::{Geodetic, LocalNed};
 use shared::messages::{Command, Heartbeat};
 
+use super::acoustics::{HydrophoneArray, PingerSpec, WINDOW_S};
 use super::cameras::{SimulatedCameras, View, VisionMode};
 use super::environment::EnvironmentConfig;
 use super::sensors::{Readings, SensorSuite, TrueMotion};
@@ -40,6 +41,9 @@ pub struct HeadlessVessel {
     /// The cameras, once [`HeadlessVessel::enable_cameras`] is called.
     cameras: Option<SimulatedCameras>,
     detections_every: u64,
+    /// The hydrophones and the next ping to hear, once [`HeadlessVessel::enable_acoustics`]
+    /// is called in a world with a pinger.
+    acoustics: Option<(HydrophoneArray, PingerSpec, u64)>,
 }
 
 impl HeadlessVessel {
@@ -75,6 +79,7 @@ impl HeadlessVessel {
             heartbeats: true,
             cameras: None,
             detections_every: every(1.0 / c.rates.detections_hz),
+            acoustics: None,
         };
         v.beat();
         // Run the sensors until the navigation filter has started (its first GPS fix after a
@@ -95,6 +100,44 @@ impl HeadlessVessel {
         let c = self.stack.settings().get();
         self.cameras = Some(SimulatedCameras::new(mode, &c.cameras, &c.vision, seed)?);
         Ok(())
+    }
+
+    /// Gives the vessel its hydrophones (noise from `seed`) if the world has a pinger: each
+    /// ping's window goes to the stack once it has been heard whole. False without a pinger.
+    pub fn enable_acoustics(&mut self, seed: u64) -> bool {
+        let Some(pinger) = self.world.spec().file().pinger.clone() else {
+            return false;
+        };
+        let array = HydrophoneArray::new(&self.stack.settings().get().acoustics, seed);
+        self.acoustics = Some((array, pinger, 0));
+        true
+    }
+
+    /// Hears the next ping once its window is over (its direct path has arrived and 20 ms
+    /// more have passed), the vessel's motion over the window from its present pose and
+    /// velocity.
+    fn listen(&mut self) {
+        let t = self.world.time_s();
+        let truth = self.true_motion();
+        let Some((array, pinger, next)) = self.acoustics.as_mut() else {
+            return;
+        };
+        let emission = pinger.emission_s(*next);
+        let here = Vector3::new(truth.eta[0], truth.eta[1], truth.eta[2]);
+        let travel = (here - pinger.position_ned()).norm() / pinger.sound_speed_mps;
+        if t < emission + travel + WINDOW_S {
+            return;
+        }
+        *next += 1;
+        let waves = &self.waves;
+        let yaw_rate = truth.omega_radps.z;
+        let pose_at = |at: f64| {
+            let w = waves.at(at);
+            let p = here + truth.velocity_ned_mps * (at - t);
+            (p, [w.roll.0, w.pitch.0, truth.eta[5] + yaw_rate * (at - t)])
+        };
+        let window = array.record(pinger, emission, pose_at, false);
+        self.stack.on_ping_window(&window);
     }
 
     fn look(&mut self) {
@@ -198,6 +241,7 @@ impl HeadlessVessel {
             }
         }
         self.sense();
+        self.listen();
         if self.steps.is_multiple_of(self.detections_every) {
             self.look();
         }

@@ -187,6 +187,9 @@ pub struct WorldFile {
     /// The Earth's magnetic field m^n at the site (north, east, down), µT.
     #[serde(default = "default_magnetic_field")]
     pub magnetic_field_ned_ut: [f64; 3],
+    /// An acoustic pinger on the bottom (the hydroacoustic task), if there is one.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub pinger: Option<super::acoustics::PingerSpec>,
 }
 
 /// The field at Marina Bay, Singapore (WMM, rounded): 41.6 µT, inclination −16°, declination
@@ -273,6 +276,9 @@ impl WorldSpec {
         file.lighting
             .check()
             .map_err(|e| bad(format!("lighting: {e}")))?;
+        if let Some(p) = &file.pinger {
+            p.validate().map_err(bad)?;
+        }
         if file.geofence.len() < 3 {
             return Err(bad("the geofence needs at least 3 vertices".into()));
         }
