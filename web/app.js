@@ -45,7 +45,7 @@ let view = { north: 0, east: 0, pxPerM: 4 };
 let fitted = false;
 let selected = null;
 let wsOpen = false;
-const layers = { grid: true, hulls: true, detections: true };
+const layers = { grid: true, hulls: true, detections: true, acoustic: true };
 let planning = null;         // { vessel, points: [[n, e]] } while an operator plans a mission (map frame)
 
 const $ = (sel) => document.querySelector(sel);
@@ -94,6 +94,9 @@ function onTelemetry(frame) {
   } else if (frame.topic === 'detections') {
     v.detections = frame.msg.body.objects;
     v.detectionsMs = Date.now();
+  } else if (frame.topic === 'acoustic') {
+    v.acoustic = frame.msg.body;
+    v.acousticMs = Date.now();
   } else if (frame.topic === 'map') {
     onMap(frame.vessel, v, frame.msg.body);
   } else if (frame.topic.startsWith('camera/')) {
@@ -187,6 +190,57 @@ function drawHulls(v) {
     drawPolyline(pts, true);
   }
   ctx.restore();
+}
+
+// ---- hydroacoustics (fleet/{id}/acoustic) ----
+// The latest ping's bearing line from where the array was, with its ±1σ wedge, and the
+// pinger's estimate with its 2σ ellipse (from the horizontal covariance [nn, ne, ee]).
+const ACOUSTIC_STALE_MS = 10000;
+function drawAcoustic(v) {
+  const a = v.acoustic;
+  if (!layers.acoustic || !a || Date.now() - v.acousticMs > ACOUSTIC_STALE_MS) return;
+  const dpr = devicePixelRatio;
+  const o = vesselToMap(v, a.origin.north_m, a.origin.east_m);
+  if (!o) return;
+  const reach = a.pinger ? Math.hypot(a.pinger.north_m - a.origin.north_m, a.pinger.east_m - a.origin.east_m) * 1.3 + 10 : 80;
+  const [ox, oy] = toScreen(o[0], o[1]);
+  const ray = (b) => toScreen(o[0] + reach * Math.cos(b), o[1] + reach * Math.sin(b));
+  const spread = Math.min(a.bearing_std_rad, 0.5);
+  ctx.save();
+  ctx.fillStyle = 'rgba(102,217,232,0.12)';
+  const [lx, ly] = ray(a.bearing_rad - spread), [rx, ry] = ray(a.bearing_rad + spread);
+  ctx.beginPath(); ctx.moveTo(ox, oy); ctx.lineTo(lx, ly); ctx.lineTo(rx, ry); ctx.closePath(); ctx.fill();
+  const [ex, ey] = ray(a.bearing_rad);
+  ctx.strokeStyle = a.fused ? '#66d9e8' : '#868e96'; ctx.lineWidth = 1.5 * dpr; ctx.setLineDash([6 * dpr, 4 * dpr]);
+  ctx.beginPath(); ctx.moveTo(ox, oy); ctx.lineTo(ex, ey); ctx.stroke(); ctx.setLineDash([]);
+  if (a.pinger && a.covariance_m2) {
+    const p = vesselToMap(v, a.pinger.north_m, a.pinger.east_m);
+    if (p) {
+      const [nn, ne, ee] = a.covariance_m2;
+      // Eigen-decomposition of the 2x2 covariance: semi-axes 2 sqrt(lambda).
+      const tr = nn + ee, det = nn * ee - ne * ne, disc = Math.sqrt(Math.max(tr * tr / 4 - det, 0));
+      const l1 = tr / 2 + disc, l2 = Math.max(tr / 2 - disc, 0);
+      const angle = Math.atan2(l1 - nn, ne || 1e-12); // major axis from north towards east
+      const [px, py] = toScreen(p[0], p[1]);
+      const s = view.pxPerM * dpr;
+      ctx.strokeStyle = '#66d9e8'; ctx.lineWidth = 1.5 * dpr;
+      ctx.beginPath();
+      // Screen x is east, y is south: a bearing b from north is the screen angle b - 90°.
+      ctx.ellipse(px, py, Math.max(2 * Math.sqrt(l1) * s, 3 * dpr), Math.max(2 * Math.sqrt(l2) * s, 3 * dpr), (ne === 0 && nn >= ee ? 0 : angle) - Math.PI / 2, 0, 2 * Math.PI);
+      ctx.stroke();
+      ctx.beginPath(); ctx.moveTo(px - 4 * dpr, py); ctx.lineTo(px + 4 * dpr, py); ctx.moveTo(px, py - 4 * dpr); ctx.lineTo(px, py + 4 * dpr); ctx.stroke();
+    }
+  }
+  ctx.restore();
+}
+function acousticSummary(v) {
+  const a = v.acoustic;
+  if (!a || Date.now() - v.acousticMs > ACOUSTIC_STALE_MS) return '—';
+  const bearing = ((a.bearing_rad * 180 / Math.PI) + 360) % 360;
+  const head = `${bearing.toFixed(1)}° ±${(a.bearing_std_rad * 180 / Math.PI).toFixed(1)}° at ${a.snr_db.toFixed(0)} dB`;
+  if (!a.pinger || !a.covariance_m2) return head;
+  const sigma = Math.sqrt(a.covariance_m2[0] + a.covariance_m2[2]);
+  return `${head} · pinger ±${sigma.toFixed(1)} m (${a.pings} pings)`;
 }
 
 // ---- detections and camera thumbnails ----
@@ -300,6 +354,7 @@ function renderPanels() {
           <dt>mission</dt><dd class="mission"></dd>
           <dt>detections</dt><dd class="detections"></dd>
           <dt>map</dt><dd class="map-summary"></dd>
+          <dt>pinger</dt><dd class="acoustic-summary"></dd>
         </dl>
         <div class="cameras"></div>
         <div class="actions">
@@ -352,6 +407,7 @@ function renderPanels() {
     el.querySelector('.map-summary').textContent = g
       ? `${Math.round(g.known * g.res * g.res)} m² seen · ${g.occupied} obstacle cells · ${g.hulls.length} hull${g.hulls.length === 1 ? '' : 's'}`
       : '—';
+    el.querySelector('.acoustic-summary').textContent = acousticSummary(v);
     el.querySelector('.sigma').textContent = s.position_std_m === null || s.position_std_m === undefined
       ? '—' : `${s.position_std_m.toFixed(2)} m · steering by ${(s.steering_by || '—').replace('_', ' ')}`;
     const planningThis = planning && planning.vessel === id;
@@ -624,6 +680,7 @@ function frame() {
   for (const v of vessels.values()) drawHulls(v);
   for (const v of vessels.values()) drawMission(v);
   for (const v of vessels.values()) if (v.north !== undefined) drawDetections(v);
+  for (const v of vessels.values()) drawAcoustic(v);
   drawPlan();
   for (const [id, v] of vessels) if (v.north !== undefined) drawVessel(id, v);
   for (const v of vessels.values()) if (v.north !== undefined) drawUncertainty(v);

@@ -403,10 +403,22 @@ mod tests {
             jpeg: vec![0xff, 0xd8, 0x00, 0xff, 0xd9],
         });
         round_trip(AcousticFix {
+            origin: NorthEast {
+                north_m: 1.0,
+                east_m: -2.0,
+            },
             bearing_rad: 0.5,
-            elevation_rad: -0.2,
+            bearing_std_rad: 0.01,
+            elevation_rad: 0.2,
+            elevation_std_rad: 0.03,
+            snr_db: 31.0,
             range_m: None,
-            pinger: None,
+            fused: true,
+            pinger: Some(NorthEast {
+                north_m: 30.0,
+                east_m: 12.0,
+            }),
+            pinger_depth_m: Some(3.0),
             covariance_m2: Some([1.0, 0.1, 2.0]),
             pings: 3,
         });

@@ -501,21 +501,37 @@ impl Message for CameraFrame {
     const KIND: &'static str = "camera";
 }
 
-/// `fleet/{id}/acoustic`: one pinger fix, per ping.
+/// `fleet/{id}/acoustic`: one ping's fix and the pinger's estimate, per ping that gave a fix.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct AcousticFix {
-    /// Bearing to the pinger in the body frame.
+    /// Where the array (hydrophone 0) was when the ping arrived, in the vessel's frame, m.
+    pub origin: NorthEast,
+    /// Bearing to the pinger, from north towards east, rad.
     pub bearing_rad: f64,
-    /// Elevation of the pinger (negative is below the array).
+    /// Its sigma (the delays' and the heading's), rad.
+    pub bearing_std_rad: f64,
+    /// Angle of the pinger below the horizontal, rad.
     pub elevation_rad: f64,
-    /// Range from amplitude ranging, if resolved.
+    /// Its sigma, rad.
+    pub elevation_std_rad: f64,
+    /// In-band signal-to-noise ratio, dB.
+    pub snr_db: f64,
+    /// Range by amplitude ranging (eq. 49), when the amplitudes gave one, m.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     pub range_m: Option<f64>,
-    /// The fused pinger position estimate.
+    /// Whether the locator fused it (false: it disagreed with the estimate).
+    pub fused: bool,
+    /// The pinger's estimated surface position, once there is one.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     pub pinger: Option<NorthEast>,
-    /// Covariance of the fused estimate: [nn, ne, ee], m².
+    /// Its estimated depth, m.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub pinger_depth_m: Option<f64>,
+    /// The estimate's horizontal covariance: [nn, ne, ee], m².
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     pub covariance_m2: Option<[f64; 3]>,
-    /// Pings fused so far.
+    /// Pings in the estimate.
     pub pings: u32,
 }
 

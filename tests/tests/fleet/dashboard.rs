@@ -148,6 +148,38 @@ async fn dashboard_shows_the_fleet_and_its_estop_buttons_work() -> anyhow::Resul
             "the station holds the vessel's grid"
         );
 
+        // The world's pinger (config/worlds/marina-bay.toml: 40 m south, 35 m west of the
+        // datum) is heard: the panel shows the latest bearing and the estimate, and the
+        // dashboard holds the fix it draws.
+        let pinger = wait_for(
+            Duration::from_secs(30),
+            "wamv-1's pinger estimate",
+            || async {
+                let dd = browser
+                    .find(Locator::Css("[data-vessel=\"wamv-1\"] .acoustic-summary"))
+                    .await
+                    .ok()?;
+                let text = dd.text().await.ok()?;
+                text.contains("pings").then_some(text)
+            },
+        )
+        .await?;
+        eprintln!("wamv-1's pinger: {pinger}");
+        let js = "const a = window.dashboard.vessels.get('wamv-1').acoustic; \
+                  return [a.pinger.north_m, a.pinger.east_m, a.bearing_rad, \
+                          a.origin.north_m, a.origin.east_m];";
+        let fix = browser.execute(js, vec![]).await?;
+        let at = |k: usize| fix[k].as_f64().unwrap_or(f64::NAN);
+        // Heard from a vessel drifting near its spawn, range is loose; the bearing is not (a
+        // fix that slipped a cycle is 2.5° off).
+        let bearing = (-35.0 - at(4)).atan2(-40.0 - at(3));
+        let off = (at(2) - bearing).sin().abs();
+        assert!(off < 0.08, "bearing {:.3} rad against {bearing:.3}", at(2));
+        assert!(
+            at(0).is_finite() && at(1).is_finite(),
+            "an estimate: {fix:?}"
+        );
+
         // Plan two waypoints north of the fleet by clicking the map.
         let button =
             |action: &str| format!("button[data-action=\"{action}\"][data-vessel=\"wamv-1\"]");

@@ -236,4 +236,38 @@ impl PingerTracker {
     pub fn stats(&self) -> AcousticStats {
         self.stats
     }
+
+    /// The `acoustic` message for a window's outcome: `None` when it gave no fix.
+    pub fn message(&self, outcome: &PingOutcome) -> Option<shared::messages::AcousticFix> {
+        use shared::messages::NorthEast;
+        let (fix, fused) = match outcome {
+            PingOutcome::NoFix => return None,
+            PingOutcome::Fused(fix, _) => (fix, true),
+            PingOutcome::Rejected(fix) => (fix, false),
+        };
+        let estimate = self.estimate();
+        Some(shared::messages::AcousticFix {
+            origin: NorthEast {
+                north_m: fix.origin_ned_m.x,
+                east_m: fix.origin_ned_m.y,
+            },
+            bearing_rad: fix.bearing_rad,
+            bearing_std_rad: fix.bearing_std_rad,
+            elevation_rad: fix.elevation_rad,
+            elevation_std_rad: fix.elevation_std_rad,
+            snr_db: fix.snr_db,
+            range_m: fix.range_m.map(|(r, _)| r),
+            fused,
+            pinger: estimate.map(|e| NorthEast {
+                north_m: e.position_ned_m.x,
+                east_m: e.position_ned_m.y,
+            }),
+            pinger_depth_m: estimate.map(|e| e.position_ned_m.z),
+            covariance_m2: estimate.map(|e| {
+                let c = e.covariance;
+                [c[(0, 0)], c[(0, 1)], c[(1, 1)]]
+            }),
+            pings: estimate.map_or(0, |e| e.pings as u32),
+        })
+    }
 }

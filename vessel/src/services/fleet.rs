@@ -12,6 +12,8 @@
 //! its true pose and `detections` goes out, placed by the vessel's own estimate; each
 //! thumbnail period one camera's JPEG thumbnail goes out on `camera/{n}` (no more often than
 //! that on the wall clock either, so a fleet run faster than real time keeps to the budget).
+//! In a world with a pinger each vessel's hydrophones hear every ping, and each ping that
+//! gives a fix goes out on `acoustic`.
 
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -222,6 +224,14 @@ pub async fn run_fleet(
         })
         .collect::<anyhow::Result<Vec<_>>>()?;
     let mut last_thumbnail: Vec<Option<f64>> = vec![None; options.vessels];
+    // Each vessel's hydrophones, when the world has a pinger.
+    let mut listeners: Vec<Option<crate::sim::acoustics::PingSchedule>> = (0..options.vessels)
+        .map(|i| {
+            spec.file().pinger.clone().map(|p| {
+                crate::sim::acoustics::PingSchedule::new(&config.acoustics, p, vessel_seed(i))
+            })
+        })
+        .collect();
     // Sessions open concurrently, each in its own task: each may wait out Zenoh's scouting
     // delay, and that wait blocks the task it runs in.
     let site = Site::simulated(&spec);
@@ -309,6 +319,17 @@ pub async fn run_fleet(
             let truth = TrueMotion::of(sim, &waves[i].at(time_s), current);
             let readings = sensors[i].sample(time_s, &truth);
             node.stack.on_readings(&readings);
+            if let Some(window) = listeners[i]
+                .as_mut()
+                .and_then(|l| l.due(time_s, &truth, &waves[i]))
+            {
+                let outcome = node.stack.on_ping_window(&window);
+                if let Some(msg) = node.stack.acoustics().message(&outcome) {
+                    let stamp_ns = epoch_ns + (time_s * 1e9) as i64;
+                    report.bytes += node.acoustic.put(stamp_ns, msg).await? as u64;
+                    report.messages += 1;
+                }
+            }
             if step.is_multiple_of(schedule.control_every) {
                 // The truth is used only when the vessel is configured to steer by it.
                 let truth = Some(sim.planar_motion(current));

@@ -75,6 +75,8 @@ pub struct VesselNode {
     pub map: TypedPublisher<MapUpdate>,
     /// `fleet/{id}/camera/{n}`, per camera of the rig.
     pub cameras: Vec<TypedPublisher<CameraFrame>>,
+    /// `fleet/{id}/acoustic`.
+    pub acoustic: TypedPublisher<shared::messages::AcousticFix>,
     /// What could not be decoded.
     pub errors: Arc<InboundErrors>,
     session: zenoh::Session,
@@ -147,6 +149,12 @@ impl VesselNode {
         .await?;
         let map =
             TypedPublisher::declare(&session, keys::telemetry(&id, Topic::Map), Qos::BULK).await?;
+        let acoustic = TypedPublisher::declare(
+            &session,
+            keys::telemetry(&id, Topic::Acoustic),
+            Qos::TELEMETRY,
+        )
+        .await?;
         let mut cameras = Vec::new();
         for n in 0..stack.settings().get().cameras.len() {
             let n = u8::try_from(n).context("camera index")?;
@@ -175,6 +183,7 @@ impl VesselNode {
             path,
             detections,
             map,
+            acoustic,
             cameras,
             errors,
             session,

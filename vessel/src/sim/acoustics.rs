@@ -195,22 +195,32 @@ impl HydrophoneArray {
                 * d.max(0.1).powf(-pinger.spreading_exponent / 2.0)
                 * 10f64.powf(-pinger.absorption_db_per_m * d / 20.0)
         };
+        // The envelope has died away (below 1e-9 of its level) this long after a path's pulse.
+        let tail = pinger.pulse_s + 21.0 * ring;
         let mut samples: [Vec<i16>; HYDROPHONES] = std::array::from_fn(|_| Vec::with_capacity(n));
         for (ch, out) in samples.iter_mut().enumerate() {
+            // A path's amplitude and reflection coefficient change by parts in 10⁴ over a
+            // window: taken once, at its middle. Its delay is taken at every sample.
+            let mid = (h_start[ch] + h_end[ch]) / 2.0;
+            let d_image = (mid - image).norm();
+            let grazing = ((s.z + mid.z.max(0.0)) / d_image).clamp(0.0, 1.0);
+            let mu = (-2.0 * (k_wave * pinger.surface_rms_m * grazing).powi(2)).exp();
+            let paths = [
+                (spread((mid - s).norm()), s),
+                (-mu * spread(d_image), image),
+            ];
             for i in 0..n {
                 let frac = i as f64 / n as f64;
                 let h = h_start[ch] + (h_end[ch] - h_start[ch]) * frac;
                 let t = start_s + i as f64 / fs;
                 let mut p = 0.0;
                 if !silent {
-                    let d = (h - s).norm();
-                    let tau = t - emission_s - d / c;
-                    p += spread(d) * envelope(tau) * (omega * tau).sin();
-                    let d_image = (h - image).norm();
-                    let grazing = ((s.z + h.z.max(0.0)) / d_image).clamp(0.0, 1.0);
-                    let mu = (-2.0 * (k_wave * pinger.surface_rms_m * grazing).powi(2)).exp();
-                    let tau = t - emission_s - d_image / c;
-                    p -= mu * spread(d_image) * envelope(tau) * (omega * tau).sin();
+                    for (amplitude, source) in paths {
+                        let tau = t - emission_s - (h - source).norm() / c;
+                        if tau > 0.0 && tau < tail {
+                            p += amplitude * envelope(tau) * (omega * tau).sin();
+                        }
+                    }
                 }
                 let noise: f64 = self.rng.sample(StandardNormal);
                 p += pinger.noise_rms * noise;
@@ -218,6 +228,59 @@ impl HydrophoneArray {
             }
         }
         PingWindow { start_s, samples }
+    }
+}
+
+/// A vessel's hydrophones listening to a world's pinger: hands over each ping's window once it
+/// has been heard whole (its direct path has arrived and [`WINDOW_S`] more have passed), the
+/// vessel's motion over the window taken from its present pose and velocity.
+#[derive(Debug, Clone)]
+pub struct PingSchedule {
+    array: HydrophoneArray,
+    pinger: PingerSpec,
+    next: u64,
+}
+
+impl PingSchedule {
+    /// `config`'s array listening to `pinger`, noise from `seed`.
+    pub fn new(config: &AcousticsConfig, pinger: PingerSpec, seed: u64) -> Self {
+        Self {
+            array: HydrophoneArray::new(config, seed),
+            pinger,
+            next: 0,
+        }
+    }
+
+    /// The pinger.
+    pub fn pinger(&self) -> &PingerSpec {
+        &self.pinger
+    }
+
+    /// The next ping's window if it is complete at `time_s`, the vessel moving as `truth`
+    /// with the waves' roll and pitch from `waves`.
+    pub fn due(
+        &mut self,
+        time_s: f64,
+        truth: &super::sensors::TrueMotion,
+        waves: &super::waves::WaveMotion,
+    ) -> Option<PingWindow> {
+        let emission = self.pinger.emission_s(self.next);
+        let here = Vector3::new(truth.eta[0], truth.eta[1], truth.eta[2]);
+        let travel = (here - self.pinger.position_ned()).norm() / self.pinger.sound_speed_mps;
+        if time_s < emission + travel + WINDOW_S {
+            return None;
+        }
+        self.next += 1;
+        let yaw_rate = truth.omega_radps.z;
+        let pose_at = |at: f64| {
+            let w = waves.at(at);
+            let p = here + truth.velocity_ned_mps * (at - time_s);
+            (
+                p,
+                [w.roll.0, w.pitch.0, truth.eta[5] + yaw_rate * (at - time_s)],
+            )
+        };
+        Some(self.array.record(&self.pinger, emission, pose_at, false))
     }
 }
 

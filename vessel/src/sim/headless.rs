@@ -9,7 +9,7 @@ use nalgebra::Vector3;
 use shared::geodesy::{Geodetic, LocalNed};
 use shared::messages::{Command, Heartbeat};
 
-use super::acoustics::{HydrophoneArray, PingerSpec, WINDOW_S};
+use super::acoustics::PingSchedule;
 use super::cameras::{SimulatedCameras, View, VisionMode};
 use super::environment::EnvironmentConfig;
 use super::sensors::{Readings, SensorSuite, TrueMotion};
@@ -41,9 +41,9 @@ pub struct HeadlessVessel {
     /// The cameras, once [`HeadlessVessel::enable_cameras`] is called.
     cameras: Option<SimulatedCameras>,
     detections_every: u64,
-    /// The hydrophones and the next ping to hear, once [`HeadlessVessel::enable_acoustics`]
-    /// is called in a world with a pinger.
-    acoustics: Option<(HydrophoneArray, PingerSpec, u64)>,
+    /// The hydrophones, once [`HeadlessVessel::enable_acoustics`] is called in a world with a
+    /// pinger.
+    acoustics: Option<PingSchedule>,
 }
 
 impl HeadlessVessel {
@@ -108,36 +108,21 @@ impl HeadlessVessel {
         let Some(pinger) = self.world.spec().file().pinger.clone() else {
             return false;
         };
-        let array = HydrophoneArray::new(&self.stack.settings().get().acoustics, seed);
-        self.acoustics = Some((array, pinger, 0));
+        let config = &self.stack.settings().get().acoustics;
+        self.acoustics = Some(PingSchedule::new(config, pinger, seed));
         true
     }
 
-    /// Hears the next ping once its window is over (its direct path has arrived and 20 ms
-    /// more have passed), the vessel's motion over the window from its present pose and
-    /// velocity.
     fn listen(&mut self) {
         let t = self.world.time_s();
         let truth = self.true_motion();
-        let Some((array, pinger, next)) = self.acoustics.as_mut() else {
-            return;
-        };
-        let emission = pinger.emission_s(*next);
-        let here = Vector3::new(truth.eta[0], truth.eta[1], truth.eta[2]);
-        let travel = (here - pinger.position_ned()).norm() / pinger.sound_speed_mps;
-        if t < emission + travel + WINDOW_S {
-            return;
+        if let Some(window) = self
+            .acoustics
+            .as_mut()
+            .and_then(|a| a.due(t, &truth, &self.waves))
+        {
+            self.stack.on_ping_window(&window);
         }
-        *next += 1;
-        let waves = &self.waves;
-        let yaw_rate = truth.omega_radps.z;
-        let pose_at = |at: f64| {
-            let w = waves.at(at);
-            let p = here + truth.velocity_ned_mps * (at - t);
-            (p, [w.roll.0, w.pitch.0, truth.eta[5] + yaw_rate * (at - t)])
-        };
-        let window = array.record(pinger, emission, pose_at, false);
-        self.stack.on_ping_window(&window);
     }
 
     fn look(&mut self) {
