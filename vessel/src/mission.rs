@@ -92,6 +92,8 @@ struct Active {
     first_waypoint: usize,
     /// Detour points the planner put before that waypoint.
     via: usize,
+    /// The governor's rate at the last step.
+    rate: f64,
 }
 
 /// The mission state machine.
@@ -260,6 +262,7 @@ impl Mission {
             tracking: None,
             first_waypoint: 0,
             via: 0,
+            rate: 1.0,
         });
         self.aborted = aborted;
         self.revision += 1;
@@ -306,6 +309,7 @@ impl Mission {
             self.hold_here(here, Some(why));
             return self.reference(time_s, nav);
         }
+        a.rate = rate;
         let mut r = a.trajectory.sample(a.tau_s);
         r.q_dot *= rate;
         r.q_ddot *= rate * rate;
@@ -345,6 +349,14 @@ impl Mission {
             .then(|| a.trajectory.remaining_polyline(a.tau_s, last))
     }
 
+    /// The reference's velocity now (north, east m/s), which a new plan carries on from.
+    fn velocity(&self) -> [f64; 2] {
+        self.active.as_ref().map_or([0.0, 0.0], |a| {
+            let v = a.trajectory.sample(a.tau_s).q_dot * a.rate;
+            [v.x, v.y]
+        })
+    }
+
     /// Whether the present plan holds a planner's detour round obstacles.
     pub fn detoured(&self) -> bool {
         self.active.as_ref().is_some_and(|a| a.via > 0)
@@ -375,7 +387,7 @@ impl Mission {
             .collect();
         points.extend_from_slice(&a.waypoints[target..]);
         self.fence.check_route(here.north_east(), &points)?;
-        let trajectory = Trajectory::through(here, &points, &self.limits);
+        let trajectory = Trajectory::carrying(here, self.velocity(), &points, &self.limits);
         let (kind, waypoints) = (a.kind, a.waypoints.clone());
         self.begin(kind, waypoints, trajectory, None);
         if let Some(a) = self.active.as_mut() {
@@ -424,7 +436,7 @@ impl Mission {
             return Ok(());
         }
         self.fence.check_route(here.north_east(), waypoints)?;
-        let trajectory = Trajectory::through(here, waypoints, &self.limits);
+        let trajectory = Trajectory::carrying(here, self.velocity(), waypoints, &self.limits);
         self.begin(kind, waypoints.to_vec(), trajectory, None);
         Ok(())
     }

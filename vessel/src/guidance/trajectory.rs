@@ -154,6 +154,143 @@ impl RestToRest {
     }
 }
 
+/// A move over `length` that starts at speed `start_speed` (a plan replacing one the vessel
+/// is already moving along) and ends at rest: a sin² acceleration pulse from the start speed
+/// up to the peak, a cruise, and the same pulse down to rest as [`RestToRest`] ends.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FromSpeed {
+    length: f64,
+    start_speed: f64,
+    peak_speed: f64,
+    accel: f64,
+    /// The pulse from the start speed to the peak, s (0 when the start is the peak).
+    up_s: f64,
+    cruise_s: f64,
+    /// The pulse from the peak to rest, s.
+    down_s: f64,
+}
+
+impl FromSpeed {
+    /// The fastest such move with speed ≤ `max_speed` and acceleration ≤ `max_accel`, or
+    /// `None` when `length` is too short to stop in from `start_speed` within the limit.
+    pub fn new(length: f64, start_speed: f64, max_speed: f64, max_accel: f64) -> Option<Self> {
+        let start_speed = start_speed.clamp(0.0, max_speed);
+        // Up from v0 to v covers (v² − v0²)/A, down from v to rest v²/A.
+        if !(length.is_finite() && length > start_speed * start_speed / max_accel) {
+            return None;
+        }
+        let peak_speed = max_speed
+            .min(((length * max_accel + start_speed * start_speed) / 2.0).sqrt())
+            .max(start_speed);
+        let up_m = (peak_speed * peak_speed - start_speed * start_speed) / max_accel;
+        let down_m = peak_speed * peak_speed / max_accel;
+        Some(Self {
+            length,
+            start_speed,
+            peak_speed,
+            accel: max_accel,
+            up_s: 2.0 * (peak_speed - start_speed) / max_accel,
+            cruise_s: ((length - up_m - down_m) / peak_speed).max(0.0),
+            down_s: 2.0 * peak_speed / max_accel,
+        })
+    }
+
+    /// How long the move takes.
+    pub fn duration_s(&self) -> f64 {
+        self.up_s + self.cruise_s + self.down_s
+    }
+
+    /// (s, ṡ, s̈) of a pulse of length `big_t` from speed `v0` at `t` in [0, T].
+    fn pulse(&self, v0: f64, big_t: f64, t: f64) -> (f64, f64, f64) {
+        let a = self.accel;
+        let w = 2.0 * std::f64::consts::PI / big_t;
+        let (sin, cos) = (w * t).sin_cos();
+        (
+            v0 * t + a / 2.0 * (t * t / 2.0 + (cos - 1.0) / (w * w)),
+            v0 + a / 2.0 * (t - sin / w),
+            a / 2.0 * (1.0 - cos),
+        )
+    }
+
+    /// (s, ṡ, s̈) at `t`, clamped to the ends of the move.
+    pub fn sample(&self, t: f64) -> (f64, f64, f64) {
+        let t = t.max(0.0);
+        let end = self.duration_s();
+        if t >= end {
+            return (self.length, 0.0, 0.0);
+        }
+        if t < self.up_s {
+            return self.pulse(self.start_speed, self.up_s, t);
+        }
+        let up_m = (self.peak_speed.powi(2) - self.start_speed.powi(2)) / self.accel;
+        if t <= self.up_s + self.cruise_s {
+            return (
+                up_m + self.peak_speed * (t - self.up_s),
+                self.peak_speed,
+                0.0,
+            );
+        }
+        let (s, v, a) = self.pulse(0.0, self.down_s, end - t);
+        (self.length - s, v, -a)
+    }
+}
+
+/// The speed profile of a segment.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Profile {
+    Rest(RestToRest),
+    Carried(FromSpeed),
+}
+
+impl Profile {
+    fn duration_s(&self) -> f64 {
+        match self {
+            Self::Rest(p) => p.duration_s(),
+            Self::Carried(p) => p.duration_s(),
+        }
+    }
+
+    fn length(&self) -> f64 {
+        match self {
+            Self::Rest(p) => p.length(),
+            Self::Carried(p) => p.length,
+        }
+    }
+
+    fn sample(&self, t: f64) -> (f64, f64, f64) {
+        match self {
+            Self::Rest(p) => p.sample(t),
+            Self::Carried(p) => p.sample(t),
+        }
+    }
+}
+
+/// A replan carries the vessel's speed only if its first leg turns from the way the vessel is
+/// going, and from its heading, by at most this, rad; a sharper turn stops and turns on the
+/// spot as a plan from rest does.
+pub const CARRY_MAX_TURN_RAD: f64 = 0.35;
+/// Below this speed a replan starts from rest, m/s.
+pub const CARRY_MIN_SPEED_MPS: f64 = 0.2;
+
+/// The quintic smoothstep falling from 1 at x = 0 to 0 at x = 1, with its first two
+/// derivatives: zero slope and curvature at both ends, so a heading blended with it is C².
+fn fall(x: f64) -> (f64, f64, f64) {
+    if x >= 1.0 {
+        return (0.0, 0.0, 0.0);
+    }
+    let x = x.max(0.0);
+    let (x2, x3) = (x * x, x * x * x);
+    (
+        1.0 - (10.0 * x3 - 15.0 * x2 * x2 + 6.0 * x3 * x2),
+        -(30.0 * x2 - 60.0 * x3 + 30.0 * x2 * x2),
+        -(60.0 * x - 180.0 * x2 + 120.0 * x3),
+    )
+}
+
+/// The largest |fall'| and |fall''|: 15/8 at x = 1/2 and 10/√3 at x = 1/2 ± √3/6.
+const FALL_SLOPE_MAX: f64 = 1.875;
+const FALL_CURVATURE_MAX: f64 = 5.773_502_691_896_258;
+
 /// A point of the reference: q = (north m, east m, yaw rad) and its first two time derivatives
 /// in the NED frame.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -174,11 +311,15 @@ enum Motion {
         from_yaw: f64,
         sign: f64,
     },
-    /// Run in a straight line from `from` along the unit vector `dir` holding `yaw`.
+    /// Run in a straight line from `from` along the unit vector `dir` holding `yaw`; a line
+    /// that carries speed from an earlier plan starts at heading `yaw + yaw_offset` and
+    /// blends into `yaw` over its first `blend_m` (`yaw_offset` is 0 otherwise).
     Line {
         from: NorthEast,
         dir: (f64, f64),
         yaw: f64,
+        yaw_offset: f64,
+        blend_m: f64,
     },
 }
 
@@ -186,7 +327,7 @@ enum Motion {
 struct Segment {
     start_s: f64,
     motion: Motion,
-    profile: RestToRest,
+    profile: Profile,
     /// The waypoint this segment leads to.
     waypoint: usize,
 }
@@ -200,11 +341,27 @@ impl Segment {
                 q_dot: Vector3::new(0.0, 0.0, sign * v),
                 q_ddot: Vector3::new(0.0, 0.0, sign * a),
             },
-            Motion::Line { from, dir, yaw } => Reference {
-                q: Vector3::new(from.north_m + dir.0 * s, from.east_m + dir.1 * s, yaw),
-                q_dot: Vector3::new(dir.0 * v, dir.1 * v, 0.0),
-                q_ddot: Vector3::new(dir.0 * a, dir.1 * a, 0.0),
-            },
+            Motion::Line {
+                from,
+                dir,
+                yaw,
+                yaw_offset,
+                blend_m,
+            } => {
+                let mut r = Reference {
+                    q: Vector3::new(from.north_m + dir.0 * s, from.east_m + dir.1 * s, yaw),
+                    q_dot: Vector3::new(dir.0 * v, dir.1 * v, 0.0),
+                    q_ddot: Vector3::new(dir.0 * a, dir.1 * a, 0.0),
+                };
+                if yaw_offset != 0.0 {
+                    // ψ = yaw + Δ f(s/b): ψ̇ = Δ f' ṡ/b, ψ̈ = Δ (f'' ṡ²/b² + f' s̈/b).
+                    let (f, f1, f2) = fall(s / blend_m);
+                    r.q.z += yaw_offset * f;
+                    r.q_dot.z = yaw_offset * f1 * v / blend_m;
+                    r.q_ddot.z = yaw_offset * (f2 * v * v / (blend_m * blend_m) + f1 * a / blend_m);
+                }
+                r
+            }
         }
     }
 
@@ -257,7 +414,8 @@ impl Pose2 {
     }
 }
 
-/// A reference trajectory through waypoints, from rest to rest, in its own time (0 at the start).
+/// A reference trajectory through waypoints, to rest (from rest, or carrying the speed of the
+/// plan it replaces), in its own time (0 at the start).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Trajectory {
     start: Pose2,
@@ -280,6 +438,82 @@ impl Trajectory {
 
     /// From `start` at rest through `waypoints`, stopping at each, within `limits`.
     pub fn through(start: Pose2, waypoints: &[LocalWaypoint], limits: &TrajectoryLimits) -> Self {
+        Self::build(start, None, waypoints, limits)
+    }
+
+    /// As [`Trajectory::through`], for a vessel already moving at `velocity` (north, east m/s):
+    /// when the first leg turns from its course and heading by at most
+    /// [`CARRY_MAX_TURN_RAD`] and is long enough to stop in, the vessel runs on along it at
+    /// its present speed (projected on the leg), blending its heading into the leg's instead
+    /// of stopping to turn on the spot; otherwise the plan starts from rest.
+    pub fn carrying(
+        start: Pose2,
+        velocity: [f64; 2],
+        waypoints: &[LocalWaypoint],
+        limits: &TrajectoryLimits,
+    ) -> Self {
+        Self::build(start, Some(velocity), waypoints, limits)
+    }
+
+    /// The first leg of a plan from `start` moving at `velocity` to `to`, carrying the speed,
+    /// if it can: the line and its profile.
+    fn carried_line(
+        start: Pose2,
+        velocity: [f64; 2],
+        to: &LocalWaypoint,
+        limits: &TrajectoryLimits,
+    ) -> Option<(Motion, Profile)> {
+        let speed = velocity[0].hypot(velocity[1]);
+        let (dn, de) = (to.north_m - start.north_m, to.east_m - start.east_m);
+        let length = dn.hypot(de);
+        if speed < CARRY_MIN_SPEED_MPS || length <= TURN_FOR_LEGS_OVER_M {
+            return None;
+        }
+        let leg_yaw = de.atan2(dn);
+        let course = velocity[1].atan2(velocity[0]);
+        let yaw_offset = wrap_angle(start.yaw_rad - leg_yaw);
+        if wrap_angle(course - leg_yaw).abs() > CARRY_MAX_TURN_RAD
+            || yaw_offset.abs() > CARRY_MAX_TURN_RAD
+        {
+            return None;
+        }
+        let dir = (dn / length, de / length);
+        let along = velocity[0] * dir.0 + velocity[1] * dir.1;
+        // The blend's length keeps ψ̇ = Δ f' ṡ/b and ψ̈ = Δ (f'' ṡ²/b² + f' s̈/b) within the
+        // yaw limits at any speed up to the limit.
+        let (d, v, a) = (
+            yaw_offset.abs(),
+            limits.max_speed_mps,
+            limits.max_accel_mps2,
+        );
+        let (w, alpha) = (limits.max_yaw_rate_radps, limits.max_yaw_accel_radps2);
+        let for_rate = d * FALL_SLOPE_MAX * v / w;
+        let b1 = d * FALL_SLOPE_MAX * a;
+        let for_accel =
+            (b1 + (b1 * b1 + 4.0 * alpha * d * FALL_CURVATURE_MAX * v * v).sqrt()) / (2.0 * alpha);
+        let blend_m = for_rate.max(for_accel).max(1.0);
+        if blend_m > length {
+            return None;
+        }
+        let profile = FromSpeed::new(length, along, limits.max_speed_mps, limits.max_accel_mps2)?;
+        Some((
+            Motion::Line {
+                from: start.north_east(),
+                dir,
+                yaw: leg_yaw,
+                yaw_offset,
+                blend_m,
+            },
+            Profile::Carried(profile),
+        ))
+    }
+
+    fn build(
+        start: Pose2,
+        velocity: Option<[f64; 2]>,
+        waypoints: &[LocalWaypoint],
+        limits: &TrajectoryLimits,
+    ) -> Self {
         let mut segments = Vec::new();
         let mut arrivals_s = Vec::with_capacity(waypoints.len());
         let mut t = 0.0;
@@ -288,7 +522,7 @@ impl Trajectory {
             segments: &mut Vec<Segment>,
             t: &mut f64,
             motion: Motion,
-            profile: RestToRest,
+            profile: Profile,
             waypoint: usize,
         ) {
             if profile.duration_s() > 0.0 {
@@ -309,28 +543,41 @@ impl Trajectory {
                     from_yaw,
                     sign: delta.signum(),
                 },
-                RestToRest::new(
+                Profile::Rest(RestToRest::new(
                     delta.abs(),
                     limits.max_yaw_rate_radps,
                     limits.max_yaw_accel_radps2,
-                ),
+                )),
                 from_yaw + delta,
             )
         };
         for (i, w) in waypoints.iter().enumerate() {
             let (dn, de) = (w.north_m - at.north_m, w.east_m - at.east_m);
             let length = dn.hypot(de);
-            if length > 1e-9 {
+            let carried = velocity
+                .filter(|_| i == 0)
+                .and_then(|v| Self::carried_line(start, v, w, limits));
+            if let Some((motion, profile)) = carried {
+                push(&mut segments, &mut t, motion, profile, i);
+                yaw = de.atan2(dn);
+                at = w.north_east();
+            } else if length > 1e-9 {
                 if length > TURN_FOR_LEGS_OVER_M {
                     let (motion, profile, new_yaw) = turn(at, yaw, de.atan2(dn));
                     push(&mut segments, &mut t, motion, profile, i);
                     yaw = new_yaw;
                 }
-                let profile = RestToRest::new(length, limits.max_speed_mps, limits.max_accel_mps2);
+                let profile = Profile::Rest(RestToRest::new(
+                    length,
+                    limits.max_speed_mps,
+                    limits.max_accel_mps2,
+                ));
                 let motion = Motion::Line {
                     from: at,
                     dir: (dn / length, de / length),
                     yaw,
+                    yaw_offset: 0.0,
+                    blend_m: 1.0,
                 };
                 push(&mut segments, &mut t, motion, profile, i);
                 at = w.north_east();
@@ -371,8 +618,14 @@ impl Trajectory {
                     from: start.north_east(),
                     dir: (dn / length, de / length),
                     yaw: start.yaw_rad,
+                    yaw_offset: 0.0,
+                    blend_m: 1.0,
                 },
-                profile: RestToRest::new(length, 0.5 * limits.max_speed_mps, limits.max_accel_mps2),
+                profile: Profile::Rest(RestToRest::new(
+                    length,
+                    0.5 * limits.max_speed_mps,
+                    limits.max_accel_mps2,
+                )),
                 waypoint: 0,
             });
         }
@@ -525,6 +778,64 @@ mod tests {
         );
     }
 
+    #[test]
+    fn a_move_from_speed_starts_there_and_stops_at_the_end() {
+        // From 1 m/s over 50 m: up to 1.5 in 2(0.5)/0.2 = 5 s covering (2.25 − 1)/0.2 = 6.25 m,
+        // down in 15 s covering 11.25 m, 32.5 m of cruise.
+        let m = FromSpeed::new(50.0, 1.0, 1.5, 0.2).expect("room to stop");
+        assert_eq!(m.sample(0.0), (0.0, 1.0, 0.0));
+        assert!((m.duration_s() - (5.0 + 32.5 / 1.5 + 15.0)).abs() < 1e-12);
+        let (_, v, a) = m.sample(2.5);
+        assert!((v - 1.25).abs() < 1e-12 && (a - 0.2).abs() < 1e-12);
+        assert_eq!(m.sample(10.0).1, 1.5);
+        assert_eq!(m.sample(1e9), (50.0, 0.0, 0.0));
+        let (s, v, _) = m.sample(m.duration_s() - 1e-9);
+        assert!((s - 50.0).abs() < 1e-9 && v.abs() < 1e-9);
+        // Too short to reach the limit: the peak (LA + v0²)/2 under the square root.
+        let short = FromSpeed::new(10.0, 1.0, 1.5, 0.2).expect("room to stop");
+        let peak = ((10.0 * 0.2 + 1.0) / 2.0f64).sqrt();
+        assert!((short.peak_speed - peak).abs() < 1e-12 && short.cruise_s < 1e-9);
+        assert!((short.sample(short.duration_s() - 1e-9).0 - 10.0).abs() < 1e-9);
+        // No room to stop from 1.5 m/s in 10 m at 0.2 m/s² (it needs 11.25 m).
+        assert_eq!(FromSpeed::new(10.0, 1.5, 1.5, 0.2), None);
+    }
+
+    #[test]
+    fn a_replan_carries_the_speed_into_a_gentle_turn_and_stops_for_a_sharp_one() {
+        let limits = TrajectoryLimits::default();
+        let start = Pose2 {
+            north_m: 0.0,
+            east_m: 0.0,
+            yaw_rad: 0.0,
+        };
+        // Moving north at 1.2 m/s; the new first leg is 10° to starboard.
+        let gentle = [wp(30.0 * 0.17f64.cos(), 30.0 * 0.17f64.sin(), None)];
+        let t = Trajectory::carrying(start, [1.2, 0.0], &gentle, &limits);
+        assert_eq!(t.segments.len(), 1, "no turn on the spot");
+        let r = t.sample(0.0);
+        assert!(
+            (r.q.z - 0.0).abs() < 1e-12,
+            "starts at the vessel's heading"
+        );
+        assert!((r.q_dot.xy().norm() - 1.2 * 0.17f64.cos()).abs() < 1e-9);
+        assert!(
+            (t.end().yaw_rad - 0.17).abs() < 1e-9,
+            "ends on the leg's heading"
+        );
+        let rest = Trajectory::through(start, &gentle, &limits);
+        assert!(t.duration_s() < rest.duration_s() - 5.0);
+        // A sharp turn, or no speed: as from rest.
+        let sharp = [wp(0.0, 30.0, None)];
+        assert_eq!(
+            Trajectory::carrying(start, [1.2, 0.0], &sharp, &limits),
+            Trajectory::through(start, &sharp, &limits)
+        );
+        assert_eq!(
+            Trajectory::carrying(start, [0.05, 0.0], &gentle, &limits),
+            rest
+        );
+    }
+
     proptest! {
         #![proptest_config(ProptestConfig::with_cases(64))]
         #[test]
@@ -565,6 +876,42 @@ mod tests {
             if let Some(y) = last.yaw_rad {
                 prop_assert!(wrap_angle(end.q.z - y).abs() < 1e-9);
             }
+            prop_assert_eq!(end.q_dot, Vector3::zeros());
+        }
+
+        #[test]
+        fn a_plan_carrying_speed_is_continuous_and_within_the_limits(
+            start_yaw in -0.3f64..0.3,
+            course in -0.3f64..0.3,
+            speed in 0.0f64..1.5,
+            points in prop::collection::vec((-60.0f64..60.0, -60.0f64..60.0, prop::option::of(-3.0f64..3.0)), 1..4),
+        ) {
+            let limits = TrajectoryLimits::default();
+            let start = Pose2 { north_m: 0.0, east_m: 0.0, yaw_rad: start_yaw };
+            let wps: Vec<_> = points.iter().map(|&(n, e, y)| wp(n, e, y)).collect();
+            let velocity = [speed * course.cos(), speed * course.sin()];
+            let t = Trajectory::carrying(start, velocity, &wps, &limits);
+            let first = t.sample(0.0);
+            prop_assert!(wrap_angle(first.q.z - start_yaw).abs() < 1e-9, "starts at the heading");
+            prop_assert!(first.q_dot.xy().norm() <= speed + 1e-9, "never faster than it was");
+            let dt = 0.01;
+            let mut prev = first;
+            let mut time = dt;
+            while time <= t.duration_s() + 1.0 {
+                let r = t.sample(time);
+                prop_assert!(r.q_dot.xy().norm() <= limits.max_speed_mps * (1.0 + 1e-9));
+                prop_assert!(r.q_ddot.xy().norm() <= limits.max_accel_mps2 * (1.0 + 1e-9));
+                prop_assert!(r.q_dot.z.abs() <= limits.max_yaw_rate_radps * (1.0 + 1e-9), "yaw rate {} at {time}", r.q_dot.z);
+                prop_assert!(r.q_ddot.z.abs() <= limits.max_yaw_accel_radps2 * (1.0 + 1e-9), "yaw accel {} at {time}", r.q_ddot.z);
+                let dq = r.q - prev.q;
+                prop_assert!((dq - (r.q_dot + prev.q_dot) * dt / 2.0).norm() < 1e-5, "q̇ is not dq/dt at {time}");
+                prop_assert!(((r.q_dot - prev.q_dot) - (r.q_ddot + prev.q_ddot) * dt / 2.0).norm() < 1e-5, "q̈ is not dq̇/dt at {time}");
+                prev = r;
+                time += dt;
+            }
+            let last = wps[wps.len() - 1];
+            let end = t.sample(t.duration_s());
+            prop_assert!((end.q.xy() - nalgebra::Vector2::new(last.north_m, last.east_m)).norm() < 1e-9);
             prop_assert_eq!(end.q_dot, Vector3::zeros());
         }
     }
