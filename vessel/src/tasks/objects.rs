@@ -23,8 +23,10 @@ pub const CONFIRM_HITS: u32 = 3;
 pub const GATE_SIGMAS: f64 = 3.72;
 /// The smallest association distance, m.
 pub const MIN_GATE_M: f64 = 1.5;
-/// A track's variance floor, m² (0.3 m σ).
-pub const VARIANCE_FLOOR_M2: f64 = 0.09;
+/// A track's variance floor, m² (0.1 m σ, twice the UKF's position error with GPS). At 0.09
+/// (0.3 m) a track was little more than the average of its last few detections, and a dock's
+/// placard sat 0.3 m off the wall: the docked hull's stern poked out of its bay.
+pub const VARIANCE_FLOOR_M2: f64 = 0.01;
 /// An unconfirmed track not seen for this long is dropped, s.
 pub const FORGET_S: f64 = 10.0;
 /// The most tracks kept (a long run over a big course with a drifting estimate).
@@ -260,9 +262,9 @@ mod tests {
         for (c, p) in [(Colour::Red, red), (Colour::Green, green)] {
             let t = tracks.iter().find(|t| t.colour == c).expect("tracked");
             assert!(t.hits >= 49, "{c:?}: {} of 50 joined", t.hits);
-            // At the variance floor each new detection weighs 0.09/(0.09+0.36) = 0.2: a moving
-            // average whose spread is 0.6·√(0.2/1.8) = 0.2 m per axis; within 3σ of the truth.
-            assert!(distance(t.position, p) < 0.6, "{c:?}: {:?}", t.position);
+            // The information-weighted mean of the first 36 (0.36/36 reaches the floor), then
+            // each new one weighs 0.01/0.37: about 0.1 m per axis; within 3σ of the truth.
+            assert!(distance(t.position, p) < 0.3, "{c:?}: {:?}", t.position);
             assert!((t.variance_m2 - VARIANCE_FLOOR_M2).abs() < 1e-12);
         }
     }
