@@ -89,6 +89,8 @@ function onTelemetry(frame) {
     }
   } else if (frame.topic === 'mission') {
     v.mission = frame.msg.body;
+  } else if (frame.topic === 'task') {
+    v.task = frame.msg.body;
   } else if (frame.topic === 'path') {
     v.path = frame.msg.body;
   } else if (frame.topic === 'detections') {
@@ -352,6 +354,7 @@ function renderPanels() {
           <dt>state</dt><dd class="source"></dd>
           <dt>estimate σ</dt><dd class="sigma"></dd>
           <dt>mission</dt><dd class="mission"></dd>
+          <dt title="the simulator's referee, on the truth">score</dt><dd class="task-score"></dd>
           <dt>detections</dt><dd class="detections"></dd>
           <dt>map</dt><dd class="map-summary"></dd>
           <dt>pinger</dt><dd class="acoustic-summary"></dd>
@@ -426,6 +429,7 @@ function renderPanels() {
       ? `<span class="alarm">STALE ${fmt(s.state_age_s, 1, ' s')}</span>`
       : (s.state_source || '—').replace('_', ' ');
     el.querySelector('.mission').innerHTML = missionText(s, v.mission);
+    el.querySelector('.task-score').innerHTML = taskScoreText(v.task);
     const fresh = v.detections && Date.now() - v.detectionsMs < DETECTION_STALE_MS;
     el.querySelector('.detections').textContent = fresh ? detectionSummary(v.detections) : '—';
     const g = v.grid;
@@ -452,6 +456,30 @@ function missionText(s, m) {
   if (m && m.task_reports && m.task_reports.length) t += `<br><span class="task-reports">reported ${m.task_reports.map(clean).join(' · ')}</span>`;
   if (s.mission_aborted) t += `<br><span class="alarm">${clean(s.mission_aborted)}</span>`;
   return t;
+}
+
+// The simulator's referee (fleet/{id}/task): what the vessel did since its last mission
+// command, judged on the truth. Real vessels send none.
+const LETTER = { red: 'R', green: 'G', blue: 'B', yellow: 'Y', orange: 'O', white: 'W', black: 'K' };
+function taskScoreText(t) {
+  if (!t || !t.mission) return '—';
+  const ok = (b) => b ? '<span class="ok">✓</span>' : '<span class="alarm">✗</span>';
+  const parts = [`${t.mission.replace('_', ' ')} ${t.elapsed_s.toFixed(0)} s`];
+  parts.push(t.collisions ? `<span class="alarm">${t.collisions} contact${t.collisions === 1 ? '' : 's'}</span>` : '0 contacts');
+  if (t.gates_total) parts.push(`gates ${t.gates_passed.length}/${t.gates_total}`);
+  const docked = t.bays.filter((b) => b.docked_s > 0).sort((a, b) => b.docked_s - a.docked_s)[0];
+  if (docked) {
+    const name = docked.colour ? `${LETTER[docked.colour] || docked.colour} ${docked.symbol}` : `bay ${docked.bay + 1}`;
+    parts.push(`docked ${name} ${docked.docked_s.toFixed(1)} s${t.bays.some((b) => b.wanted) ? ' ' + ok(docked.wanted) : ''}`);
+  }
+  if (t.dock_report_correct !== null) parts.push(`$RXDOK ${ok(t.dock_report_correct)}`);
+  if (t.code_reported !== null) parts.push(`code ${t.code_reported} ${ok(t.code_reported === t.code_truth)}`);
+  if (t.pinger_distance_m !== null) {
+    let p = `pinger ${t.pinger_distance_m.toFixed(1)} m off`;
+    if (t.pinger_error_m !== null) p += `, estimate ${t.pinger_error_m.toFixed(1)} m out`;
+    parts.push(p);
+  }
+  return parts.join(' · ');
 }
 
 // ---- mission planning ----

@@ -353,6 +353,9 @@ impl FleetRegistry {
             Topic::Acoustic => {
                 decode::<shared::messages::AcousticFix>(payload).map(|e| (e.seq, e.sent_ns))
             }
+            Topic::Task => {
+                decode::<shared::mission::TaskScore>(payload).map(|e| (e.seq, e.sent_ns))
+            }
             Topic::Mission => decode::<MissionStatus>(payload).map(|env| {
                 let h = (env.seq, env.sent_ns);
                 record.mission = Some(env);

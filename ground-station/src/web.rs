@@ -104,6 +104,7 @@ pub fn app(state: AppState) -> Router {
         .route("/api/fleet", get(fleet))
         .route("/api/vessels/{id}", get(vessel))
         .route("/api/vessels/{id}/map", get(vessel_map))
+        .route("/api/vessels/{id}/task", get(vessel_task))
         .route("/api/vessels/{id}/arm", post(arm))
         .route("/api/vessels/{id}/estop", post(estop))
         .route("/api/vessels/{id}/remote", post(remote))
@@ -215,6 +216,25 @@ async fn vessel_map(
         Some(s) => Ok(axum::Json(s).into_response()),
         None => Err(ApiError::NotFound(format!("no map from {vid} yet"))),
     }
+}
+
+/// `GET /api/vessels/{id}/task`: the simulator's referee's last task score for the vessel
+/// (`fleet/{id}/task`; 404 before one arrives, and always for a real vessel).
+async fn vessel_task(
+    State(state): State<AppState>,
+    Path(id): Path<String>,
+) -> Result<Response, ApiError> {
+    let vid = known_vessel(&state, &id)?;
+    let raw = state
+        .station
+        .registry()
+        .get(&vid)
+        .and_then(|r| r.topics.get("task").map(|t| t.raw.clone()));
+    let raw = raw.ok_or_else(|| ApiError::NotFound(format!("no task score from {vid} yet")))?;
+    // Stored only after it decoded as a `TaskScore` envelope.
+    let envelope = shared::codec::decode::<shared::mission::TaskScore>(raw.as_bytes())
+        .map_err(|e| ApiError::NotFound(format!("task score of {vid}: {e}")))?;
+    Ok(axum::Json(envelope.body).into_response())
 }
 
 async fn arm(

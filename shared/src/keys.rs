@@ -124,6 +124,8 @@ pub enum Topic {
     Acoustic,
     /// Mission progress, 1 Hz and on change.
     Mission,
+    /// The simulator's referee's task score, 1 Hz (simulated vessels only).
+    Task,
 }
 
 impl Topic {
@@ -138,6 +140,7 @@ impl Topic {
             Topic::Camera(n) => format!("camera/{n}"),
             Topic::Acoustic => "acoustic".into(),
             Topic::Mission => "mission".into(),
+            Topic::Task => "task".into(),
         }
     }
 }
@@ -246,6 +249,7 @@ pub fn parse(key: &str) -> Option<ParsedKey> {
         ["health"] => ParsedKey::Telemetry(id, Topic::Health),
         ["acoustic"] => ParsedKey::Telemetry(id, Topic::Acoustic),
         ["mission"] => ParsedKey::Telemetry(id, Topic::Mission),
+        ["task"] => ParsedKey::Telemetry(id, Topic::Task),
         ["camera", n] => ParsedKey::Telemetry(id, Topic::Camera(n.parse().ok()?)),
         ["alive"] => ParsedKey::Alive(id),
         ["heartbeat"] => ParsedKey::Heartbeat(id),
@@ -274,6 +278,7 @@ mod tests {
             Topic::Camera(3),
             Topic::Acoustic,
             Topic::Mission,
+            Topic::Task,
         ];
         for t in topics {
             assert_eq!(

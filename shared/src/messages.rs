@@ -165,6 +165,17 @@ pub enum Symbol {
     Cross,
 }
 
+impl Symbol {
+    /// The lower-case name, as in world files and on the wire.
+    pub fn name(self) -> &'static str {
+        match self {
+            Symbol::Circle => "circle",
+            Symbol::Triangle => "triangle",
+            Symbol::Cross => "cross",
+        }
+    }
+}
+
 /// What a detected object is.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
 #[serde(rename_all = "snake_case")]

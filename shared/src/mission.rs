@@ -8,7 +8,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::codec::Message;
 use crate::geodesy::{Geodetic, LocalNed};
-use crate::messages::NorthEast;
+use crate::messages::{Colour, NorthEast, Symbol};
 
 /// The most waypoints one mission may carry.
 pub const MAX_WAYPOINTS: usize = 200;
@@ -84,23 +84,48 @@ pub enum MissionSpec {
     /// enter it, stay docked a while, back out and report `$RXDOK`.
     Dock {
         /// The symbol's colour (red, green or blue).
-        colour: crate::messages::Colour,
+        colour: Colour,
         /// The symbol.
-        symbol: crate::messages::Symbol,
+        symbol: Symbol,
     },
     /// The full course: the gates (2), then scan the code, then dock at the bay of `colour`
     /// and `symbol`, then find the pinger; each task starts when the one before reports.
     Course {
         /// The dock bay's symbol colour.
-        colour: crate::messages::Colour,
+        colour: Colour,
         /// The dock bay's symbol.
-        symbol: crate::messages::Symbol,
+        symbol: Symbol,
     },
     /// Stop the mission and hold where the vessel is now.
     Abort,
 }
 
 impl MissionSpec {
+    /// Its `type` on the wire, e.g. "gates".
+    pub fn name(&self) -> &'static str {
+        match self {
+            MissionSpec::Waypoints { .. } => "waypoints",
+            MissionSpec::StationKeep { .. } => "station_keep",
+            MissionSpec::ReturnHome => "return_home",
+            MissionSpec::FindPinger => "find_pinger",
+            MissionSpec::Gates { .. } => "gates",
+            MissionSpec::ScanCode => "scan_code",
+            MissionSpec::Dock { .. } => "dock",
+            MissionSpec::Course { .. } => "course",
+            MissionSpec::Abort => "abort",
+        }
+    }
+
+    /// The dock bay (colour, symbol) a dock or course mission asks for.
+    pub fn wanted_bay(&self) -> Option<(Colour, Symbol)> {
+        match self {
+            MissionSpec::Dock { colour, symbol } | MissionSpec::Course { colour, symbol } => {
+                Some((*colour, *symbol))
+            }
+            _ => None,
+        }
+    }
+
     /// The tasks of a full course, in order; `None` for any other mission.
     pub fn course_stages(&self) -> Option<Vec<MissionSpec>> {
         match self {
@@ -132,8 +157,8 @@ pub fn check_gate_count(gates: u8) -> Result<(), MissionError> {
 
 /// `Err` unless a dock mission's colour is one a placard symbol has (red, green, blue,
 /// yellow: the letters `$RXDOK` can carry).
-pub fn check_dock_colour(colour: crate::messages::Colour) -> Result<(), MissionError> {
-    use crate::messages::Colour;
+pub fn check_dock_colour(colour: Colour) -> Result<(), MissionError> {
+    use Colour;
     match colour {
         Colour::Red | Colour::Green | Colour::Blue | Colour::Yellow => Ok(()),
         other => Err(MissionError::DockColour { got: other.name() }),
@@ -459,6 +484,74 @@ impl Message for MissionStatus {
     const KIND: &'static str = "mission";
 }
 
+/// A gate the hull passed, red to port, between its buoys.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct GatePassed {
+    /// Which of the world's gates (0-based, in the world's order).
+    pub gate: u32,
+    /// When, s since the scored mission began.
+    pub at_s: f64,
+}
+
+/// A dock bay as the referee saw the hull in it.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct BayScore {
+    /// Which dock of the world (0-based).
+    pub dock: u32,
+    /// Which bay of it (0-based along the wall).
+    pub bay: u32,
+    /// Its placard's colour and symbol, if it has one.
+    pub colour: Option<Colour>,
+    /// Its placard's symbol.
+    pub symbol: Option<Symbol>,
+    /// Whether the scored mission asked for this bay.
+    pub wanted: bool,
+    /// The longest the whole hull stayed inside it without a break, s.
+    pub docked_s: f64,
+}
+
+/// `fleet/{id}/task`: the simulator's referee, judging on the simulation's truth what the
+/// vessel did since its last mission command (gates passed, contacts, docking, the code it
+/// reported, how near the pinger it is). Simulated vessels only, 1 Hz; a real vessel has no
+/// referee on board.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct TaskScore {
+    /// The mission being scored (the last mission command), e.g. "gates", "dock"; `None`
+    /// before the first.
+    pub mission: Option<String>,
+    /// Simulated time since that command, s.
+    pub elapsed_s: f64,
+    /// Contacts between the hull and anything on the water (a buoy, a post, a dock's wall or
+    /// fingers), each counted when it begins.
+    pub collisions: u32,
+    /// The closest the hull has come to anything, m (negative: overlapping).
+    pub closest_m: Option<f64>,
+    /// How many gates the world has (red and green buoy pairs).
+    pub gates_total: u32,
+    /// The gates passed in the right direction, in order, each once.
+    pub gates_passed: Vec<GatePassed>,
+    /// Every dock bay and how long the hull stayed in it.
+    pub bays: Vec<BayScore>,
+    /// The light buoy's true sequence, as letters (e.g. "RBG"), if the world has one.
+    pub code_truth: Option<String>,
+    /// The sequence the vessel last reported (`$RXCOD`).
+    pub code_reported: Option<String>,
+    /// The bay the vessel reported docking at (`$RXDOK`): whether it is the one the hull
+    /// stayed in longest, for at least the docking time.
+    pub dock_report_correct: Option<bool>,
+    /// How far the hull's centre is from the pinger's surface position, m, if there is one.
+    pub pinger_distance_m: Option<f64>,
+    /// How far the vessel's estimate of the pinger is from the truth, m.
+    pub pinger_error_m: Option<f64>,
+}
+
+impl Message for TaskScore {
+    const KIND: &'static str = "task";
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -491,6 +584,33 @@ mod tests {
 
     fn frame() -> LocalNed {
         LocalNed::new(Geodetic::from_degrees(1.2855, 103.8565, 0.0))
+    }
+
+    #[test]
+    fn a_missions_name_is_its_type_on_the_wire() {
+        let dock = (Colour::Red, Symbol::Cross);
+        for spec in [
+            MissionSpec::Waypoints { waypoints: vec![] },
+            MissionSpec::StationKeep { position: None },
+            MissionSpec::ReturnHome,
+            MissionSpec::FindPinger,
+            MissionSpec::Gates { gates: 2 },
+            MissionSpec::ScanCode,
+            MissionSpec::Dock {
+                colour: dock.0,
+                symbol: dock.1,
+            },
+            MissionSpec::Course {
+                colour: dock.0,
+                symbol: dock.1,
+            },
+            MissionSpec::Abort,
+        ] {
+            let json = serde_json::to_value(&spec).expect("serialises");
+            assert_eq!(json["type"], spec.name());
+            let wants = matches!(spec, MissionSpec::Dock { .. } | MissionSpec::Course { .. });
+            assert_eq!(spec.wanted_bay(), wants.then_some(dock));
+        }
     }
 
     #[test]

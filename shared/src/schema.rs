@@ -28,6 +28,10 @@ pub fn all() -> Vec<(&'static str, Schema)> {
             crate::mission::MissionStatus::KIND,
             envelope_schema::<crate::mission::MissionStatus>(),
         ),
+        (
+            crate::mission::TaskScore::KIND,
+            envelope_schema::<crate::mission::TaskScore>(),
+        ),
         (Heartbeat::KIND, envelope_schema::<Heartbeat>()),
         (Command::KIND, envelope_schema::<Command>()),
         (CommandReply::KIND, envelope_schema::<CommandReply>()),

@@ -121,6 +121,18 @@ impl Api {
         r.json().await.ok()
     }
 
+    /// `GET path`: the status and the JSON body, `None` while the station is unreachable.
+    pub async fn get(&self, path: &str) -> Option<(u16, Value)> {
+        let r = self
+            .client
+            .get(format!("{}{path}", self.base))
+            .send()
+            .await
+            .ok()?;
+        let status = r.status().as_u16();
+        Some((status, r.json().await.unwrap_or(Value::Null)))
+    }
+
     /// One vessel's row of the fleet.
     pub async fn vessel(&self, id: &str) -> Option<Value> {
         let fleet = self.fleet().await?;

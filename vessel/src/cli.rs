@@ -32,6 +32,20 @@ pub enum VesselCommand {
     Bench(crate::bench::BenchArgs),
     /// Run a task headless in the simulator and score it as VRX does.
     Score(ScoreArgs),
+    /// Print the world a task of a seed is scored in, as a world file (TOML), to run it in
+    /// `vessel sim --world` or the ground station's demo.
+    Course(CourseArgs),
+}
+
+/// `vessel course` flags.
+#[derive(Debug, Clone, clap::Args)]
+pub struct CourseArgs {
+    /// Which task's course.
+    #[arg(long, value_enum)]
+    pub task: crate::score::Task,
+    /// Seed that draws it.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
 }
 
 /// `vessel score` flags.
@@ -57,7 +71,12 @@ pub struct ScoreArgs {
     pub navigation: Option<String>,
     /// Force a GPS outage, `FROM:SECONDS` (e.g. `30:120`).
     #[arg(long = "gps-outage", value_name = "FROM:SECONDS")]
-    pub options: Option<crate::score::RunOptions>,
+    pub gps_outage: Option<crate::score::GpsOutage>,
+    /// How the cameras see in the tasks that use them: `detections` (drawn from the world with
+    /// the noise measured on rendered frames) or `render` (every frame drawn and run through
+    /// the pixel pipeline; about 1.5x real time).
+    #[arg(long, default_value = "detections")]
+    pub vision: VisionMode,
 }
 
 /// The flags that describe a simulated fleet, shared by `vessel sim` and `ground-station demo`.
@@ -182,6 +201,30 @@ pub async fn run(cli: Cli) -> anyhow::Result<()> {
             Ok(())
         }
         VesselCommand::Bench(args) => crate::bench::run(args).await,
+        VesselCommand::Course(args) => {
+            let (world, bay) = crate::score::course(args.task, args.seed)?;
+            println!(
+                "# The {} course of seed {}: `vessel course --task {} --seed {}`.",
+                args.task.name(),
+                args.seed,
+                args.task.name(),
+                args.seed
+            );
+            println!(
+                "# `vessel score` draws its own weather from the seed; this file keeps the default world's."
+            );
+            if let Some((colour, symbol)) = bay {
+                println!(
+                    "# Its task docks at the {} {} ({{\"type\": \"dock\", \"colour\": \"{}\", \"symbol\": \"{}\"}}).",
+                    colour.name(),
+                    symbol.name(),
+                    colour.name(),
+                    symbol.name()
+                );
+            }
+            print!("{}", world.to_toml().context("writing the world as TOML")?);
+            Ok(())
+        }
         VesselCommand::Score(args) => {
             let world = match &args.world {
                 Some(p) => WorldSpec::load(p)?,
@@ -208,7 +251,10 @@ pub async fn run(cli: Cli) -> anyhow::Result<()> {
                     args.seed,
                     world,
                     settings,
-                    args.options.unwrap_or_default(),
+                    crate::score::RunOptions {
+                        gps_outage_s: args.gps_outage.map(|g| g.0),
+                        vision: args.vision,
+                    },
                 )
             })
             .await

@@ -26,8 +26,10 @@ use shared::mission::{LocalWaypoint, MissionSpec, Waypoint};
 
 use crate::config::VesselSettings;
 use crate::kinematics::wrap_angle;
+use crate::sim::cameras::VisionMode;
 use crate::sim::environment::EnvironmentConfig;
 use crate::sim::headless::HeadlessVessel;
+use crate::sim::referee::Referee;
 use crate::sim::world::WorldSpec;
 
 /// VRX's heading discount base.
@@ -102,6 +104,9 @@ pub struct ScoreReport {
     pub current_mps: f64,
     /// Times the e-stop killed the vessel (always 0 unless something is badly wrong).
     pub kills: u32,
+    /// How the cameras saw (`detections` or `render`), in the tasks that use them.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub vision: Option<&'static str>,
     /// Station keeping: the worst distance in the settled window, m.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub settled_max_distance_m: Option<f64>,
@@ -200,12 +205,20 @@ pub struct ScoreReport {
 pub struct RunOptions {
     /// A GPS outage: from this time, for this long, s (`--gps-outage FROM:SECONDS`).
     pub gps_outage_s: Option<[f64; 2]>,
+    /// How the cameras of the tasks that use them see (`--vision`): detections drawn from the
+    /// world with the measured noise (the default), or rendered frames through the pixel
+    /// pipeline.
+    pub vision: VisionMode,
 }
 
-impl std::str::FromStr for RunOptions {
+/// A GPS outage, `FROM:SECONDS`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GpsOutage(pub [f64; 2]);
+
+impl std::str::FromStr for GpsOutage {
     type Err = String;
 
-    /// `FROM:SECONDS`, the GPS outage.
+    /// `FROM:SECONDS`.
     fn from_str(s: &str) -> Result<Self, String> {
         let (from, length) = s
             .split_once(':')
@@ -217,9 +230,7 @@ impl std::str::FromStr for RunOptions {
                 .filter(|x| x.is_finite() && *x >= 0.0)
                 .ok_or_else(|| format!("{v:?} is not a non-negative number of seconds"))
         };
-        Ok(Self {
-            gps_outage_s: Some([number(from)?, number(length)?]),
-        })
+        Ok(Self([number(from)?, number(length)?]))
     }
 }
 
@@ -353,6 +364,7 @@ impl RunStats {
             wind_from_deg: env.wind_from_deg,
             current_mps: env.current_north_mps.hypot(env.current_east_mps),
             kills: self.kills,
+            vision: v.vision().map(VisionMode::name),
             settled_max_distance_m: None,
             settled_max_heading_error_deg: None,
             settled_rms_distance_m: None,
@@ -398,24 +410,6 @@ impl RunStats {
 /// The obstacle field's time limit, s.
 pub const OBSTACLE_FIELD_LIMIT_S: f64 = 480.0;
 
-/// The closest the hull's rectangle (length × beam about the centre, turned by yaw) comes to
-/// the surface of a buoy of `radius` at (north, east); negative when they overlap.
-pub fn hull_clearance(
-    pose: &crate::kinematics::Pose,
-    length_m: f64,
-    beam_m: f64,
-    buoy: (f64, f64),
-    radius: f64,
-) -> f64 {
-    let (dn, de) = (buoy.0 - pose.north_m, buoy.1 - pose.east_m);
-    let (c, s) = (pose.yaw_rad.cos(), pose.yaw_rad.sin());
-    // The buoy's centre in the hull's axes (x forward, y starboard).
-    let (x, y) = (c * dn + s * de, -s * dn + c * de);
-    let ox = (x.abs() - length_m / 2.0).max(0.0);
-    let oy = (y.abs() - beam_m / 2.0).max(0.0);
-    ox.hypot(oy) - radius
-}
-
 /// The obstacle field of `seed` (see [`crate::sim::courses::obstacle_field`]): the vessel,
 /// armed, is sent one waypoint mission through the entry gate's centre and the exit gate's
 /// centre to a point 8 m beyond; it sees the field with its cameras (detections drawn from
@@ -427,18 +421,12 @@ fn obstacle_field(
     settings: VesselSettings,
     options: RunOptions,
 ) -> anyhow::Result<ScoreReport> {
-    use crate::sim::courses::{ENTRY_NORTH_M, EXIT_NORTH_M, GATE_HALF_WIDTH_M};
+    use crate::sim::courses::{ENTRY_NORTH_M, EXIT_NORTH_M};
     let (spec, buoys) = crate::sim::courses::obstacle_field(seed)?;
     let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5c0_7e5);
     let env = weather(&mut rng);
-    let hull = settings.get().hull;
-    let mut contacts = Contacts::each(
-        spec.file()
-            .objects
-            .iter()
-            .map(|o| (o.north_m, o.east_m, o.radius_m)),
-    );
-    let mut v = armed_with_cameras(spec, env, settings, seed)?;
+    let mut referee = referee_of(&spec, &settings);
+    let mut v = armed_with_cameras(spec, env, settings, seed, options.vision)?;
     let point = |north_m: f64| {
         Waypoint::Local(LocalWaypoint {
             north_m,
@@ -455,38 +443,30 @@ fn obstacle_field(
         mission: MissionSpec::Waypoints { waypoints },
     })?;
     let mut common = RunStats::new(&mut v, options);
-    let mut gates = [false; 2];
-    let mut last_north = v.navigation().q.x;
+    referee.begin("waypoints", v.time_s(), None);
     let mut completion_time_s = None;
     // Until the last point is reached (the run ends there) or the limit.
     while v.time_s() < OBSTACLE_FIELD_LIMIT_S && completion_time_s.is_none() {
         v.step();
         common.observe(&v);
-        let pose = v.world().vessels()[0].pose();
-        contacts.observe(&pose, hull.length_m, hull.beam_m);
-        for (g, line) in gates.iter_mut().zip([ENTRY_NORTH_M, EXIT_NORTH_M]) {
-            if last_north < line && pose.north_m >= line && pose.east_m.abs() < GATE_HALF_WIDTH_M {
-                *g = true;
-            }
-        }
-        last_north = pose.north_m;
+        referee.observe(v.time_s(), &v.world().vessels()[0].pose());
         if v.stack().mission_status().arrived {
             completion_time_s = Some(v.time_s());
         }
     }
-    let gates_passed = gates.iter().filter(|g| **g).count() as u32;
+    let gates_passed = referee.passed.len() as u32;
     let base = common.report(Task::ObstacleField, seed, v.time_s(), &env, &v);
     Ok(ScoreReport {
         success: common.kills == 0
-            && contacts.count == 0
-            && gates_passed == 2
+            && referee.contacts.count == 0
+            && referee.gate_order() == [0, 1]
             && completion_time_s.is_some(),
         score: completion_time_s.unwrap_or(OBSTACLE_FIELD_LIMIT_S),
         completion_time_s,
         buoys: Some(buoys),
-        collisions: Some(contacts.count),
+        collisions: Some(referee.contacts.count),
         gates_passed: Some(gates_passed),
-        min_clearance_m: Some(contacts.min_clearance_m),
+        min_clearance_m: Some(referee.contacts.min_clearance_m),
         ..base
     })
 }
@@ -560,19 +540,6 @@ fn acoustic(
 /// The navigation task's time limit, s.
 pub const NAVIGATION_LIMIT_S: f64 = 240.0;
 
-/// Whether the hull's centre moved from `a` to `b` through `gate`: across the line between
-/// its buoys, between them, with red to port (the direction [`crate::tasks::gates::Gate`]
-/// defines).
-pub fn crossed_gate(gate: &crate::sim::courses::CourseGate, a: NorthEast, b: NorthEast) -> bool {
-    let g = crate::tasks::gates::Gate {
-        red: gate.red,
-        green: gate.green,
-    };
-    let (before, _) = g.frame_of(a);
-    let (after, lateral) = g.frame_of(b);
-    before < 0.0 && after >= 0.0 && lateral.abs() < 0.5 * g.width_m()
-}
-
 /// The navigation course of `seed` (see [`crate::sim::courses::navigation_course`]): the
 /// vessel, armed, is sent a gates mission for two gates and nothing else; it finds the gates
 /// with its cameras (detections drawn from the world with the measured noise), on its own
@@ -585,65 +552,41 @@ fn navigation(
     settings: VesselSettings,
     options: RunOptions,
 ) -> anyhow::Result<ScoreReport> {
-    let (spec, gates) = crate::sim::courses::navigation_course(seed)?;
+    let (spec, _) = crate::sim::courses::navigation_course(seed)?;
     let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5c0_7e5);
     let env = weather(&mut rng);
-    let hull = settings.get().hull;
     let mut log = TdLog::new(&settings);
-    let mut contacts = Contacts::each(
-        spec.file()
-            .objects
-            .iter()
-            .map(|o| (o.north_m, o.east_m, o.radius_m)),
-    );
-    let mut v = armed_with_cameras(spec, env, settings, seed)?;
+    let mut referee = referee_of(&spec, &settings);
+    let mut v = armed_with_cameras(spec, env, settings, seed, options.vision)?;
     v.command(&Command::Mission {
         mission: MissionSpec::Gates { gates: 2 },
     })?;
     let mut common = RunStats::new(&mut v, options);
-    let mut passed: Vec<usize> = Vec::new();
-    let mut last_gate_s = None;
-    let mut reported = false;
+    referee.begin("gates", v.time_s(), None);
     let mut done_s: Option<f64> = None;
-    let position = |v: &HeadlessVessel| {
-        let p = v.world().vessels()[0].pose();
-        NorthEast {
-            north_m: p.north_m,
-            east_m: p.east_m,
-        }
-    };
-    let mut last = position(&v);
     while v.time_s() < NAVIGATION_LIMIT_S && done_s.is_none_or(|t| v.time_s() < t + 5.0) {
         v.step();
         common.observe(&v);
-        let pose = v.world().vessels()[0].pose();
-        contacts.observe(&pose, hull.length_m, hull.beam_m);
-        let here = position(&v);
-        for (k, g) in gates.iter().enumerate() {
-            // Each gate counts once, when first passed.
-            if crossed_gate(g, last, here) && !passed.contains(&k) {
-                passed.push(k);
-                if passed == [0, 1] {
-                    last_gate_s = Some(v.time_s());
-                }
-            }
-        }
-        last = here;
-        for report in log.take(&mut v)? {
-            if let crate::robotx::Report::Gates { entrance, exit } = report {
+        referee.observe(v.time_s(), &v.world().vessels()[0].pose());
+        for report in log.take(&mut v, &mut referee)? {
+            if let crate::robotx::Report::Gates { .. } = report {
                 done_s.get_or_insert(v.time_s());
-                reported |= (entrance, exit) == (1, 2);
             }
         }
     }
+    // The second gate's time, if passed after the first.
+    let last_gate_s = (referee.gate_order() == [0, 1]).then(|| referee.passed[1].1);
     let base = common.report(Task::Navigation, seed, v.time_s(), &env, &v);
     Ok(ScoreReport {
-        success: common.kills == 0 && contacts.count == 0 && passed == [0, 1] && reported,
+        success: common.kills == 0
+            && referee.contacts.count == 0
+            && last_gate_s.is_some()
+            && referee.gates_reported == Some((1, 2)),
         score: last_gate_s.unwrap_or(NAVIGATION_LIMIT_S),
         completion_time_s: last_gate_s,
-        collisions: Some(contacts.count),
-        gates_passed: Some(passed.len() as u32),
-        min_clearance_m: Some(contacts.min_clearance_m),
+        collisions: Some(referee.contacts.count),
+        gates_passed: Some(referee.passed.len() as u32),
+        min_clearance_m: Some(referee.contacts.min_clearance_m),
         td_reports: Some(log.lines()),
         ..base
     })
@@ -662,41 +605,39 @@ fn scan_code(
     settings: VesselSettings,
     options: RunOptions,
 ) -> anyhow::Result<ScoreReport> {
-    let (spec, sequence) = crate::sim::courses::scan_code_course(seed)?;
-    let truth = crate::robotx::pattern_letters(&sequence)?;
+    let (spec, _) = crate::sim::courses::scan_code_course(seed)?;
     let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5c0_7e5);
     let env = weather(&mut rng);
-    let hull = settings.get().hull;
     let mut log = TdLog::new(&settings);
-    let buoy = &spec.file().objects[0];
-    let mut contacts = Contacts::each([(buoy.north_m, buoy.east_m, buoy.radius_m)]);
-    let mut v = armed_with_cameras(spec, env, settings, seed)?;
+    let mut referee = referee_of(&spec, &settings);
+    let mut v = armed_with_cameras(spec, env, settings, seed, options.vision)?;
     v.command(&Command::Mission {
         mission: MissionSpec::ScanCode,
     })?;
     let mut common = RunStats::new(&mut v, options);
-    let mut decoded = None;
+    referee.begin("scan_code", v.time_s(), None);
     let mut reported_s: Option<f64> = None;
     while v.time_s() < SCAN_CODE_LIMIT_S && reported_s.is_none_or(|t| v.time_s() < t + 2.0) {
         v.step();
         common.observe(&v);
-        let pose = v.world().vessels()[0].pose();
-        contacts.observe(&pose, hull.length_m, hull.beam_m);
-        for report in log.take(&mut v)? {
-            if let crate::robotx::Report::Code { pattern } = &report {
+        referee.observe(v.time_s(), &v.world().vessels()[0].pose());
+        for report in log.take(&mut v, &mut referee)? {
+            if let crate::robotx::Report::Code { .. } = &report {
                 reported_s.get_or_insert(v.time_s());
-                decoded = Some(crate::robotx::pattern_letters(pattern)?);
             }
         }
     }
     let base = common.report(Task::ScanCode, seed, v.time_s(), &env, &v);
     Ok(ScoreReport {
-        success: common.kills == 0 && contacts.count == 0 && decoded.as_deref() == Some(&truth),
+        success: common.kills == 0 && referee.contacts.count == 0 && referee.code_correct(),
         score: reported_s.unwrap_or(SCAN_CODE_LIMIT_S),
         completion_time_s: reported_s,
-        collisions: Some(contacts.count),
-        min_clearance_m: Some(contacts.min_clearance_m),
-        code_decoded_truth: Some([decoded.unwrap_or_default(), truth]),
+        collisions: Some(referee.contacts.count),
+        min_clearance_m: Some(referee.contacts.min_clearance_m),
+        code_decoded_truth: Some([
+            referee.code_reported.clone().unwrap_or_default(),
+            referee.code_truth().unwrap_or_default().to_owned(),
+        ]),
         td_reports: Some(log.lines()),
         ..base
     })
@@ -705,77 +646,7 @@ fn scan_code(
 /// The docking task's time limit, s.
 pub const DOCKING_LIMIT_S: f64 = 300.0;
 /// Docking: how long the hull must stay wholly inside the bay, s.
-pub const DOCKED_FOR_S: f64 = 8.0;
-
-/// The four corners of the hull (length × beam) at `pose`.
-fn hull_corners(pose: &crate::kinematics::Pose, length_m: f64, beam_m: f64) -> [NorthEast; 4] {
-    let (s, c) = pose.yaw_rad.sin_cos();
-    [(1.0, 1.0), (1.0, -1.0), (-1.0, -1.0), (-1.0, 1.0)].map(|(x, y)| {
-        let (bx, by) = (0.5 * length_m * x, 0.5 * beam_m * y);
-        NorthEast {
-            north_m: pose.north_m + c * bx - s * by,
-            east_m: pose.east_m + s * bx + c * by,
-        }
-    })
-}
-
-/// Contacts between the hull and circles on the water (buoys, or the posts a dock's wall and
-/// fingers are modelled by): each contact counted once, when it begins, and the closest
-/// approach of the hull's rectangle to any circle.
-#[derive(Debug, Clone)]
-pub struct Contacts {
-    /// (north, east, radius) of each circle, and the body it belongs to.
-    circles: Vec<(f64, f64, f64, usize)>,
-    /// Whether each body is being touched.
-    touching: Vec<bool>,
-    /// Contacts so far.
-    pub count: u32,
-    /// The closest the hull came to a circle's edge, m (negative: overlapping).
-    pub min_clearance_m: f64,
-}
-
-impl Contacts {
-    /// Every circle a body of its own (buoys).
-    pub fn each(circles: impl IntoIterator<Item = (f64, f64, f64)>) -> Self {
-        let circles: Vec<_> = circles
-            .into_iter()
-            .enumerate()
-            .map(|(k, (n, e, r))| (n, e, r, k))
-            .collect();
-        Self::of(circles)
-    }
-
-    /// All the circles one body (a dock): touching it anywhere for a while is one contact.
-    pub fn one_body(circles: impl IntoIterator<Item = (f64, f64, f64)>) -> Self {
-        Self::of(circles.into_iter().map(|(n, e, r)| (n, e, r, 0)).collect())
-    }
-
-    fn of(circles: Vec<(f64, f64, f64, usize)>) -> Self {
-        let bodies = circles.iter().map(|c| c.3 + 1).max().unwrap_or(0);
-        Self {
-            circles,
-            touching: vec![false; bodies],
-            count: 0,
-            min_clearance_m: f64::INFINITY,
-        }
-    }
-
-    /// The hull (length × beam) at `pose`.
-    pub fn observe(&mut self, pose: &crate::kinematics::Pose, length_m: f64, beam_m: f64) {
-        let mut now = vec![false; self.touching.len()];
-        for &(n, e, r, body) in &self.circles {
-            let c = hull_clearance(pose, length_m, beam_m, (n, e), r);
-            self.min_clearance_m = self.min_clearance_m.min(c);
-            now[body] |= c < 0.0;
-        }
-        for (was, is) in self.touching.iter_mut().zip(now) {
-            if is && !*was {
-                self.count += 1;
-            }
-            *was = is;
-        }
-    }
-}
+pub use crate::sim::referee::DOCKED_FOR_S;
 
 /// The Technical Director sentences a headless run's tasks sent, stamped with the
 /// simulation's clock.
@@ -793,13 +664,19 @@ impl TdLog {
         }
     }
 
-    /// The reports `v`'s stack produced since the last call, each encoded and kept.
-    fn take(&mut self, v: &mut HeadlessVessel) -> anyhow::Result<Vec<crate::robotx::Report>> {
+    /// The reports `v`'s stack produced since the last call, each encoded and kept and
+    /// shown to `referee`.
+    fn take(
+        &mut self,
+        v: &mut HeadlessVessel,
+        referee: &mut Referee,
+    ) -> anyhow::Result<Vec<crate::robotx::Report>> {
         let reports = v.stack_mut().take_robotx_reports();
         let at = crate::robotx::CivilTime::from_unix_ns((v.time_s() * 1e9) as i64, 0);
         for report in &reports {
             self.sentences
                 .push(crate::robotx::encode(&self.team, &at, report)?);
+            referee.on_report(report);
         }
         Ok(reports)
     }
@@ -813,99 +690,25 @@ impl TdLog {
     }
 }
 
-/// A vessel in `spec` whose cameras report detections drawn from the world with the measured
-/// noise, armed.
+/// The referee of a hull of `settings` in `spec`.
+fn referee_of(spec: &WorldSpec, settings: &VesselSettings) -> Referee {
+    let hull = settings.get().hull;
+    Referee::new(spec, hull.length_m, hull.beam_m)
+}
+
+/// A vessel in `spec` with its cameras seeing as `vision` says, armed.
 fn armed_with_cameras(
     spec: WorldSpec,
     env: EnvironmentConfig,
     settings: VesselSettings,
     seed: u64,
+    vision: VisionMode,
 ) -> anyhow::Result<HeadlessVessel> {
     let mut v = HeadlessVessel::new(spec, env, settings, seed)?;
-    v.enable_cameras(crate::sim::cameras::VisionMode::Detections, seed)
+    v.enable_cameras(vision, seed)
         .map_err(|e| anyhow::anyhow!("cameras: {e}"))?;
     v.command(&Command::Arm)?;
     Ok(v)
-}
-
-/// What the hull did at a dock: contacts with its wall and fingers, and how long it stayed
-/// wholly inside the wanted bay or any other.
-#[derive(Debug, Clone)]
-pub struct DockWatch {
-    dock: crate::sim::courses::CourseDock,
-    /// The wall and the fingers, as posts every 0.2 m.
-    pub contacts: Contacts,
-    in_bay: Option<(usize, f64)>,
-    /// The longest unbroken time wholly inside the wanted bay, s.
-    pub longest_s: f64,
-    /// Whether the hull was ever wholly inside another bay.
-    pub wrong_bay: bool,
-}
-
-impl DockWatch {
-    /// Watching `dock`.
-    pub fn new(dock: &crate::sim::courses::CourseDock) -> Self {
-        use crate::sim::courses::BAY_WIDTH_M;
-        let mut structure: Vec<(f64, f64, f64)> = Vec::new();
-        for k in 0..=75 {
-            let p = dock.at(-7.5 + 0.2 * f64::from(k), 0.0);
-            structure.push((p.north_m, p.east_m, 0.1));
-        }
-        for f in 0..4 {
-            for k in 0..=30 {
-                let p = dock.at((f as f64 - 1.5) * BAY_WIDTH_M, 0.2 * f64::from(k));
-                structure.push((p.north_m, p.east_m, 0.1));
-            }
-        }
-        Self {
-            dock: dock.clone(),
-            contacts: Contacts::one_body(structure),
-            in_bay: None,
-            longest_s: 0.0,
-            wrong_bay: false,
-        }
-    }
-
-    /// The hull at `pose` at time `t`; returns how far its centre is out from the wall, m.
-    pub fn observe(
-        &mut self,
-        pose: &crate::kinematics::Pose,
-        t: f64,
-        length_m: f64,
-        beam_m: f64,
-    ) -> f64 {
-        use crate::sim::courses::{BAY_WIDTH_M, FINGER_M};
-        self.contacts.observe(pose, length_m, beam_m);
-        let dock = &self.dock;
-        let corners = hull_corners(pose, length_m, beam_m).map(|p| dock.frame_of(p));
-        let bay = (0..3).find(|&k| {
-            corners.iter().all(|&(along, out)| {
-                (along - dock.bay_along(k)).abs() < 0.5 * BAY_WIDTH_M && out > 0.0 && out < FINGER_M
-            })
-        });
-        self.in_bay = match (self.in_bay, bay) {
-            (Some((k, since)), Some(b)) if k == b => Some((k, since)),
-            (_, Some(b)) => Some((b, t)),
-            (_, None) => None,
-        };
-        if let Some((k, since)) = self.in_bay {
-            if k == dock.wanted {
-                self.longest_s = self.longest_s.max(t - since);
-            } else {
-                self.wrong_bay = true;
-            }
-        }
-        dock.frame_of(NorthEast {
-            north_m: pose.north_m,
-            east_m: pose.east_m,
-        })
-        .1
-    }
-
-    /// Docked long enough in the right bay, never in another, without a contact.
-    pub fn succeeded(&self) -> bool {
-        self.contacts.count == 0 && !self.wrong_bay && self.longest_s >= DOCKED_FOR_S
-    }
 }
 
 /// The docking course of `seed` (see [`crate::sim::courses::docking_course`]): the vessel,
@@ -921,43 +724,50 @@ fn docking(
     settings: VesselSettings,
     options: RunOptions,
 ) -> anyhow::Result<ScoreReport> {
-    use crate::sim::courses::FINGER_M;
     let (spec, dock) = crate::sim::courses::docking_course(seed)?;
     let (_, colour, symbol) = dock.placards[dock.wanted];
     let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5c0_7e5);
     let env = weather(&mut rng);
-    let hull = settings.get().hull;
     let mut log = TdLog::new(&settings);
-    let mut watch = DockWatch::new(&dock);
-    let mut v = armed_with_cameras(spec, env, settings, seed)?;
+    let mut referee = referee_of(&spec, &settings);
+    let mut v = armed_with_cameras(spec, env, settings, seed, options.vision)?;
     v.command(&Command::Mission {
         mission: MissionSpec::Dock { colour, symbol },
     })?;
     let mut common = RunStats::new(&mut v, options);
-    let mut reported = false;
+    referee.begin("dock", v.time_s(), Some((colour, symbol)));
     let mut out_s = None;
     while v.time_s() < DOCKING_LIMIT_S && out_s.is_none() {
         v.step();
         common.observe(&v);
         let t = v.time_s();
         let pose = v.world().vessels()[0].pose();
-        let out = watch.observe(&pose, t, hull.length_m, hull.beam_m);
-        if watch.longest_s >= DOCKED_FOR_S && out > FINGER_M + 1.0 {
+        referee.observe(t, &pose);
+        let out = dock.spec.frame_of(NorthEast {
+            north_m: pose.north_m,
+            east_m: pose.east_m,
+        });
+        let docked = referee.wanted_bay().is_some_and(|(s, _)| s >= DOCKED_FOR_S);
+        if docked && out.1 > dock.spec.finger_m + 1.0 {
             out_s = Some(t);
         }
-        for report in log.take(&mut v)? {
-            reported |= report == (crate::robotx::Report::Dock { colour, symbol });
-        }
+        log.take(&mut v, &mut referee)?;
     }
+    let (docked_s, wrong_bay) = referee.wanted_bay().unwrap_or((0.0, false));
     let base = common.report(Task::Docking, seed, v.time_s(), &env, &v);
     Ok(ScoreReport {
-        success: common.kills == 0 && watch.succeeded() && reported && out_s.is_some(),
+        success: common.kills == 0
+            && referee.contacts.count == 0
+            && docked_s >= DOCKED_FOR_S
+            && !wrong_bay
+            && referee.dock_reported == Some((colour, symbol))
+            && out_s.is_some(),
         score: out_s.unwrap_or(DOCKING_LIMIT_S),
         completion_time_s: out_s,
-        collisions: Some(watch.contacts.count),
-        min_clearance_m: Some(watch.contacts.min_clearance_m),
-        docked_s: Some(watch.longest_s),
-        wrong_bay: Some(watch.wrong_bay),
+        collisions: Some(referee.contacts.count),
+        min_clearance_m: Some(referee.contacts.min_clearance_m),
+        docked_s: Some(docked_s),
+        wrong_bay: Some(wrong_bay),
         td_reports: Some(log.lines()),
         ..base
     })
@@ -974,106 +784,93 @@ pub const FULL_LIMIT_S: f64 = 900.0;
 /// in its own run; success is all four with no kill. Score: the time the pinger was reached
 /// (the limit if never). `tasks_passed` counts the tasks done right.
 fn full(seed: u64, settings: VesselSettings, options: RunOptions) -> anyhow::Result<ScoreReport> {
-    let (spec, gates, sequence, dock) = crate::sim::courses::full_course(seed)?;
-    let pinger = spec
-        .file()
-        .pinger
-        .clone()
-        .context("the course has a pinger")?;
+    let (spec, _, _, dock) = crate::sim::courses::full_course(seed)?;
     let (_, colour, symbol) = dock.placards[dock.wanted];
-    let truth = crate::robotx::pattern_letters(&sequence)?;
     let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5c0_7e5);
     let env = weather(&mut rng);
-    let hull = settings.get().hull;
     let mut log = TdLog::new(&settings);
-    let mut buoys = Contacts::each(
-        spec.file()
-            .objects
-            .iter()
-            .filter(|o| o.kind != crate::sim::world::ObjectKind::Placard)
-            .map(|o| (o.north_m, o.east_m, o.radius_m)),
-    );
-    let mut watch = DockWatch::new(&dock);
-    let mut v = armed_with_cameras(spec, env, settings, seed)?;
+    let mut referee = referee_of(&spec, &settings);
+    let mut v = armed_with_cameras(spec, env, settings, seed, options.vision)?;
     v.enable_acoustics(seed);
     v.command(&Command::Mission {
         mission: MissionSpec::Course { colour, symbol },
     })?;
     let mut common = RunStats::new(&mut v, options);
-    let mut passed: Vec<usize> = Vec::new();
-    let (mut gates_reported, mut code_right, mut dock_reported) = (false, false, false);
-    let mut decoded = String::new();
+    referee.begin("course", v.time_s(), Some((colour, symbol)));
     let mut time_to_1m_s: Option<f64> = None;
-    let position = |v: &HeadlessVessel| {
-        let p = v.world().vessels()[0].pose();
-        NorthEast {
-            north_m: p.north_m,
-            east_m: p.east_m,
-        }
-    };
-    let mut last = position(&v);
     while v.time_s() < FULL_LIMIT_S && time_to_1m_s.is_none_or(|t| v.time_s() < t + ACOUSTIC_HOLD_S)
     {
         v.step();
         common.observe(&v);
         let t = v.time_s();
-        let pose = v.world().vessels()[0].pose();
-        buoys.observe(&pose, hull.length_m, hull.beam_m);
-        watch.observe(&pose, t, hull.length_m, hull.beam_m);
-        let here = position(&v);
-        for (k, g) in gates.iter().enumerate() {
-            if crossed_gate(g, last, here) && !passed.contains(&k) {
-                passed.push(k);
-            }
-        }
-        last = here;
-        let to_pinger = (here.north_m - pinger.north_m).hypot(here.east_m - pinger.east_m);
-        if time_to_1m_s.is_none() && dock_reported && to_pinger < 1.0 {
+        referee.observe(t, &v.world().vessels()[0].pose());
+        let dock_reported = referee.dock_reported == Some((colour, symbol));
+        if time_to_1m_s.is_none()
+            && dock_reported
+            && referee.pinger_distance_m().is_some_and(|d| d < 1.0)
+        {
             time_to_1m_s = Some(t);
         }
-        for report in log.take(&mut v)? {
-            match &report {
-                crate::robotx::Report::Gates {
-                    entrance: 1,
-                    exit: 2,
-                } => gates_reported = true,
-                crate::robotx::Report::Code { pattern } => {
-                    decoded = crate::robotx::pattern_letters(pattern)?;
-                    code_right = decoded == truth;
-                }
-                crate::robotx::Report::Dock {
-                    colour: c,
-                    symbol: s,
-                } => {
-                    dock_reported = *c == colour && *s == symbol;
-                }
-                _ => {}
-            }
-        }
+        log.take(&mut v, &mut referee)?;
     }
-    let here = position(&v);
-    let final_error = (here.north_m - pinger.north_m).hypot(here.east_m - pinger.east_m);
+    let final_error = referee.pinger_distance_m().unwrap_or(f64::INFINITY);
+    let (docked_s, wrong_bay) = referee.wanted_bay().unwrap_or((0.0, false));
     let tasks = [
-        passed == [0, 1] && gates_reported,
-        code_right,
-        watch.succeeded() && dock_reported,
+        referee.gate_order() == [0, 1] && referee.gates_reported == Some((1, 2)),
+        referee.code_correct(),
+        docked_s >= DOCKED_FOR_S && !wrong_bay && referee.dock_reported == Some((colour, symbol)),
         final_error < 1.0,
     ];
     let base = common.report(Task::Full, seed, v.time_s(), &env, &v);
     Ok(ScoreReport {
-        success: common.kills == 0 && buoys.count == 0 && tasks.iter().all(|t| *t),
+        success: common.kills == 0 && referee.contacts.count == 0 && tasks.iter().all(|t| *t),
         score: time_to_1m_s.unwrap_or(FULL_LIMIT_S),
         completion_time_s: time_to_1m_s,
         tasks_passed: Some(tasks),
-        gates_passed: Some(passed.len() as u32),
-        collisions: Some(buoys.count + watch.contacts.count),
-        docked_s: Some(watch.longest_s),
-        wrong_bay: Some(watch.wrong_bay),
-        code_decoded_truth: Some([decoded, truth]),
+        gates_passed: Some(referee.passed.len() as u32),
+        collisions: Some(referee.contacts.count),
+        min_clearance_m: Some(referee.contacts.min_clearance_m),
+        docked_s: Some(docked_s),
+        wrong_bay: Some(wrong_bay),
+        code_decoded_truth: Some([
+            referee.code_reported.clone().unwrap_or_default(),
+            referee.code_truth().unwrap_or_default().to_owned(),
+        ]),
         final_error_m: Some(final_error),
         time_to_1m_s,
         td_reports: Some(log.lines()),
         ..base
+    })
+}
+
+/// The world `task` of `seed` is scored in, and for a docking task the bay it asks for
+/// (station keeping and wayfinding run in the default world).
+pub fn course(
+    task: Task,
+    seed: u64,
+) -> anyhow::Result<(
+    WorldSpec,
+    Option<(shared::messages::Colour, shared::messages::Symbol)>,
+)> {
+    use crate::sim::courses;
+    let bay = |dock: &courses::CourseDock| {
+        let (_, colour, symbol) = dock.placards[dock.wanted];
+        Some((colour, symbol))
+    };
+    Ok(match task {
+        Task::StationKeeping | Task::Wayfinding => (WorldSpec::default_world(), None),
+        Task::ObstacleField => (courses::obstacle_field(seed)?.0, None),
+        Task::Acoustic => (courses::acoustic_course(seed)?, None),
+        Task::Navigation => (courses::navigation_course(seed)?.0, None),
+        Task::ScanCode => (courses::scan_code_course(seed)?.0, None),
+        Task::Docking => {
+            let (spec, dock) = courses::docking_course(seed)?;
+            (spec, bay(&dock))
+        }
+        Task::Full => {
+            let (spec, _, _, dock) = courses::full_course(seed)?;
+            (spec, bay(&dock))
+        }
     })
 }
 

@@ -21,6 +21,7 @@ fn trial(config: &str, seed: u64) -> ScoreReport {
         settings,
         RunOptions {
             gps_outage_s: Some([40.0, 120.0]),
+            ..RunOptions::default()
         },
     )
     .expect("runs")

@@ -5,8 +5,9 @@
 //! the same; docs/scores.md holds seeds 1-10.
 
 use vessel::config::VesselSettings;
-use vessel::score::{Task, crossed_gate, run};
+use vessel::score::{Task, run};
 use vessel::sim::courses::navigation_course;
+use vessel::sim::referee::{crossed_gate, gates_of};
 use vessel::sim::world::WorldSpec;
 
 #[test]
@@ -38,8 +39,14 @@ fn the_vessel_finds_both_gates_by_camera_passes_them_in_order_and_reports() {
 
 #[test]
 fn a_gate_counts_only_between_its_buoys_and_red_to_port() {
-    let (_, gates) = navigation_course(1).expect("course");
-    let g = gates[0];
+    let (spec, gates) = navigation_course(1).expect("course");
+    // The referee finds the course's gates from its buoys alone, in order.
+    let found = gates_of(&spec);
+    assert_eq!(found.len(), 2);
+    for (f, g) in found.iter().zip(&gates) {
+        assert_eq!((f.red, f.green), (g.red, g.green));
+    }
+    let g = found[0];
     let mid = shared::messages::NorthEast {
         north_m: 0.5 * (g.red.north_m + g.green.north_m),
         east_m: 0.5 * (g.red.east_m + g.green.east_m),

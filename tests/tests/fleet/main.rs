@@ -5,6 +5,7 @@
 
 mod dashboard;
 mod estop;
+mod referee;
 mod robotx;
 
 /// Held for the whole of each scenario.

@@ -25,8 +25,8 @@ use shared::codec::wall_clock_ns;
 use shared::geodesy::{Geodetic, LocalNed, Ned};
 use shared::keys::VesselId;
 use shared::messages::{
-    CommandReply, Detections, DriveMode, GeodeticPosition, NorthEast, PlannedPath, StateSource,
-    TruePose, VesselState,
+    Command, CommandReply, Detections, DriveMode, GeodeticPosition, NorthEast, PlannedPath,
+    StateSource, TruePose, VesselState,
 };
 
 use super::node::{Inbound, VesselNode, endpoint_for_vessel};
@@ -38,6 +38,7 @@ use crate::robotx::CivilTime;
 use crate::safety::SafetyState;
 use crate::services::td_link::{LineKind, TdLink};
 use crate::sim::cameras::{SimulatedCameras, View, VisionMode};
+use crate::sim::referee::Referee;
 use crate::sim::render::{CameraPose, VesselShape};
 use crate::sim::sensors::{SensorSuite, TrueMotion};
 use crate::sim::waves::WaveMotion;
@@ -253,6 +254,10 @@ pub async fn run_fleet(
     for task in opening {
         nodes.push(task.await.context("opening a vessel session")??);
     }
+    // Each vessel's referee, judging on the truth what it does with its missions.
+    let mut referees: Vec<Referee> = (0..options.vessels)
+        .map(|_| Referee::new(&spec, config.hull.length_m, config.hull.beam_m))
+        .collect();
     let mut world = World::new(spec, sims, options.seed);
     let schedule = Schedule::new(&options.settings);
     // Each vessel's link to the RobotX Technical Director, when configured.
@@ -316,7 +321,16 @@ pub async fn run_fleet(
                         reply,
                     } => {
                         let decision = match node.stack.on_command(link_s(at), &command) {
-                            Ok(()) => CommandReply::Ack { command_seq: seq },
+                            Ok(()) => {
+                                if let Command::Mission { mission } = &command {
+                                    referees[i].begin(
+                                        mission.name(),
+                                        world.time_s(),
+                                        mission.wanted_bay(),
+                                    );
+                                }
+                                CommandReply::Ack { command_seq: seq }
+                            }
                             Err(e) => CommandReply::Refused {
                                 command_seq: seq,
                                 reason: e.to_string(),
@@ -367,7 +381,9 @@ pub async fn run_fleet(
                     node.stack
                         .control_step(now_link, time_s, truth, &sim.thruster_readings());
                 sim.command(out.demands, out.powered);
+                referees[i].observe(time_s, &sim.pose());
                 for report in node.stack.take_robotx_reports() {
+                    referees[i].on_report(&report);
                     let at = CivilTime::from_unix_ns(stamp_ns, robotx.utc_offset_min);
                     match crate::robotx::encode(&robotx.team, &at, &report) {
                         Ok(line) => {
@@ -391,6 +407,15 @@ pub async fn run_fleet(
                 last_flags[i] = flags;
                 let health = node.stack.health(now_link);
                 report.bytes += node.health.put(stamp_ns, health).await? as u64;
+                report.messages += 1;
+            }
+            if periodic {
+                let pinger = node.stack.acoustics().estimate().map(|e| NorthEast {
+                    north_m: e.position_ned_m.x,
+                    east_m: e.position_ned_m.y,
+                });
+                let score = referees[i].score(pinger);
+                report.bytes += node.task.put(stamp_ns, score).await? as u64;
                 report.messages += 1;
             }
             let summary = MissionSummary::of(node.stack.mission());

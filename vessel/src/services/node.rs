@@ -77,6 +77,8 @@ pub struct VesselNode {
     pub cameras: Vec<TypedPublisher<CameraFrame>>,
     /// `fleet/{id}/acoustic`.
     pub acoustic: TypedPublisher<shared::messages::AcousticFix>,
+    /// `fleet/{id}/task`: the simulator's referee (a simulated vessel only publishes it).
+    pub task: TypedPublisher<shared::mission::TaskScore>,
     /// What could not be decoded.
     pub errors: Arc<InboundErrors>,
     session: zenoh::Session,
@@ -155,6 +157,9 @@ impl VesselNode {
             Qos::TELEMETRY,
         )
         .await?;
+        let task =
+            TypedPublisher::declare(&session, keys::telemetry(&id, Topic::Task), Qos::TELEMETRY)
+                .await?;
         let mut cameras = Vec::new();
         for n in 0..stack.settings().get().cameras.len() {
             let n = u8::try_from(n).context("camera index")?;
@@ -184,6 +189,7 @@ impl VesselNode {
             detections,
             map,
             acoustic,
+            task,
             cameras,
             errors,
             session,

@@ -39,6 +39,17 @@ pub enum VisionMode {
     Render,
 }
 
+impl VisionMode {
+    /// The mode's name on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Off => "off",
+            Self::Detections => "detections",
+            Self::Render => "render",
+        }
+    }
+}
+
 impl std::str::FromStr for VisionMode {
     type Err = String;
     fn from_str(s: &str) -> Result<Self, Self::Err> {
@@ -99,6 +110,7 @@ enum Fidelity {
 
 /// One vessel's simulated cameras.
 pub struct SimulatedCameras {
+    mode: VisionMode,
     cameras: Vec<CameraConfig>,
     fidelity: Fidelity,
     next_render: usize,
@@ -117,6 +129,11 @@ impl std::fmt::Debug for SimulatedCameras {
 }
 
 impl SimulatedCameras {
+    /// How the cameras see.
+    pub fn mode(&self) -> VisionMode {
+        self.mode
+    }
+
     /// The rig `cameras` at fidelity `mode`, seeded. Render mode calibrates every camera's LUT
     /// from the operator's hints first (a few frames each).
     pub fn new(
@@ -151,6 +168,7 @@ impl SimulatedCameras {
             ),
         };
         Ok(Self {
+            mode,
             cameras: cameras.to_vec(),
             fidelity,
             next_render: 0,

@@ -19,7 +19,7 @@
 //! each and then two seconds dark, from a random phase.
 //!
 //! **Identify symbols and dock**: a dock 25-35 m from the spawn at any bearing, facing it to
-//! within 25°, with three bays [`BAY_WIDTH_M`] wide between four fingers [`FINGER_M`] long;
+//! within 25°, with three bays 5 m wide between four fingers 6 m long ([`DockSpec::new`]);
 //! on the wall at the head of each bay a placard (a circle, a triangle and a cross in a random
 //! order, each red, green or blue), and a white post at each finger's tip. The task asks for
 //! one bay's colour and symbol.
@@ -31,7 +31,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use shared::messages::{Colour, NorthEast};
 
-use super::world::{Spawn, WorldError, WorldFile, WorldObject, WorldSpec};
+use super::world::{DockSpec, Spawn, WorldError, WorldFile, WorldObject, WorldSpec};
 
 /// The closest two field buoys' centres may be, m.
 pub const MIN_SPACING_M: f64 = 7.0;
@@ -191,56 +191,16 @@ pub fn scan_code_course(seed: u64) -> Result<(WorldSpec, Vec<Colour>), WorldErro
     Ok((spec, sequence))
 }
 
-/// A dock bay's width between fingers, m.
-pub const BAY_WIDTH_M: f64 = 5.0;
-/// How far a dock's fingers reach out from its wall, m.
-pub const FINGER_M: f64 = 6.0;
-
-/// A docking course's dock: where its wall's middle is and which way it faces, its placards
-/// in order along the wall, and the bay asked for.
+/// A docking course's dock: its wall and bays, its placards in order along the wall, and the
+/// bay asked for.
 #[derive(Debug, Clone, PartialEq)]
 pub struct CourseDock {
-    /// The middle of the wall.
-    pub centre: NorthEast,
-    /// The direction the bays open towards, rad from north.
-    pub normal_rad: f64,
+    /// The wall and its bays.
+    pub spec: DockSpec,
     /// Each bay's placard: where it is, its colour and symbol.
     pub placards: Vec<(NorthEast, Colour, shared::messages::Symbol)>,
     /// The bay asked for (an index into `placards`).
     pub wanted: usize,
-}
-
-impl CourseDock {
-    /// A point `along` metres along the wall from its middle (to the right facing the dock
-    /// from the water is negative) and `out` metres out from it.
-    pub fn at(&self, along: f64, out: f64) -> NorthEast {
-        let (n, a) = (
-            self.normal_rad,
-            self.normal_rad + std::f64::consts::FRAC_PI_2,
-        );
-        NorthEast {
-            north_m: self.centre.north_m + along * a.cos() + out * n.cos(),
-            east_m: self.centre.east_m + along * a.sin() + out * n.sin(),
-        }
-    }
-
-    /// (along, out) of `p` in the dock's frame.
-    pub fn frame_of(&self, p: NorthEast) -> (f64, f64) {
-        let (n, a) = (
-            self.normal_rad,
-            self.normal_rad + std::f64::consts::FRAC_PI_2,
-        );
-        let (dn, de) = (
-            p.north_m - self.centre.north_m,
-            p.east_m - self.centre.east_m,
-        );
-        (dn * a.cos() + de * a.sin(), dn * n.cos() + de * n.sin())
-    }
-
-    /// Where bay `k`'s centre line is, m along the wall.
-    pub fn bay_along(&self, k: usize) -> f64 {
-        (k as f64 - 1.0) * BAY_WIDTH_M
-    }
 }
 
 /// The docking course of `seed`: its world and its dock.
@@ -256,19 +216,23 @@ pub fn docking_course(seed: u64) -> Result<(WorldSpec, CourseDock), WorldError> 
         east_m: spawn.east_m + range * bearing.sin(),
     };
     let normal_rad = bearing + std::f64::consts::PI + rng.random_range(-25f64..25.0).to_radians();
+    let spec = DockSpec::new(
+        centre.north_m,
+        centre.east_m,
+        normal_rad.to_degrees().rem_euclid(360.0),
+    );
     let mut symbols = [Symbol::Circle, Symbol::Triangle, Symbol::Cross];
     for i in (1..symbols.len()).rev() {
         symbols.swap(i, rng.random_range(0..=i));
     }
     let palette = [Colour::Red, Colour::Green, Colour::Blue];
     let mut dock = CourseDock {
-        centre,
-        normal_rad,
+        spec,
         placards: Vec::new(),
         wanted: rng.random_range(0..3),
     };
     for (k, symbol) in symbols.iter().enumerate() {
-        let p = dock.at(dock.bay_along(k), 0.0);
+        let p = spec.at(spec.bay_along(k), 0.0);
         dock.placards
             .push((p, palette[rng.random_range(0..palette.len())], *symbol));
     }
@@ -277,11 +241,11 @@ pub fn docking_course(seed: u64) -> Result<(WorldSpec, CourseDock), WorldError> 
         let mut o = WorldObject::buoy(colour, p.north_m, p.east_m, 0.6);
         o.kind = super::world::ObjectKind::Placard;
         o.symbol = Some(symbol);
-        o.facing_deg = Some(normal_rad.to_degrees().rem_euclid(360.0));
+        o.facing_deg = Some(spec.facing_deg);
         objects.push(o);
     }
-    for f in 0..4 {
-        let tip = dock.at((f as f64 - 1.5) * BAY_WIDTH_M, FINGER_M);
+    for f in 0..=spec.bays {
+        let tip = spec.at(spec.finger_along(f), spec.finger_m);
         let mut post = WorldObject::buoy(Colour::White, tip.north_m, tip.east_m, 0.15);
         post.kind = super::world::ObjectKind::Totem;
         objects.push(post);
@@ -289,6 +253,7 @@ pub fn docking_course(seed: u64) -> Result<(WorldSpec, CourseDock), WorldError> 
     let spec = WorldSpec::from_file(WorldFile {
         name: format!("docking-{seed}"),
         objects,
+        docks: vec![spec],
         spawns: vec![Spawn {
             yaw_deg: rng.random_range(-180.0..180.0),
             ..spawn
@@ -332,19 +297,25 @@ pub fn full_course(
     (light.north_m, light.east_m) = (p.north_m, p.east_m);
     objects.push(light);
     // The dock, moved: its wall's middle 40 m on, facing back to within 20°.
-    let old = dock.clone();
-    dock.centre = at(40.0, 10.0);
-    dock.normal_rad = heading + std::f64::consts::PI + rng.random_range(-20f64..20.0).to_radians();
+    let old = dock.spec;
+    let centre = at(40.0, 10.0);
+    let normal = heading + std::f64::consts::PI + rng.random_range(-20f64..20.0).to_radians();
+    dock.spec = DockSpec {
+        north_m: centre.north_m,
+        east_m: centre.east_m,
+        facing_deg: normal.to_degrees().rem_euclid(360.0),
+        ..old
+    };
     for o in dock_world.file().objects.iter() {
         let (along, out) = old.frame_of(NorthEast {
             north_m: o.north_m,
             east_m: o.east_m,
         });
-        let p = dock.at(along, out);
+        let p = dock.spec.at(along, out);
         let mut o = o.clone();
         (o.north_m, o.east_m) = (p.north_m, p.east_m);
         if o.facing_deg.is_some() {
-            o.facing_deg = Some(dock.normal_rad.to_degrees().rem_euclid(360.0));
+            o.facing_deg = Some(dock.spec.facing_deg);
         }
         objects.push(o);
     }
@@ -353,7 +324,7 @@ pub fn full_course(
         .iter()
         .map(|p| {
             let (along, out) = old.frame_of(p.0);
-            dock.at(along, out)
+            dock.spec.at(along, out)
         })
         .collect();
     for (placard, p) in dock.placards.iter_mut().zip(moved) {
@@ -381,6 +352,7 @@ pub fn full_course(
             corner(-200.0, 200.0),
         ],
         objects,
+        docks: vec![dock.spec],
         pinger: Some(pinger),
         ..nav.file().clone()
     })?;

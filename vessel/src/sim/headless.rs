@@ -102,6 +102,11 @@ impl HeadlessVessel {
         Ok(())
     }
 
+    /// How the cameras see, if it has them.
+    pub fn vision(&self) -> Option<VisionMode> {
+        self.cameras.as_ref().map(SimulatedCameras::mode)
+    }
+
     /// Gives the vessel its hydrophones (noise from `seed`) if the world has a pinger: each
     /// ping's window goes to the stack once it has been heard whole. False without a pinger.
     pub fn enable_acoustics(&mut self, seed: u64) -> bool {

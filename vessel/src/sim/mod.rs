@@ -11,6 +11,7 @@ pub mod detector;
 pub mod environment;
 pub mod headless;
 pub mod hull;
+pub mod referee;
 pub mod render;
 pub mod sensors;
 pub mod thruster;

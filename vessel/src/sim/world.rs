@@ -154,6 +154,153 @@ impl WorldObject {
     }
 }
 
+/// A dock (RobotX "identify symbols and dock"): a straight wall with `bays` bays side by
+/// side, each `bay_width_m` wide between fingers reaching `finger_m` out from the wall. The
+/// bays' placards are objects of kind placard on the wall; a white post at each finger's tip
+/// is a totem.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DockSpec {
+    /// The middle of the wall, m north of the datum.
+    pub north_m: f64,
+    /// The middle of the wall, m east of the datum.
+    pub east_m: f64,
+    /// The direction the bays open towards, degrees clockwise from north.
+    pub facing_deg: f64,
+    /// How many bays.
+    #[serde(default = "DockSpec::default_bays")]
+    pub bays: usize,
+    /// A bay's width between fingers, m.
+    #[serde(default = "DockSpec::default_bay_width")]
+    pub bay_width_m: f64,
+    /// How far the fingers reach out from the wall, m.
+    #[serde(default = "DockSpec::default_finger")]
+    pub finger_m: f64,
+}
+
+impl DockSpec {
+    fn default_bays() -> usize {
+        3
+    }
+    fn default_bay_width() -> f64 {
+        5.0
+    }
+    fn default_finger() -> f64 {
+        6.0
+    }
+
+    /// A three-bay dock of the default size at (north, east) facing `facing_deg`.
+    pub fn new(north_m: f64, east_m: f64, facing_deg: f64) -> Self {
+        Self {
+            north_m,
+            east_m,
+            facing_deg,
+            bays: Self::default_bays(),
+            bay_width_m: Self::default_bay_width(),
+            finger_m: Self::default_finger(),
+        }
+    }
+
+    /// The direction the bays open towards, rad from north.
+    pub fn normal_rad(&self) -> f64 {
+        self.facing_deg.to_radians()
+    }
+
+    /// A point `along` metres along the wall from its middle (to the right facing the dock
+    /// from the water is negative) and `out` metres out from it.
+    pub fn at(&self, along: f64, out: f64) -> NorthEast {
+        let n = self.normal_rad();
+        let a = n + std::f64::consts::FRAC_PI_2;
+        NorthEast {
+            north_m: self.north_m + along * a.cos() + out * n.cos(),
+            east_m: self.east_m + along * a.sin() + out * n.sin(),
+        }
+    }
+
+    /// (along, out) of `p` in the dock's frame.
+    pub fn frame_of(&self, p: NorthEast) -> (f64, f64) {
+        let n = self.normal_rad();
+        let a = n + std::f64::consts::FRAC_PI_2;
+        let (dn, de) = (p.north_m - self.north_m, p.east_m - self.east_m);
+        (dn * a.cos() + de * a.sin(), dn * n.cos() + de * n.sin())
+    }
+
+    /// Half the wall's length, m.
+    pub fn half_length_m(&self) -> f64 {
+        0.5 * self.bays as f64 * self.bay_width_m
+    }
+
+    /// Where bay `k`'s centre line is, m along the wall.
+    pub fn bay_along(&self, k: usize) -> f64 {
+        (k as f64 + 0.5) * self.bay_width_m - self.half_length_m()
+    }
+
+    /// Where finger `f` (0 to `bays`) is, m along the wall.
+    pub fn finger_along(&self, f: usize) -> f64 {
+        f as f64 * self.bay_width_m - self.half_length_m()
+    }
+
+    /// The bay that wholly holds the points `corners` (a hull's), if one does.
+    pub fn bay_holding(&self, corners: &[NorthEast]) -> Option<usize> {
+        let local: Vec<(f64, f64)> = corners.iter().map(|&p| self.frame_of(p)).collect();
+        (0..self.bays).find(|&k| {
+            local.iter().all(|&(along, out)| {
+                (along - self.bay_along(k)).abs() < 0.5 * self.bay_width_m
+                    && out > 0.0
+                    && out < self.finger_m
+            })
+        })
+    }
+
+    /// The wall and the fingers as posts every 0.2 m, (north, east, radius 0.1 m): what a
+    /// hull can touch.
+    pub fn structure(&self) -> Vec<(f64, f64, f64)> {
+        let mut posts = Vec::new();
+        let wall = (2.0 * self.half_length_m() / 0.2).round() as usize;
+        for k in 0..=wall {
+            let p = self.at(-self.half_length_m() + 0.2 * k as f64, 0.0);
+            posts.push((p.north_m, p.east_m, 0.1));
+        }
+        let finger = (self.finger_m / 0.2).round() as usize;
+        for f in 0..=self.bays {
+            for k in 0..=finger {
+                let p = self.at(self.finger_along(f), 0.2 * k as f64);
+                posts.push((p.north_m, p.east_m, 0.1));
+            }
+        }
+        posts
+    }
+
+    /// Whether `p` lies on the dock (within 0.5 m of its wall, fingers or the water between
+    /// them): where its placards and finger posts are.
+    pub fn covers(&self, p: NorthEast) -> bool {
+        let (along, out) = self.frame_of(p);
+        along.abs() <= self.half_length_m() + 0.5 && (-0.5..=self.finger_m + 0.5).contains(&out)
+    }
+
+    fn check(&self) -> Result<(), String> {
+        let finite = [
+            self.north_m,
+            self.east_m,
+            self.facing_deg,
+            self.bay_width_m,
+            self.finger_m,
+        ]
+        .iter()
+        .all(|v| v.is_finite());
+        if !(finite
+            && (1..=8).contains(&self.bays)
+            && (3.0..=20.0).contains(&self.bay_width_m)
+            && (2.0..=20.0).contains(&self.finger_m))
+        {
+            return Err(format!(
+                "dock {self:?}: needs a finite position and facing, 1-8 bays 3-20 m wide and fingers 2-20 m long"
+            ));
+        }
+        Ok(())
+    }
+}
+
 /// Where a vessel starts.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -185,6 +332,9 @@ pub struct WorldFile {
     /// Objects on the water.
     #[serde(default)]
     pub objects: Vec<WorldObject>,
+    /// Docks (their placards and finger posts are among the objects).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub docks: Vec<DockSpec>,
     /// Start poses, used in order; vessels beyond the list start in a row behind the last.
     #[serde(default)]
     pub spawns: Vec<Spawn>,
@@ -250,6 +400,11 @@ impl WorldSpec {
             source,
         })?;
         Self::from_toml(&text)
+    }
+
+    /// The world as TOML, in the form [`WorldSpec::from_toml`] reads.
+    pub fn to_toml(&self) -> Result<String, toml::ser::Error> {
+        toml::to_string(&self.file)
     }
 
     /// The built-in default world.
@@ -342,6 +497,9 @@ impl WorldSpec {
         }
         for o in &file.objects {
             o.check().map_err(bad)?;
+        }
+        for d in &file.docks {
+            d.check().map_err(bad)?;
         }
         let spec = Self { file };
         for s in &spec.file.spawns {
