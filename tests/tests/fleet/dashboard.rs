@@ -254,6 +254,24 @@ async fn dashboard_shows_the_fleet_and_its_estop_buttons_work() -> anyhow::Resul
             (v["north_m"].as_f64()? > north0 + 1.0).then_some(())
         })
         .await?;
+        // The simulator's referee scores the mission in the vessel's panel.
+        let score = wait_for(
+            Duration::from_secs(10),
+            "the referee's score line",
+            || async {
+                let text = browser
+                    .find(Locator::Css(".vessel[data-vessel=\"wamv-1\"] .task-score"))
+                    .await
+                    .ok()?
+                    .text()
+                    .await
+                    .ok()?;
+                text.starts_with("waypoints").then_some(text)
+            },
+        )
+        .await?;
+        assert!(score.contains("0 contacts"), "{score}");
+        assert!(score.contains("gates 0/1"), "{score}");
         let shot = browser.screenshot().await?;
         std::fs::write(
             std::env::temp_dir().join("fleet-dashboard-mission.png"),
