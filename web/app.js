@@ -370,6 +370,8 @@ function renderPanels() {
           <button data-action="send-mission" data-vessel="${id}" disabled>Send</button>
           <button data-action="hold" data-vessel="${id}" title="station keep where it is">Hold</button>
           <button data-action="home" data-vessel="${id}">Home</button>
+          <button data-action="pause" data-vessel="${id}" title="hold here, keeping the mission">Pause</button>
+          <button data-action="resume" data-vessel="${id}">Resume</button>
           <button data-action="abort" data-vessel="${id}">Abort</button>
         </div>
         <div class="actions task-actions">
@@ -398,6 +400,8 @@ function renderPanels() {
         else if (action === 'hold') sendMission(id, { type: 'station_keep' }, `hold ${id}`);
         else if (action === 'home') sendMission(id, { type: 'return_home' }, `return home ${id}`);
         else if (action === 'abort') sendMission(id, { type: 'abort' }, `abort ${id}`);
+        else if (action === 'pause') sendMission(id, { type: 'pause' }, `pause ${id}`);
+        else if (action === 'resume') sendMission(id, { type: 'resume' }, `resume ${id}`);
         else if (action === 'start-task') {
           const task = el.querySelector('[data-role="task"]').value;
           const colour = el.querySelector('[data-role="dock-colour"]').value;
@@ -449,7 +453,8 @@ function missionText(s, m) {
   if (!s.mission) return '—';
   let t = s.mission.replace('_', ' ');
   if (s.mission === 'waypoints' && s.active_waypoint !== null) t += ` · ${s.active_waypoint + 1}/${s.mission_waypoints}`;
-  if (s.mission_arrived) t += ' · arrived';
+  if (m && m.paused) t += ' · <span class="alarm">PAUSED</span>';
+  else if (s.mission_arrived) t += ' · arrived';
   if (m && m.tracking_error_m !== null && s.mission !== 'idle') t += ` · error ${m.tracking_error_m.toFixed(1)} m`;
   const clean = (x) => String(x).replace(/[<>&]/g, '');
   if (m && m.task) t += `<br><span class="task">${clean(m.task)}</span>`;

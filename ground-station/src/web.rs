@@ -353,7 +353,9 @@ fn check_mission(state: &AppState, id: &VesselId, spec: &MissionSpec) -> Result<
         | MissionSpec::ReturnHome
         | MissionSpec::FindPinger
         | MissionSpec::ScanCode
-        | MissionSpec::Abort => return Ok(()),
+        | MissionSpec::Abort
+        | MissionSpec::Pause
+        | MissionSpec::Resume => return Ok(()),
         MissionSpec::Dock { colour, .. } | MissionSpec::Course { colour, .. } => {
             return shared::mission::check_dock_colour(*colour)
                 .map_err(|e| ApiError::BadRequest(e.to_string()));

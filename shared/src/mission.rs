@@ -98,6 +98,10 @@ pub enum MissionSpec {
     },
     /// Stop the mission and hold where the vessel is now.
     Abort,
+    /// Hold where the vessel is now, keeping the running mission (and its task) to resume.
+    Pause,
+    /// Go on with the paused mission from where the vessel is.
+    Resume,
 }
 
 impl MissionSpec {
@@ -113,6 +117,8 @@ impl MissionSpec {
             MissionSpec::Dock { .. } => "dock",
             MissionSpec::Course { .. } => "course",
             MissionSpec::Abort => "abort",
+            MissionSpec::Pause => "pause",
+            MissionSpec::Resume => "resume",
         }
     }
 
@@ -474,6 +480,9 @@ pub struct MissionStatus {
     /// A task mission's progress in words (e.g. "gates: 1 of 2 passed, approaching the next").
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub task: Option<String>,
+    /// Paused by the operator: holding where it was, `kind` the mission to resume.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub paused: bool,
     /// What the tasks of this mission have reported to the Technical Director, in order (the
     /// sentence id and its task fields, e.g. "RXGAT 1,2").
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
@@ -605,6 +614,8 @@ mod tests {
                 symbol: dock.1,
             },
             MissionSpec::Abort,
+            MissionSpec::Pause,
+            MissionSpec::Resume,
         ] {
             let json = serde_json::to_value(&spec).expect("serialises");
             assert_eq!(json["type"], spec.name());

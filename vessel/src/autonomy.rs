@@ -741,6 +741,10 @@ impl VesselStack {
                 self.require_armed()?;
                 let nav = self.nav.ok_or(MissionRefusal::NoNavigation)?;
                 let here = Pose2::of(&nav);
+                if matches!(mission, MissionSpec::Pause | MissionSpec::Resume) {
+                    // The mission and its task behaviour stay as they are.
+                    return Ok(self.mission.start(mission, here)?);
+                }
                 self.reported.clear();
                 match mission.course_stages() {
                     Some(stages) => {
@@ -923,11 +927,14 @@ impl VesselStack {
         let setpoints = if let (true, Some(r)) = (self.remote_active(link_s), self.remote) {
             r.thrusters
         } else if let (true, Some(n)) = (armed, nav) {
-            self.run_gates(time_s, &n);
-            self.run_scan(&n);
-            self.run_dock(time_s, &n);
-            self.advance_course(&n);
-            self.check_route(time_s, &n);
+            if !self.mission.is_paused() {
+                // Paused: the task behaviours wait with the mission.
+                self.run_gates(time_s, &n);
+                self.run_scan(&n);
+                self.run_dock(time_s, &n);
+                self.advance_course(&n);
+                self.check_route(time_s, &n);
+            }
             match self.mission.reference(time_s, &n) {
                 Some(reference) => {
                     if !self.autonomous_last_step {

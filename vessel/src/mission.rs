@@ -76,6 +76,12 @@ pub enum MissionRefusal {
     /// A course is a sequence of missions, not one: started task by task.
     #[error("a course is run task by task by the onboard stack, not as one mission")]
     NotATask,
+    /// Pause with no mission running, or while already paused.
+    #[error("nothing to pause: {0}")]
+    NothingToPause(&'static str),
+    /// Resume with no paused mission.
+    #[error("no paused mission to resume")]
+    NotPaused,
 }
 
 #[derive(Debug, Clone)]
@@ -94,6 +100,15 @@ struct Active {
     via: usize,
     /// The governor's rate at the last step.
     rate: f64,
+    /// Driven straight at the start's heading (astern out of a dock bay).
+    astern: bool,
+}
+
+/// A mission set aside by a pause: what it was, and the points still to visit.
+#[derive(Debug, Clone)]
+struct Paused {
+    active: Active,
+    remaining: Vec<LocalWaypoint>,
 }
 
 /// The mission state machine.
@@ -105,6 +120,8 @@ pub struct Mission {
     config: MissionConfig,
     home: Option<NorthEast>,
     active: Option<Active>,
+    /// The mission a pause set aside, while the vessel holds.
+    paused: Option<Paused>,
     aborted: Option<String>,
     revision: u64,
 }
@@ -124,6 +141,7 @@ impl Mission {
             config,
             home: None,
             active: None,
+            paused: None,
             aborted: None,
             revision: 0,
         }
@@ -173,6 +191,8 @@ impl Mission {
                 self.hold_here(here, None);
                 return Ok(());
             }
+            MissionSpec::Pause => return self.pause(here),
+            MissionSpec::Resume => return self.resume(here),
             MissionSpec::FindPinger
             | MissionSpec::Gates { .. }
             | MissionSpec::ScanCode
@@ -217,8 +237,76 @@ impl Mission {
         Ok(())
     }
 
+    /// Hold where the vessel is, setting the running mission aside to [`Mission::resume`]
+    /// (a task's behaviour is frozen meanwhile: see [`Mission::is_paused`]).
+    pub fn pause(&mut self, here: Pose2) -> Result<(), MissionRefusal> {
+        if self.paused.is_some() {
+            return Err(MissionRefusal::NothingToPause("already paused"));
+        }
+        let Some(a) = self.active.take() else {
+            return Err(MissionRefusal::NothingToPause("no mission is running"));
+        };
+        let remaining = a.waypoints[Self::target_of(&a)..].to_vec();
+        let kind = a.kind;
+        self.hold_here(here, None);
+        if let Some(hold) = self.active.as_mut() {
+            // The hold keeps the paused mission's name, for the operator and the behaviours.
+            hold.kind = kind;
+        }
+        self.paused = Some(Paused {
+            active: a,
+            remaining,
+        });
+        Ok(())
+    }
+
+    /// Go on with the paused mission from `here`: through the points it still had to visit
+    /// (or the plan its task behaviour made while paused), from rest.
+    pub fn resume(&mut self, here: Pose2) -> Result<(), MissionRefusal> {
+        let Some(p) = self.paused.take() else {
+            return Err(MissionRefusal::NotPaused);
+        };
+        let a = p.active;
+        let result = match (a.astern, p.remaining.last()) {
+            (true, Some(to)) => {
+                self.fence.check_route(here.north_east(), &p.remaining)?;
+                Ok(Trajectory::astern(here, to.north_east(), &self.limits))
+            }
+            (_, Some(_)) => self
+                .fence
+                .check_route(here.north_east(), &p.remaining)
+                .map(|()| Trajectory::through(here, &p.remaining, &self.limits)),
+            (_, None) => Ok(Trajectory::hold(here)),
+        };
+        let trajectory = match result {
+            Ok(t) => t,
+            Err(e) => {
+                // Still paused, holding: nothing changes.
+                self.paused = Some(Paused {
+                    active: a,
+                    remaining: p.remaining,
+                });
+                return Err(e.into());
+            }
+        };
+        let first_waypoint = a.waypoints.len().saturating_sub(p.remaining.len());
+        let (kind, astern) = (a.kind, a.astern);
+        self.begin(kind, a.waypoints, trajectory, None);
+        if let Some(active) = self.active.as_mut() {
+            active.first_waypoint = first_waypoint;
+            active.astern = astern;
+        }
+        Ok(())
+    }
+
+    /// Whether a mission is paused (the vessel holding, the mission set aside).
+    pub fn is_paused(&self) -> bool {
+        self.paused.is_some()
+    }
+
     /// End the mission (the vessel idles), recording why.
     pub fn stop(&mut self, why: impl Into<String>) {
+        self.paused = None;
         if self.active.is_some() {
             self.active = None;
             self.aborted = Some(why.into());
@@ -263,7 +351,9 @@ impl Mission {
             first_waypoint: 0,
             via: 0,
             rate: 1.0,
+            astern: false,
         });
+        self.paused = None;
         self.aborted = aborted;
         self.revision += 1;
     }
@@ -372,7 +462,7 @@ impl Mission {
     /// approached) and on through the rest of the mission as before. A detour that leaves the
     /// geofence is refused and nothing changes.
     pub fn reroute(&mut self, here: Pose2, via: &[NorthEast]) -> Result<(), MissionRefusal> {
-        let Some(a) = self.active.as_ref() else {
+        let Some(a) = self.active.as_ref().filter(|_| self.paused.is_none()) else {
             return Ok(());
         };
         let target = Self::target_of(a);
@@ -436,6 +526,13 @@ impl Mission {
             return Ok(());
         }
         self.fence.check_route(here.north_east(), waypoints)?;
+        if let Some(p) = self.paused.as_mut() {
+            // Kept for the resume; the vessel holds.
+            p.active.waypoints = waypoints.to_vec();
+            p.active.astern = false;
+            p.remaining = waypoints.to_vec();
+            return Ok(());
+        }
         let trajectory = Trajectory::carrying(here, self.velocity(), waypoints, &self.limits);
         self.begin(kind, waypoints.to_vec(), trajectory, None);
         Ok(())
@@ -453,8 +550,17 @@ impl Mission {
             yaw_rad: Some(here.yaw_rad),
         };
         self.fence.check_route(here.north_east(), &[waypoint])?;
+        if let Some(p) = self.paused.as_mut() {
+            p.active.waypoints = vec![waypoint];
+            p.active.astern = true;
+            p.remaining = vec![waypoint];
+            return Ok(());
+        }
         let trajectory = Trajectory::astern(here, to, &self.limits);
         self.begin(MissionKind::Dock, vec![waypoint], trajectory, None);
+        if let Some(a) = self.active.as_mut() {
+            a.astern = true;
+        }
         Ok(())
     }
 
@@ -479,6 +585,7 @@ impl Mission {
             home: self.home,
             geofence: self.fence.clone(),
             aborted: self.aborted.clone(),
+            paused: self.paused.is_some(),
             task: None,
             task_reports: Vec::new(),
         };
@@ -559,6 +666,96 @@ mod tests {
             q,
             q_dot: Vector3::zeros(),
         }
+    }
+
+    /// Runs `m`'s reference for `seconds` from `t`, the vessel exactly on it; returns the end
+    /// time and where the vessel is.
+    fn follow(m: &mut Mission, t: f64, seconds: f64) -> (f64, PlanarMotion) {
+        let mut nav = at(Vector3::zeros());
+        let mut time = t;
+        if let Some(r) = m.reference(time, &nav) {
+            nav = PlanarMotion {
+                q: r.q,
+                q_dot: r.q_dot,
+            };
+        }
+        while time < t + seconds {
+            time += 0.1;
+            if let Some(r) = m.reference(time, &nav) {
+                nav = PlanarMotion {
+                    q: r.q,
+                    q_dot: r.q_dot,
+                };
+            }
+        }
+        (time, nav)
+    }
+
+    #[test]
+    fn a_paused_mission_holds_where_it_is_and_resumes_with_what_is_left() {
+        let mut m = mission();
+        assert_eq!(
+            m.start(&MissionSpec::Pause, origin()),
+            Err(MissionRefusal::NothingToPause("no mission is running"))
+        );
+        assert_eq!(
+            m.start(&MissionSpec::Resume, origin()),
+            Err(MissionRefusal::NotPaused)
+        );
+        m.start(&waypoints(&[(20.0, 0.0), (20.0, 20.0)]), origin())
+            .expect("valid");
+        let (t, nav) = follow(&mut m, 0.0, 12.0);
+        assert!(nav.q.x > 2.0 && nav.q.x < 19.0, "part way: {}", nav.q);
+        let here = Pose2::of(&nav);
+        m.start(&MissionSpec::Pause, here).expect("pausable");
+        let status = m.status();
+        assert!(status.paused);
+        assert_eq!(
+            status.kind,
+            MissionKind::Waypoints,
+            "still the mission's name"
+        );
+        assert_eq!(
+            m.start(&MissionSpec::Pause, here),
+            Err(MissionRefusal::NothingToPause("already paused"))
+        );
+        // Holding: the reference stays where the pause found the vessel.
+        let (t, held) = follow(&mut m, t, 30.0);
+        assert!((held.q.xy() - nav.q.xy()).norm() < 1e-9, "{}", held.q);
+        assert!(m.ahead().is_none());
+        // Resumed: on to the first waypoint, then the second, waypoint numbering kept.
+        m.start(&MissionSpec::Resume, here).expect("resumes");
+        assert!(!m.status().paused);
+        assert_eq!(m.progress_marks(), (false, Some(0)));
+        let (_, end) = follow(&mut m, t, 120.0);
+        assert!((end.q.xy() - nalgebra::Vector2::new(20.0, 20.0)).norm() < 1e-6);
+        assert!(m.status().arrived);
+    }
+
+    #[test]
+    fn a_task_plan_made_while_paused_waits_for_the_resume_and_a_kill_forgets_the_pause() {
+        let mut m = mission();
+        m.start(&MissionSpec::FindPinger, origin()).expect("valid");
+        m.start(&MissionSpec::Pause, origin()).expect("pausable");
+        let goal = NorthEast {
+            north_m: 15.0,
+            east_m: 5.0,
+        };
+        m.seek(origin(), goal).expect("kept for later");
+        let (t, held) = follow(&mut m, 0.0, 20.0);
+        assert!(held.q.xy().norm() < 1e-9, "still holding: {}", held.q);
+        m.start(&MissionSpec::Resume, origin()).expect("resumes");
+        assert_eq!(m.kind(), MissionKind::FindPinger);
+        let (_, end) = follow(&mut m, t, 60.0);
+        assert!((end.q.xy() - nalgebra::Vector2::new(15.0, 5.0)).norm() < 1e-6);
+        // A pause ends with the mission when the vessel is killed.
+        m.start(&MissionSpec::Pause, origin()).expect("pausable");
+        m.stop("killed by e-stop");
+        assert!(!m.is_paused());
+        assert_eq!(
+            m.start(&MissionSpec::Resume, origin()),
+            Err(MissionRefusal::NotPaused)
+        );
     }
 
     #[test]

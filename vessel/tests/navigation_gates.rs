@@ -115,3 +115,77 @@ fn the_mission_message_tells_the_operator_how_the_task_goes() {
     );
     assert_eq!(status.task_reports, ["RXGAT 1,2"]);
 }
+
+#[test]
+fn a_paused_gates_task_holds_still_and_resumed_finishes_the_course() {
+    use shared::messages::Command;
+    use shared::mission::MissionSpec;
+    use vessel::sim::cameras::VisionMode;
+    use vessel::sim::environment::EnvironmentConfig;
+    use vessel::sim::headless::HeadlessVessel;
+    use vessel::sim::referee::Referee;
+    let (spec, _) = navigation_course(3).expect("course");
+    let mut referee = Referee::new(&spec, 4.9, 2.4);
+    let mut v = HeadlessVessel::new(
+        spec,
+        EnvironmentConfig::default(),
+        VesselSettings::default(),
+        3,
+    )
+    .expect("vessel");
+    v.enable_cameras(VisionMode::Detections, 3)
+        .expect("cameras");
+    v.command(&Command::Arm).expect("armed");
+    v.command(&Command::Mission {
+        mission: MissionSpec::Gates { gates: 2 },
+    })
+    .expect("accepted");
+    let position = |v: &HeadlessVessel| {
+        let p = v.world().vessels()[0].pose();
+        nalgebra::Vector2::new(p.north_m, p.east_m)
+    };
+    // Under way towards the first gate, then paused for 30 s: the vessel stops where it is
+    // (within its stopping distance) and stays; the task waits.
+    let start = position(&v);
+    v.run_for(20.0, |v| {
+        referee.observe(v.time_s(), &v.world().vessels()[0].pose())
+    });
+    assert!((position(&v) - start).norm() > 3.0, "under way when paused");
+    v.command(&Command::Mission {
+        mission: MissionSpec::Pause,
+    })
+    .expect("paused");
+    let status = v.stack().mission_status();
+    assert!(status.paused && status.kind == shared::mission::MissionKind::Gates);
+    let paused_at = position(&v);
+    v.run_for(10.0, |_| {});
+    let settled = position(&v);
+    assert!(
+        (settled - paused_at).norm() < 6.0,
+        "stopped near where paused"
+    );
+    v.run_for(20.0, |_| {});
+    assert!(
+        (position(&v) - settled).norm() < 1.0,
+        "held still: {} m",
+        (position(&v) - settled).norm()
+    );
+    assert!(v.stack_mut().take_robotx_reports().is_empty());
+    // Resumed: both gates, in order, and the report.
+    v.command(&Command::Mission {
+        mission: MissionSpec::Resume,
+    })
+    .expect("resumed");
+    let mut reported = false;
+    while v.time_s() < 300.0 && !reported {
+        v.step();
+        referee.observe(v.time_s(), &v.world().vessels()[0].pose());
+        for r in v.stack_mut().take_robotx_reports() {
+            referee.on_report(&r);
+            reported = true;
+        }
+    }
+    assert_eq!(referee.gate_order(), [0, 1]);
+    assert_eq!(referee.gates_reported, Some((1, 2)));
+    assert_eq!(referee.contacts.count, 0);
+}

@@ -28,6 +28,7 @@ use shared::messages::{
     Command, CommandReply, Detections, DriveMode, GeodeticPosition, NorthEast, PlannedPath,
     StateSource, TruePose, VesselState,
 };
+use shared::mission::MissionSpec;
 
 use super::node::{Inbound, VesselNode, endpoint_for_vessel};
 use crate::autonomy::{Site, VesselStack};
@@ -322,7 +323,9 @@ pub async fn run_fleet(
                     } => {
                         let decision = match node.stack.on_command(link_s(at), &command) {
                             Ok(()) => {
-                                if let Command::Mission { mission } = &command {
+                                if let Command::Mission { mission } = &command
+                                    && !matches!(mission, MissionSpec::Pause | MissionSpec::Resume)
+                                {
                                     referees[i].begin(
                                         mission.name(),
                                         world.time_s(),
