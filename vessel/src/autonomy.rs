@@ -596,6 +596,39 @@ impl VesselStack {
         };
     }
 
+    /// The camera a running task watches through, if one: while scanning the code, the one
+    /// that has the tracked light buoy nearest its axis (well inside its field of view);
+    /// while docking, the one with the wanted placard (once identified). A compute-limited
+    /// vision scheduler gives that camera more of its frames.
+    pub fn camera_attention(&self) -> Option<usize> {
+        use shared::messages::ObjectClass;
+        let target = if self.scan.is_some() {
+            self.objects
+                .confirmed()
+                .find(|o| o.class == ObjectClass::LightBuoy)
+                .map(|o| o.position)
+        } else if let Some(dock) = &self.dock {
+            let (colour, symbol) = dock.target();
+            crate::tasks::dock::identify(self.objects.tracks(), colour, symbol)
+        } else {
+            None
+        }?;
+        let (x, _) = self.navigator.estimate()?;
+        let bearing = (target.east_m - x[1]).atan2(target.north_m - x[0]);
+        self.settings
+            .get()
+            .cameras
+            .iter()
+            .enumerate()
+            .filter_map(|(k, c)| {
+                let off = crate::kinematics::wrap_angle(bearing - x[5] - c.yaw_deg.to_radians());
+                let margin = 0.5 * c.horizontal_fov_deg.to_radians() - 5f64.to_radians();
+                (off.abs() < margin).then_some((k, off.abs() / margin))
+            })
+            .min_by(|a, b| a.1.total_cmp(&b.1))
+            .map(|(k, _)| k)
+    }
+
     /// What this period's frames say of the light buoy's lamp: `Some(Some(colour))` when a
     /// camera saw it lit (the colour most detections gave), `Some(None)` when a camera that
     /// took a frame had the tracked buoy well inside its field of view and saw nothing, `None`

@@ -487,7 +487,7 @@ pub async fn run_fleet(
                     time_s,
                     lighting,
                 };
-                let seen = cameras[i].frames(&view);
+                let seen = cameras[i].frames(&view, node.stack.camera_attention());
                 node.stack.on_camera_frames(
                     time_s,
                     cameras[i].last_frame_cameras(),

@@ -114,6 +114,8 @@ pub struct SimulatedCameras {
     cameras: Vec<CameraConfig>,
     fidelity: Fidelity,
     next_render: usize,
+    /// The camera the last rendered period drew.
+    last_render: Option<usize>,
     next_thumbnail: usize,
     frames: u64,
     seed: u64,
@@ -172,6 +174,7 @@ impl SimulatedCameras {
             cameras: cameras.to_vec(),
             fidelity,
             next_render: 0,
+            last_render: None,
             next_thumbnail: 0,
             frames: 0,
             seed,
@@ -190,16 +193,16 @@ impl SimulatedCameras {
         match &self.fidelity {
             Fidelity::Off => 0..0,
             Fidelity::Detections { .. } => 0..self.cameras.len(),
-            Fidelity::Render(cams) if !cams.is_empty() && self.frames > 0 => {
-                let k = (self.next_render + cams.len() - 1) % cams.len();
-                k..k + 1
-            }
-            Fidelity::Render(_) => 0..0,
+            Fidelity::Render(_) => self.last_render.map_or(0..0, |k| k..k + 1),
         }
     }
 
-    /// One detection period: what the cameras saw, each with its camera index.
-    pub fn frames(&mut self, view: &View) -> Vec<(u8, VisionDetection)> {
+    /// One detection period: what the cameras saw, each with its camera index. Rendering
+    /// draws one camera per period, in turn; `attention` (the camera a task is watching
+    /// through, see [`crate::autonomy::VesselStack::camera_attention`]) takes every other
+    /// turn, as a vessel's vision scheduler would give its pixel budget to the camera that
+    /// matters. Detections mode sees through every camera each period and ignores it.
+    pub fn frames(&mut self, view: &View, attention: Option<usize>) -> Vec<(u8, VisionDetection)> {
         self.frames += 1;
         let frame_seed = self.seed.wrapping_mul(1_000_003).wrapping_add(self.frames);
         match &mut self.fidelity {
@@ -223,8 +226,15 @@ impl SimulatedCameras {
                 if cams.is_empty() {
                     return Vec::new();
                 }
-                let k = self.next_render % cams.len();
-                self.next_render += 1;
+                let k = match attention {
+                    Some(a) if a < cams.len() && self.last_render != Some(a) => a,
+                    _ => {
+                        let k = self.next_render % cams.len();
+                        self.next_render += 1;
+                        k
+                    }
+                };
+                self.last_render = Some(k);
                 let c = &mut cams[k];
                 let pose =
                     CameraPose::of(&self.cameras[k].mount(), view.position_ned_m, view.rpy_rad);
@@ -330,6 +340,67 @@ fn draw_box(image: &mut RgbImage, bbox: (f64, f64, f64, f64), scale: f64, colour
     for v in v0..=v1 {
         for u in [u0, u1] {
             image.put_pixel(u as u32, v as u32, image::Rgb(rgb));
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::vision::camera::CameraConfig;
+
+    fn small_rig() -> Vec<CameraConfig> {
+        [0.0, -70.0, 70.0, 180.0]
+            .iter()
+            .enumerate()
+            .map(|(k, &yaw_deg)| CameraConfig {
+                name: format!("c{k}"),
+                width: 96,
+                height: 64,
+                horizontal_fov_deg: 110.0,
+                yaw_deg,
+                position_m: [0.0, 0.0, -1.0],
+            })
+            .collect()
+    }
+
+    #[test]
+    fn rendering_takes_turns_and_the_watched_camera_gets_every_other_frame() {
+        let objects = crate::sim::world::WorldSpec::default_world()
+            .file()
+            .objects
+            .clone();
+        let mut cams = SimulatedCameras::new(
+            VisionMode::Render,
+            &small_rig(),
+            &crate::vision::pipeline::VisionConfig::default(),
+            1,
+        )
+        .expect("rig");
+        let view = View {
+            objects: &objects,
+            others: &[],
+            position_ned_m: Vector3::zeros(),
+            rpy_rad: [0.0; 3],
+            time_s: 0.0,
+            lighting: Lighting::default(),
+        };
+        let mut drawn = Vec::new();
+        for _ in 0..4 {
+            cams.frames(&view, None);
+            drawn.push(cams.last_frame_cameras().start);
+        }
+        assert_eq!(drawn, [0, 1, 2, 3], "in turn");
+        drawn.clear();
+        for _ in 0..8 {
+            cams.frames(&view, Some(2));
+            drawn.push(cams.last_frame_cameras().start);
+        }
+        // Never two periods in a row without the watched camera, and the others still go
+        // round.
+        assert!(drawn.windows(2).all(|w| w.contains(&2)), "{drawn:?}");
+        for k in [0, 1, 3] {
+            assert!(drawn.contains(&k), "{drawn:?}");
         }
     }
 }

@@ -147,7 +147,7 @@ impl HeadlessVessel {
             time_s,
             lighting: self.world.spec().file().lighting.after(time_s),
         };
-        let seen = cameras.frames(&view);
+        let seen = cameras.frames(&view, self.stack.camera_attention());
         self.stack.on_camera_frames(
             time_s,
             cameras.last_frame_cameras(),
