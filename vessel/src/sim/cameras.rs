@@ -373,7 +373,7 @@ mod tests {
         let mut cams = SimulatedCameras::new(
             VisionMode::Render,
             &small_rig(),
-            &crate::vision::pipeline::VisionConfig::default(),
+            &VisionConfig::default(),
             1,
         )
         .expect("rig");
