@@ -28,7 +28,16 @@ fn main() -> anyhow::Result<()> {
             range * yaw.sin(),
             yaw.to_degrees() + 180.0 + facing,
         ),
-        "light" => light_buoy(vec![Colour::Blue, Colour::Red, Colour::Green], range, 0.0),
+        // LAMP=yellow shows that colour first (the frame is at 0.2 s).
+        "light" => {
+            let first = std::env::var("LAMP").map_or(Colour::Blue, |c| {
+                Colour::ALL
+                    .into_iter()
+                    .find(|x| x.name() == c)
+                    .unwrap_or(Colour::Blue)
+            });
+            light_buoy(vec![first, Colour::Red, Colour::Green], range, 0.0)
+        }
         "totem" => totem(Colour::Yellow, range, 0.0),
         _ => WorldObject::buoy(
             std::env::var("COLOUR").map_or(Colour::Blue, |c| {

@@ -211,3 +211,46 @@ fn the_lut_never_takes_open_water_for_an_object_colour() {
         taken.len()
     );
 }
+
+/// The RobotX light buoy's lamp shows red, green, blue or yellow: each is found on its black
+/// post, as a light buoy, in its colour, by the long-focus forward camera from the
+/// scan-the-code standoff and from twice as far. (Yellow was once taken for nothing at all:
+/// the lamp patterns knew only red, green and blue.)
+#[test]
+fn the_lamp_is_read_in_each_of_its_four_colours() {
+    use nalgebra::Vector3;
+    use vessel::sim::camera_scenes::{CameraScene, light_buoy};
+    let rig = default_rig();
+    let camera = &rig[0];
+    let renderer = Renderer::new(camera.model());
+    let vision = CameraVision::new(camera, &VisionConfig::default());
+    for lamp in [Colour::Red, Colour::Green, Colour::Blue, Colour::Yellow] {
+        for range in [12.0, 24.0] {
+            let scene = CameraScene {
+                objects: vec![light_buoy(vec![lamp, Colour::Red], range, 0.0)],
+                vessels: Vec::new(),
+                position_ned_m: Vector3::zeros(),
+                rpy_rad: [0.0; 3],
+                // The first colour's second.
+                time_s: 0.3,
+                lighting: Lighting {
+                    time_of_day_h: 12.0,
+                    cloud: 0.2,
+                },
+            };
+            let frame = renderer.render(&scene.scene(), &scene.camera_pose(camera), 3);
+            let mut lut = calibrated_lut(camera);
+            let found = vision.process(&frame.image, &mut lut, 0.0, 0.0).detections;
+            assert!(
+                found
+                    .iter()
+                    .any(|d| d.class == ObjectClass::LightBuoy && d.colour == lamp),
+                "{lamp:?} lamp at {range} m: {:?}",
+                found
+                    .iter()
+                    .map(|d| (d.class, d.colour))
+                    .collect::<Vec<_>>()
+            );
+        }
+    }
+}

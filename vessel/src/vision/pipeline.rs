@@ -821,7 +821,8 @@ impl CameraVision {
     }
 
     /// The lamp on top of a black post blob, scanned as its own blob, with the post's bottom
-    /// as its base; `None` when nothing red, green or blue sits on the post.
+    /// as its base; `None` when nothing red, green, blue or yellow (the RobotX lamp's four
+    /// colours) sits on the post.
     fn lamp_above(&self, c: &Classifier, post: &Blob) -> Option<Blob> {
         let top = post.rows.iter().min_by(|a, b| a.a.y.total_cmp(&b.a.y))?;
         let (_, _, _, bottom) = post.bbox();
@@ -831,7 +832,7 @@ impl CameraVision {
             w.sort_by(f64::total_cmp);
             w[w.len() / 2]
         };
-        let lamps = [Colour::Red, Colour::Green, Colour::Blue].map(label_of);
+        let lamps = [Colour::Red, Colour::Green, Colour::Blue, Colour::Yellow].map(label_of);
         let w = c.image.width() as i32;
         for dy in 1..=3 {
             let y = top.a.y.floor() as i32 - dy;
@@ -920,7 +921,10 @@ impl CameraVision {
             );
         }
         if !b.post_bottoms.is_empty()
-            && matches!(colour, Colour::Red | Colour::Green | Colour::Blue)
+            && matches!(
+                colour,
+                Colour::Red | Colour::Green | Colour::Blue | Colour::Yellow
+            )
         {
             let fit = ransac::fit_rect_segments(&segments, d, iters, rng)?;
             let m = fit.model;

@@ -120,6 +120,14 @@ impl RunFilter {
             l(Colour::Green),
             l(Colour::Blue)
         );
+        // The light buoy's lamp shows red, green, blue or yellow.
+        let lamp = format!(
+            "[{}{}{}{}]",
+            l(Colour::Red),
+            l(Colour::Green),
+            l(Colour::Blue),
+            l(Colour::Yellow)
+        );
         let compile = |p: &str| match Regex::new(p) {
             Ok(r) => r,
             // The patterns are fixed strings built above; failing to compile is a defect.
@@ -132,7 +140,7 @@ impl RunFilter {
                 PatternKind::PlacardSymbol,
                 compile(&format!("{white}{gap}?{rgb}{gap}?{white}")),
             )],
-            column_patterns: vec![(PatternKind::LampOnPost, compile(&format!("{rgb}{black}")))],
+            column_patterns: vec![(PatternKind::LampOnPost, compile(&format!("{lamp}{black}")))],
         }
     }
 
