@@ -19,7 +19,11 @@ fn main() -> anyhow::Result<()> {
         .map_or(Ok(0.0), |s| s.parse::<f64>())?
         .to_radians();
     let rig = default_rig();
-    let cam = &rig[0];
+    // CAMERA=k picks the rig's camera k (0, the long-focus forward one, by default); the
+    // object is placed on its axis.
+    let k: usize = std::env::var("CAMERA").map_or(Ok(0), |c| c.parse())?;
+    let cam = &rig[k.min(rig.len() - 1)];
+    let (vessel_yaw, yaw) = (yaw, yaw + cam.yaw_deg.to_radians());
     let o = match kind.as_str() {
         "placard" => placard(
             Colour::Red,
@@ -55,7 +59,7 @@ fn main() -> anyhow::Result<()> {
         objects: vec![o],
         vessels: vec![],
         position_ned_m: Vector3::zeros(),
-        rpy_rad: [roll.to_radians(), 0.0, yaw],
+        rpy_rad: [roll.to_radians(), 0.0, vessel_yaw],
         time_s: 0.2,
         lighting: Lighting {
             time_of_day_h: std::env::var("HOUR").map_or(Ok(12.0), |h| h.parse())?,
