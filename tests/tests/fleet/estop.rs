@@ -6,7 +6,7 @@
 use std::collections::BTreeMap;
 use std::time::{Duration, Instant};
 
-use fleet_tests::{Api, Child, free_ports, observer_config, wait_for};
+use fleet_tests::{free_ports, observer_config, wait_for};
 use serde_json::json;
 use shared::codec::decode;
 use shared::keys::{self, ParsedKey};
@@ -24,34 +24,13 @@ async fn heartbeat_loss_stops_every_thruster_within_600_ms() -> anyhow::Result<(
         .map(|i| format!("tcp/127.0.0.1:{}", vessel_base + i))
         .collect();
 
-    let _fleet = Child::spawn(
-        "vessel sim",
-        env!("CARGO_BIN_EXE_fleet-vessel"),
-        &[
-            "sim".into(),
-            "--vessels".into(),
-            "2".into(),
-            "--seed".into(),
-            "3".into(),
-            "--listen".into(),
-            format!("tcp/127.0.0.1:{vessel_base}"),
-            "--connect".into(),
-            format!("tcp/127.0.0.1:{gs_zenoh}"),
-        ],
-        &[],
+    let (_fleet, mut station, api) = crate::fleet_and_station(
+        &["--vessels", "2", "--seed", "3"],
+        vessel_base,
+        gs_zenoh,
+        http,
+        TOKEN,
     )?;
-    let mut station = Child::spawn(
-        "ground-station",
-        env!("CARGO_BIN_EXE_fleet-ground-station"),
-        &[
-            "--listen".into(),
-            format!("tcp/127.0.0.1:{gs_zenoh}"),
-            "--http".into(),
-            format!("127.0.0.1:{http}"),
-        ],
-        &[("GS_OPERATOR_TOKEN", TOKEN)],
-    )?;
-    let api = Api::new(format!("http://127.0.0.1:{http}"), TOKEN.into());
 
     // An independent observer on the vessels' own endpoints, which outlives the station.
     let observer = zenoh::open(observer_config(&vessel_endpoints)?)

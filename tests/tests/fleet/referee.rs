@@ -7,7 +7,7 @@
 
 use std::time::Duration;
 
-use fleet_tests::{Api, Child, free_ports, wait_for};
+use fleet_tests::{free_ports, wait_for};
 use serde_json::json;
 
 const TOKEN: &str = "referee-operator-token";
@@ -18,34 +18,13 @@ async fn the_referee_scores_a_mission_through_the_gate() -> anyhow::Result<()> {
     let gs_zenoh = free_ports(1)?;
     let vessel_zenoh = free_ports(1)?;
     let http = free_ports(1)?;
-    let _fleet = Child::spawn(
-        "vessel sim",
-        env!("CARGO_BIN_EXE_fleet-vessel"),
-        &[
-            "sim".into(),
-            "--vessels".into(),
-            "1".into(),
-            "--warp".into(),
-            "5".into(),
-            "--listen".into(),
-            format!("tcp/127.0.0.1:{vessel_zenoh}"),
-            "--connect".into(),
-            format!("tcp/127.0.0.1:{gs_zenoh}"),
-        ],
-        &[],
+    let (_fleet, _station, api) = crate::fleet_and_station(
+        &["--vessels", "1", "--warp", "5"],
+        vessel_zenoh,
+        gs_zenoh,
+        http,
+        TOKEN,
     )?;
-    let _station = Child::spawn(
-        "ground-station",
-        env!("CARGO_BIN_EXE_fleet-ground-station"),
-        &[
-            "--listen".into(),
-            format!("tcp/127.0.0.1:{gs_zenoh}"),
-            "--http".into(),
-            format!("127.0.0.1:{http}"),
-        ],
-        &[("GS_OPERATOR_TOKEN", TOKEN)],
-    )?;
-    let api = Api::new(format!("http://127.0.0.1:{http}"), TOKEN.into());
     let task = || async {
         match api.get("/api/vessels/wamv-1/task").await {
             Some((200, body)) => Some(body),

@@ -7,7 +7,7 @@
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
-use fleet_tests::{Api, Child, free_ports, wait_for};
+use fleet_tests::{free_ports, wait_for};
 use tokio::io::{AsyncBufReadExt, BufReader};
 use tokio::net::TcpListener;
 
@@ -136,36 +136,14 @@ async fn technical_director_sees_heartbeats_modes_and_a_reconnect() -> anyhow::R
     let http = free_ports(1)?;
     let log = Arc::new(Mutex::new(Log::default()));
     // The server is down when the vessel starts: the client must keep trying.
-    let _fleet = Child::spawn(
-        "vessel sim",
-        env!("CARGO_BIN_EXE_fleet-vessel"),
-        &[
-            "sim".into(),
-            "--vessels".into(),
-            "1".into(),
-            "--seed".into(),
-            "4".into(),
-            "--listen".into(),
-            format!("tcp/127.0.0.1:{vessel_zenoh}"),
-            "--connect".into(),
-            format!("tcp/127.0.0.1:{gs_zenoh}"),
-            "--td-server".into(),
-            format!("127.0.0.1:{td_port}"),
-        ],
-        &[],
+    let td = format!("127.0.0.1:{td_port}");
+    let (_fleet, _station, api) = crate::fleet_and_station(
+        &["--vessels", "1", "--seed", "4", "--td-server", &td],
+        vessel_zenoh,
+        gs_zenoh,
+        http,
+        TOKEN,
     )?;
-    let _station = Child::spawn(
-        "ground-station",
-        env!("CARGO_BIN_EXE_fleet-ground-station"),
-        &[
-            "--listen".into(),
-            format!("tcp/127.0.0.1:{gs_zenoh}"),
-            "--http".into(),
-            format!("127.0.0.1:{http}"),
-        ],
-        &[("GS_OPERATOR_TOKEN", TOKEN)],
-    )?;
-    let api = Api::new(format!("http://127.0.0.1:{http}"), TOKEN.into());
     tokio::time::sleep(Duration::from_secs(2)).await;
     let server = Server::start(td_port, log.clone()).await?;
 
