@@ -733,6 +733,32 @@ mod tests {
     }
 
     #[test]
+    fn a_detour_that_turns_gently_carries_the_speed_and_a_sharp_one_stops_first() {
+        let ne = |north_m, east_m| NorthEast { north_m, east_m };
+        let mut m = mission();
+        m.start(&waypoints(&[(40.0, 0.0)]), origin())
+            .expect("valid");
+        let (t, nav) = follow(&mut m, 0.0, 20.0);
+        let speed = nav.q_dot.xy().norm();
+        assert!(speed > 1.0, "under way: {speed} m/s");
+        let here = Pose2::of(&nav);
+        // A detour point a few degrees off the course: on at the same speed along it.
+        let mut gentle = m.clone();
+        gentle
+            .reroute(here, &[ne(nav.q.x + 12.0, 1.0), ne(40.0, 0.0)])
+            .expect("inside");
+        let r = gentle.reference(t, &nav).expect("moving");
+        assert!(r.q_dot.xy().norm() > 0.9 * speed, "{}", r.q_dot);
+        // One far to the side: the new plan starts from rest (stop, turn, go).
+        let mut sharp = m.clone();
+        sharp
+            .reroute(here, &[ne(nav.q.x + 2.0, 12.0), ne(40.0, 0.0)])
+            .expect("inside");
+        let r = sharp.reference(t, &nav).expect("moving");
+        assert!(r.q_dot.xy().norm() < 1e-9, "{}", r.q_dot);
+    }
+
+    #[test]
     fn a_task_plan_made_while_paused_waits_for_the_resume_and_a_kill_forgets_the_pause() {
         let mut m = mission();
         m.start(&MissionSpec::FindPinger, origin()).expect("valid");
