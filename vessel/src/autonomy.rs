@@ -613,20 +613,30 @@ impl VesselStack {
         } else {
             None
         }?;
-        let (x, _) = self.navigator.estimate()?;
-        let bearing = (target.east_m - x[1]).atan2(target.north_m - x[0]);
-        self.settings
-            .get()
-            .cameras
-            .iter()
+        self.view_offsets(target)?
+            .into_iter()
             .enumerate()
-            .filter_map(|(k, c)| {
-                let off = crate::kinematics::wrap_angle(bearing - x[5] - c.yaw_deg.to_radians());
-                let margin = 0.5 * c.horizontal_fov_deg.to_radians() - 5f64.to_radians();
-                (off.abs() < margin).then_some((k, off.abs() / margin))
-            })
+            .filter(|(_, off)| *off < 1.0)
             .min_by(|a, b| a.1.total_cmp(&b.1))
             .map(|(k, _)| k)
+    }
+
+    /// How far off each camera's axis `target` is, on the navigation estimate, as a fraction
+    /// of the camera's half field of view less 5°: below 1 is well inside its view (infinite
+    /// for a camera narrower than 10°). `None` without an estimate.
+    fn view_offsets(&self, target: NorthEast) -> Option<Vec<f64>> {
+        let (x, _) = self.navigator.estimate()?;
+        let bearing = (target.east_m - x[1]).atan2(target.north_m - x[0]);
+        let offsets = self.settings.get().cameras.iter().map(|c| {
+            let off = crate::kinematics::wrap_angle(bearing - x[5] - c.yaw_deg.to_radians());
+            let margin = 0.5 * c.horizontal_fov_deg.to_radians() - 5f64.to_radians();
+            if margin > 0.0 {
+                off.abs() / margin
+            } else {
+                f64::INFINITY
+            }
+        });
+        Some(offsets.collect())
     }
 
     /// What this period's frames say of the light buoy's lamp: `Some(Some(colour))` when a
@@ -656,17 +666,12 @@ impl VesselStack {
         {
             return Some(Some(Colour::ALL[i]));
         }
-        let (x, _) = self.navigator.estimate()?;
         let buoy = self
             .objects
             .confirmed()
             .find(|o| o.class == ObjectClass::LightBuoy)?;
-        let bearing = (buoy.position.east_m - x[1]).atan2(buoy.position.north_m - x[0]);
-        let rig = &self.settings.get().cameras;
-        let in_view = cameras.filter_map(|k| rig.get(k)).any(|c| {
-            let off = crate::kinematics::wrap_angle(bearing - x[5] - c.yaw_deg.to_radians());
-            off.abs() < 0.5 * c.horizontal_fov_deg.to_radians() - 5f64.to_radians()
-        });
+        let offsets = self.view_offsets(buoy.position)?;
+        let in_view = cameras.filter_map(|k| offsets.get(k)).any(|off| *off < 1.0);
         in_view.then_some(None)
     }
 

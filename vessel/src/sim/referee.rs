@@ -236,11 +236,6 @@ impl DockWatch {
             .enumerate()
             .any(|(k, s)| k != wanted && *s > 0.0)
     }
-
-    /// How far `p` is out from the wall, m.
-    pub fn out_of(&self, p: NorthEast) -> f64 {
-        self.spec.frame_of(p).1
-    }
 }
 
 /// The referee of one vessel.
