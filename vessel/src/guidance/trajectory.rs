@@ -905,7 +905,10 @@ mod tests {
                 prop_assert!(r.q_ddot.z.abs() <= limits.max_yaw_accel_radps2 * (1.0 + 1e-9), "yaw accel {} at {time}", r.q_ddot.z);
                 let dq = r.q - prev.q;
                 prop_assert!((dq - (r.q_dot + prev.q_dot) * dt / 2.0).norm() < 1e-5, "q̇ is not dq/dt at {time}");
-                prop_assert!(((r.q_dot - prev.q_dot) - (r.q_ddot + prev.q_ddot) * dt / 2.0).norm() < 1e-5, "q̈ is not dq̇/dt at {time}");
+                // The heading blend is C² (a quintic): its jerk, at most ~3 rad/s³ for the
+                // shortest blends, steps to zero where it ends, which the trapezoid rule sees
+                // as up to J·dt²/8 ≈ 4e-5 in one step.
+                prop_assert!(((r.q_dot - prev.q_dot) - (r.q_ddot + prev.q_ddot) * dt / 2.0).norm() < 5e-5, "q̈ is not dq̇/dt at {time}");
                 prev = r;
                 time += dt;
             }
