@@ -2,6 +2,7 @@
 //! runs a simulated fleet in the same process, connected to it over loopback Zenoh.
 
 use std::net::SocketAddr;
+use std::path::PathBuf;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 
@@ -35,6 +36,12 @@ pub struct Cli {
     /// Station name written into heartbeats.
     #[arg(long, global = true, default_value = "shore")]
     pub name: String,
+    /// Where recordings started from the dashboard or the API go.
+    #[arg(long, global = true, default_value = "recordings")]
+    pub recordings: PathBuf,
+    /// Start recording at launch, into DIR (which then also takes the dashboard's recordings).
+    #[arg(long, global = true, value_name = "DIR")]
+    pub record: Option<PathBuf>,
     /// Zenoh connection (the default listens on tcp/127.0.0.1:7447).
     #[command(flatten)]
     pub zenoh: ZenohArgs,
@@ -50,6 +57,15 @@ pub enum GsCommand {
     Serve,
     /// Serve the station and a simulated fleet (3 vessels unless told) connected to it.
     Demo(FleetArgs),
+    /// Rewrite the readable part of a recording whose writer died (killed, power lost) into a
+    /// complete MCAP file with summary and indexes.
+    Recover {
+        /// The damaged recording.
+        file: PathBuf,
+        /// Where to write (default: FILE with `.recovered.mcap` in place of `.mcap`).
+        #[arg(long, short)]
+        output: Option<PathBuf>,
+    },
 }
 
 fn parse_origin(s: &str) -> Result<Geodetic, String> {
@@ -124,19 +140,63 @@ pub async fn start(
     })
 }
 
+/// `recover`: rewrite `file` into `output` (or the default name) and report.
+pub fn recover(file: &std::path::Path, output: Option<PathBuf>) -> anyhow::Result<()> {
+    let output = output.unwrap_or_else(|| {
+        let name = file
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_default();
+        let stem = name.strip_suffix(".mcap").unwrap_or(&name);
+        file.with_file_name(format!("{stem}.recovered.mcap"))
+    });
+    let found = crate::recording::recover(file, &output)?;
+    println!(
+        "{}: {} messages and {} metadata records recovered into {}",
+        file.display(),
+        found.messages,
+        found.metadata,
+        output.display()
+    );
+    match found.stopped {
+        Some(why) => println!("reading stopped at the first unreadable record: {why}"),
+        None => println!("the input was complete"),
+    }
+    Ok(())
+}
+
 /// Run a parsed command line until Ctrl-C.
 pub async fn run(cli: Cli) -> anyhow::Result<()> {
+    if let Some(GsCommand::Recover { file, output }) = &cli.command {
+        return recover(file, output.clone());
+    }
     let generated = cli.operator_token.is_none();
     let token = cli.operator_token.clone().unwrap_or_else(generate_token);
+    let world = match &cli.command {
+        Some(GsCommand::Demo(demo)) => Some(match &demo.world {
+            Some(path) => path.display().to_string(),
+            None => "built-in Marina Bay world".to_owned(),
+        }),
+        _ => None,
+    };
     let config = StationConfig {
         name: cli.name.clone(),
         origin: cli.origin,
+        recordings_dir: cli.record.clone().unwrap_or_else(|| cli.recordings.clone()),
+        world,
         ..StationConfig::default()
     };
     let running = start(&cli.zenoh, cli.http, token, config).await?;
     println!("dashboard: http://{}/", running.http);
     if generated {
         println!("operator token: {}", running.operator_token);
+    }
+    if cli.record.is_some() {
+        let file = running.station.recorder().start()?;
+        println!(
+            "recording to {}",
+            running.station.recorder().dir().join(file).display()
+        );
     }
 
     let stop = Arc::new(AtomicBool::new(false));
@@ -154,6 +214,10 @@ pub async fn run(cli: Cli) -> anyhow::Result<()> {
     stop.store(true, Ordering::Relaxed);
     if let Some(fleet) = fleet {
         fleet.await.map_err(|e| anyhow!("fleet task: {e}"))??;
+    }
+    if running.station.recorder().status().recording {
+        let (file, stats) = running.station.recorder().stop()?;
+        println!("recorded {} messages to {file}", stats.messages);
     }
     running.station.close().await;
     Ok(())

@@ -1,7 +1,9 @@
 //! The shore side of the fleet: the Zenoh bus and e-stop heartbeats ([`station`]), the fleet
-//! registry ([`registry`]), and the web dashboard and API ([`web`]).
+//! registry ([`registry`]), the web dashboard and API ([`web`]), and session recording to MCAP
+//! ([`recording`]).
 
 pub mod cli;
+pub mod recording;
 pub mod registry;
 pub mod station;
 pub mod web;

@@ -14,7 +14,8 @@ use shared::messages::{Command, CommandReply, Heartbeat};
 use tokio::sync::watch;
 use zenoh::sample::SampleKind;
 
-use crate::registry::FleetRegistry;
+use crate::recording::{Observation, Recorder, SessionMeta};
+use crate::registry::{FleetRegistry, Ingest};
 
 /// Heartbeat period: 10 Hz (ARCHITECTURE.md).
 pub const HEARTBEAT_PERIOD: Duration = Duration::from_millis(100);
@@ -28,6 +29,10 @@ pub struct StationConfig {
     pub origin: Option<Geodetic>,
     /// How long a command waits for the vessel's answer.
     pub command_timeout: Duration,
+    /// Where recordings go.
+    pub recordings_dir: std::path::PathBuf,
+    /// The world the fleet runs, when the station knows it (written into recordings).
+    pub world: Option<String>,
 }
 
 impl Default for StationConfig {
@@ -36,6 +41,8 @@ impl Default for StationConfig {
             name: "shore".into(),
             origin: None,
             command_timeout: Duration::from_millis(1500),
+            recordings_dir: "recordings".into(),
+            world: None,
         }
     }
 }
@@ -60,6 +67,7 @@ pub struct Station {
     heartbeat_seq: Mutex<Sequencer>,
     command_seq: Mutex<Sequencer>,
     changes: watch::Sender<u64>,
+    recorder: Recorder,
 }
 
 impl Station {
@@ -68,7 +76,15 @@ impl Station {
         session: zenoh::Session,
         config: StationConfig,
     ) -> anyhow::Result<Arc<Self>> {
+        let recorder = Recorder::new(
+            config.recordings_dir.clone(),
+            SessionMeta {
+                station: config.name.clone(),
+                world: config.world.clone(),
+            },
+        );
         let station = Arc::new(Self {
+            recorder,
             registry: Mutex::new(FleetRegistry::new(config.origin)),
             config,
             session,
@@ -87,12 +103,22 @@ impl Station {
                     return;
                 };
                 let payload = sample.payload().to_bytes();
-                let version = {
+                let now = wall_clock_ns();
+                let (ingest, version) = {
                     let mut reg = s.registry();
-                    reg.on_message(wall_clock_ns(), &id, topic, &payload);
-                    reg.version()
+                    let ingest = reg.on_message(now, &id, topic, &payload);
+                    (ingest, reg.version())
                 };
                 s.changes.send_replace(version);
+                // What the registry refused is counted there and not recorded: every recorded
+                // message is valid against its channel's schema.
+                if !matches!(ingest, Ingest::Rejected(_)) {
+                    s.recorder.observe(now, || Observation::Telemetry {
+                        id,
+                        topic,
+                        payload: payload.into_owned(),
+                    });
+                }
             })
             .background()
             .await
@@ -110,6 +136,11 @@ impl Station {
                 };
                 let alive = sample.kind() == SampleKind::Put;
                 tracing::info!("{id} {}", if alive { "joined" } else { "left" });
+                s.recorder
+                    .observe(wall_clock_ns(), || Observation::Liveliness {
+                        id: id.clone(),
+                        alive,
+                    });
                 let version = {
                     let mut reg = s.registry();
                     reg.on_liveliness(id, alive);
@@ -162,6 +193,11 @@ impl Station {
         &self.config.name
     }
 
+    /// The session recorder.
+    pub fn recorder(&self) -> &Recorder {
+        &self.recorder
+    }
+
     /// Send `id` one heartbeat now.
     pub async fn send_heartbeat(&self, id: &VesselId, kill: bool) -> anyhow::Result<()> {
         let seq = self
@@ -179,6 +215,10 @@ impl Station {
                 kill,
             },
         ))?;
+        self.recorder.observe(now, || Observation::Heartbeat {
+            id: id.clone(),
+            payload: bytes.clone(),
+        });
         let q = Qos::HEARTBEAT;
         self.session
             .put(keys::heartbeat(id), bytes)
@@ -199,7 +239,13 @@ impl Station {
             .next_seq();
         let key = keys::command(id, command.name());
         let now = wall_clock_ns();
+        let name = command.name();
         let bytes = encode(&Envelope::new(seq, now, now, command))?;
+        self.recorder.observe(now, || Observation::Command {
+            id: id.clone(),
+            name,
+            payload: bytes.clone(),
+        });
         let q = Qos::COMMAND;
         let replies = self
             .session
@@ -214,8 +260,15 @@ impl Station {
             .map_err(|e| anyhow!("query {key}: {e}"))?;
         while let Ok(reply) = replies.recv_async().await {
             let Ok(sample) = reply.result() else { continue };
-            match decode::<CommandReply>(&sample.payload().to_bytes()) {
+            let payload = sample.payload().to_bytes();
+            match decode::<CommandReply>(&payload) {
                 Ok(env) => {
+                    self.recorder
+                        .observe(wall_clock_ns(), || Observation::Reply {
+                            id: id.clone(),
+                            name,
+                            payload: payload.to_vec(),
+                        });
                     return Ok(match env.body {
                         CommandReply::Ack { .. } => CommandOutcome::Acked,
                         CommandReply::Refused { reason, .. } => CommandOutcome::Refused(reason),
@@ -224,6 +277,11 @@ impl Station {
                 Err(e) => tracing::warn!("{key}: undecodable reply: {e}"),
             }
         }
+        self.recorder
+            .observe(wall_clock_ns(), || Observation::Unanswered {
+                id: id.clone(),
+                name,
+            });
         Ok(CommandOutcome::TimedOut)
     }
 

@@ -24,6 +24,7 @@ use shared::keys::VesselId;
 use shared::messages::{Command, GeodeticPosition, NorthEast, ThrusterSetpoint};
 use shared::mission::{MissionSpec, resolve_waypoints};
 
+use crate::recording::RecorderError;
 use crate::station::{CommandOutcome, Station};
 
 /// Shared state of every handler.
@@ -58,6 +59,9 @@ pub enum ApiError {
     /// Nothing of that kind yet.
     #[error("{0}")]
     NotFound(String),
+    /// The request conflicts with the station's state (a recording already runs, or none).
+    #[error("{0}")]
+    Conflict(String),
     /// The vessel did not answer.
     #[error("{0} did not answer in time")]
     Timeout(VesselId),
@@ -72,7 +76,7 @@ impl IntoResponse for ApiError {
             ApiError::Unauthorized => StatusCode::UNAUTHORIZED,
             ApiError::UnknownVessel(_) | ApiError::NotFound(_) => StatusCode::NOT_FOUND,
             ApiError::BadRequest(_) => StatusCode::BAD_REQUEST,
-            ApiError::Refused { .. } => StatusCode::CONFLICT,
+            ApiError::Refused { .. } | ApiError::Conflict(_) => StatusCode::CONFLICT,
             ApiError::Timeout(_) => StatusCode::GATEWAY_TIMEOUT,
             ApiError::Internal(e) => {
                 tracing::error!("request failed: {e:#}");
@@ -110,6 +114,11 @@ pub fn app(state: AppState) -> Router {
         .route("/api/vessels/{id}/remote", post(remote))
         .route("/api/vessels/{id}/mission", post(mission))
         .route("/api/estop", post(estop_all))
+        .route("/api/recording", get(recording_status))
+        .route("/api/recording/start", post(recording_start))
+        .route("/api/recording/stop", post(recording_stop))
+        .route("/api/recordings", get(recordings))
+        .route("/api/recordings/{file}", get(recording_file))
         .route("/ws", get(ws))
         .with_state(state)
 }
@@ -259,6 +268,94 @@ async fn estop(
         .await
         .map_err(ApiError::Internal)?;
     outcome(vid, "estop", o)
+}
+
+/// `GET /api/recording`: whether a recording runs, its file and messages so far.
+async fn recording_status(State(state): State<AppState>) -> Response {
+    axum::Json(state.station.recorder().status()).into_response()
+}
+
+fn recorder_error(e: RecorderError) -> ApiError {
+    match e {
+        RecorderError::AlreadyRecording(_) | RecorderError::NotRecording => {
+            ApiError::Conflict(e.to_string())
+        }
+        RecorderError::Io(e) => ApiError::Internal(e),
+    }
+}
+
+/// `POST /api/recording/start` (operator): start recording everything the station sees;
+/// `{"file"}`, or 409 if a recording runs.
+async fn recording_start(
+    State(state): State<AppState>,
+    headers: HeaderMap,
+) -> Result<Response, ApiError> {
+    authorize(&state, &headers)?;
+    let station = state.station.clone();
+    let file = tokio::task::spawn_blocking(move || station.recorder().start())
+        .await
+        .map_err(|e| ApiError::Internal(e.into()))?
+        .map_err(recorder_error)?;
+    Ok(axum::Json(json!({ "file": file })).into_response())
+}
+
+/// `POST /api/recording/stop` (operator): finish the recording; `{"file","messages"}`, or
+/// 409 if none runs.
+async fn recording_stop(
+    State(state): State<AppState>,
+    headers: HeaderMap,
+) -> Result<Response, ApiError> {
+    authorize(&state, &headers)?;
+    let station = state.station.clone();
+    let (file, stats) = tokio::task::spawn_blocking(move || station.recorder().stop())
+        .await
+        .map_err(|e| ApiError::Internal(e.into()))?
+        .map_err(recorder_error)?;
+    Ok(axum::Json(json!({ "file": file, "messages": stats.messages })).into_response())
+}
+
+/// `GET /api/recordings`: every recording with its size and, once complete, its message count
+/// and duration.
+async fn recordings(State(state): State<AppState>) -> Result<Response, ApiError> {
+    let station = state.station.clone();
+    let list = tokio::task::spawn_blocking(move || station.recorder().list())
+        .await
+        .map_err(|e| ApiError::Internal(e.into()))?
+        .map_err(ApiError::Internal)?;
+    Ok(axum::Json(json!({ "recordings": list })).into_response())
+}
+
+/// `GET /api/recordings/{file}`: download one recording, streamed from disk.
+async fn recording_file(
+    State(state): State<AppState>,
+    Path(file): Path<String>,
+) -> Result<Response, ApiError> {
+    let path = state
+        .station
+        .recorder()
+        .path_of(&file)
+        .ok_or_else(|| ApiError::NotFound(format!("no recording {file:?}")))?;
+    let f = tokio::fs::File::open(&path)
+        .await
+        .map_err(|e| ApiError::Internal(e.into()))?;
+    let len = f
+        .metadata()
+        .await
+        .map_err(|e| ApiError::Internal(e.into()))?
+        .len();
+    let body = axum::body::Body::from_stream(tokio_util::io::ReaderStream::new(f));
+    Ok((
+        [
+            (header::CONTENT_TYPE, "application/octet-stream".to_owned()),
+            (header::CONTENT_LENGTH, len.to_string()),
+            (
+                header::CONTENT_DISPOSITION,
+                format!("attachment; filename=\"{file}\""),
+            ),
+        ],
+        body,
+    )
+        .into_response())
 }
 
 async fn estop_all(State(state): State<AppState>) -> Result<Response, ApiError> {

@@ -1,0 +1,399 @@
+//! Session recording: a session recorded through the API from a real station and simulated
+//! fleet on loopback Zenoh, read back with chunk CRCs checked, every message checked against
+//! its schema; and a writer that dies mid-session, recovered up to its last flushed chunk.
+
+mod common;
+
+use std::collections::{BTreeMap, BTreeSet};
+use std::io::{Cursor, Seek, SeekFrom, Write};
+use std::path::{Path, PathBuf};
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+
+use axum::body::Body;
+use axum::http::{Request, StatusCode};
+use common::{TOKEN, call, setup_with, teardown};
+use ground_station::recording::reader::{RecordedMessage, check, read_all};
+use ground_station::recording::{
+    Observation, SessionMeta, SessionWriter, recover, summary_statistics,
+};
+use ground_station::station::StationConfig;
+use ground_station::web::app;
+use shared::codec::{Envelope, encode};
+use shared::keys::VesselId;
+use shared::messages::Heartbeat;
+use tower::ServiceExt;
+
+/// A fresh directory under the system's temporary directory, removed when dropped.
+struct TempDir(PathBuf);
+
+impl TempDir {
+    fn new(tag: &str) -> Self {
+        let dir = std::env::temp_dir().join(format!(
+            "gs-{tag}-{}-{:x}",
+            std::process::id(),
+            rand::random::<u64>()
+        ));
+        std::fs::create_dir_all(&dir).expect("temp dir");
+        Self(dir)
+    }
+}
+
+impl Drop for TempDir {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
+
+/// The checks every recording must pass: each message valid against its channel's schema
+/// (publish time = the message's stamp), and the vessels' own sequence numbers on each
+/// telemetry channel without a gap. Messages per topic.
+fn check_recording(messages: &[RecordedMessage]) -> BTreeMap<String, u64> {
+    let mut per_topic = BTreeMap::new();
+    let mut seqs: BTreeMap<&str, Vec<u32>> = BTreeMap::new();
+    for m in messages {
+        if let Err(why) = check(m) {
+            panic!("{} ({}): {why}", m.topic, m.schema_name);
+        }
+        *per_topic.entry(m.topic.clone()).or_default() += 1;
+        let telemetry = m.topic.starts_with("fleet/")
+            && !m.topic.ends_with("/heartbeat")
+            && !m.topic.contains("/cmd/");
+        if telemetry {
+            seqs.entry(&m.topic).or_default().push(m.sequence);
+        }
+    }
+    for (topic, s) in seqs {
+        let distinct: BTreeSet<u32> = s.iter().copied().collect();
+        assert_eq!(distinct.len(), s.len(), "{topic}: a message recorded twice");
+        let (first, last) = (s[0], *s.last().expect("one"));
+        assert_eq!(
+            s.len() as u32,
+            last - first + 1,
+            "{topic}: sequence {first}..={last} has gaps ({} messages)",
+            s.len()
+        );
+    }
+    per_topic
+}
+
+fn logged(messages: &[RecordedMessage]) -> Vec<String> {
+    messages
+        .iter()
+        .filter(|m| m.schema_name == "foxglove.Log")
+        .map(|m| {
+            let v: serde_json::Value = serde_json::from_slice(&m.data).expect("json");
+            format!(
+                "{}: {}",
+                v["name"].as_str().unwrap_or(""),
+                v["message"].as_str().unwrap_or("")
+            )
+        })
+        .collect()
+}
+
+async fn download(state: &ground_station::web::AppState, path: &str) -> (StatusCode, Vec<u8>) {
+    let req = Request::builder()
+        .uri(path)
+        .body(Body::empty())
+        .expect("request");
+    let resp = app(state.clone()).oneshot(req).await.expect("infallible");
+    let status = resp.status();
+    let bytes = axum::body::to_bytes(resp.into_body(), 256 << 20)
+        .await
+        .expect("body");
+    (status, bytes.to_vec())
+}
+
+/// Whether Python's `mcap` and `jsonschema` packages are there (`.ci/run` installs them).
+fn python_checker() -> Option<PathBuf> {
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../tests/scripts/check_recording.py");
+    let ok = std::process::Command::new("python3")
+        .args(["-c", "import mcap, jsonschema"])
+        .output()
+        .is_ok_and(|o| o.status.success());
+    if ok {
+        Some(script)
+    } else {
+        eprintln!(
+            "\n*** SKIPPING the independent check of the recording: python3 with the `mcap` and \
+             `jsonschema` packages is missing (pip install -r tests/scripts/requirements.txt; \
+             .ci/run does) ***\n"
+        );
+        None
+    }
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn a_session_recorded_through_the_api_reads_back_whole() {
+    let dir = TempDir::new("rec");
+    let config = StationConfig {
+        recordings_dir: dir.0.clone(),
+        world: Some("built-in test world".into()),
+        ..StationConfig::default()
+    };
+    let s = setup_with(config, 2).await;
+    let st = &s.state;
+
+    // Starting and stopping need the operator.
+    let (status, _) = call(st, "POST", "/api/recording/start", None, None).await;
+    assert_eq!(status, StatusCode::UNAUTHORIZED);
+    let (status, _) = call(st, "POST", "/api/recording/stop", Some(TOKEN), None).await;
+    assert_eq!(status, StatusCode::CONFLICT, "stop with nothing recording");
+    let (status, started) = call(st, "POST", "/api/recording/start", Some(TOKEN), None).await;
+    assert_eq!(status, StatusCode::OK, "{started}");
+    let file = started["file"].as_str().expect("a file name").to_owned();
+    let (status, again) = call(st, "POST", "/api/recording/start", Some(TOKEN), None).await;
+    assert_eq!(status, StatusCode::CONFLICT, "{again}");
+    let (_, running) = call(st, "GET", "/api/recording", None, None).await;
+    assert_eq!(running["recording"], true, "{running}");
+    assert_eq!(running["file"], file.as_str());
+
+    // Commands and their answers, and an e-stop, during the recording.
+    tokio::time::sleep(Duration::from_millis(1500)).await;
+    let (status, body) = call(st, "POST", "/api/vessels/wamv-1/arm", Some(TOKEN), None).await;
+    assert_eq!(status, StatusCode::OK, "{body}");
+    let (status, body) = call(st, "POST", "/api/vessels/wamv-2/estop", None, None).await;
+    assert_eq!(status, StatusCode::OK, "{body}");
+    tokio::time::sleep(Duration::from_millis(2500)).await;
+
+    let (status, stopped) = call(st, "POST", "/api/recording/stop", Some(TOKEN), None).await;
+    assert_eq!(status, StatusCode::OK, "{stopped}");
+    assert_eq!(stopped["file"], file.as_str());
+    let total = stopped["messages"].as_u64().expect("a count");
+    let (_, idle) = call(st, "GET", "/api/recording", None, None).await;
+    assert_eq!(idle["recording"], false, "{idle}");
+
+    // Listed with its summary's figures, and downloadable byte for byte.
+    let (_, list) = call(st, "GET", "/api/recordings", None, None).await;
+    let entry = list["recordings"]
+        .as_array()
+        .and_then(|l| l.iter().find(|r| r["file"] == file.as_str()))
+        .unwrap_or_else(|| panic!("{file} not listed: {list}"))
+        .clone();
+    assert_eq!(entry["complete"], true, "{entry}");
+    assert_eq!(entry["messages"].as_u64(), Some(total), "{entry}");
+    let duration = entry["duration_s"].as_f64().expect("a duration");
+    assert!((3.0..30.0).contains(&duration), "{entry}");
+    let on_disk = std::fs::read(dir.0.join(&file)).expect("the file");
+    assert_eq!(entry["bytes"].as_u64(), Some(on_disk.len() as u64));
+    let (status, downloaded) = download(st, &format!("/api/recordings/{file}")).await;
+    assert_eq!(status, StatusCode::OK);
+    assert!(downloaded == on_disk, "the download differs from the file");
+    for bad in [
+        "/api/recordings/..%2Fsecret.mcap",
+        "/api/recordings/nothing.mcap",
+        "/api/recordings/x.txt",
+    ] {
+        let (status, _) = download(st, bad).await;
+        assert_eq!(status, StatusCode::NOT_FOUND, "{bad}");
+    }
+    teardown(s).await;
+
+    // Read back with CRCs on: every message valid, no telemetry lost between first and last.
+    let messages = read_all(&on_disk).expect("reads");
+    assert_eq!(messages.len() as u64, total);
+    let per_topic = check_recording(&messages);
+    for topic in [
+        "fleet/wamv-1/state",
+        "fleet/wamv-1/health",
+        "fleet/wamv-1/mission",
+        "fleet/wamv-2/state",
+        "fleet/wamv-1/heartbeat",
+        "fleet/wamv-1/cmd/arm",
+        "fleet/wamv-1/cmd/arm/reply",
+        "fleet/wamv-2/cmd/estop",
+        "/wamv-1/location",
+        "/wamv-2/location",
+        "/tf",
+        "/log",
+    ] {
+        assert!(per_topic.contains_key(topic), "no {topic} in {per_topic:?}");
+    }
+    // One LocationFix per state; ~10 Hz of state and of heartbeats over the span.
+    assert_eq!(
+        per_topic["/wamv-1/location"],
+        per_topic["fleet/wamv-1/state"]
+    );
+    let states = per_topic["fleet/wamv-1/state"] as f64;
+    assert!(
+        states > 7.0 * (duration - 1.0),
+        "{states} states in {duration} s"
+    );
+    let beats = per_topic["fleet/wamv-1/heartbeat"] as f64;
+    assert!(
+        beats > 7.0 * (duration - 1.0),
+        "{beats} heartbeats in {duration} s"
+    );
+    let log = logged(&messages);
+    for line in [
+        "shore: recording started",
+        "wamv-1: arm command acked",
+        "wamv-1: armed",
+        "wamv-2: estop command acked",
+        "wamv-2: killed (e-stop)",
+        "shore: recording stopped",
+    ] {
+        assert!(log.iter().any(|l| l == line), "no {line:?} in {log:#?}");
+    }
+    // Log times never run backwards within a channel... and the summary indexes the chunks.
+    let summary = mcap::Summary::read(&on_disk)
+        .expect("summary")
+        .expect("present");
+    assert!(!summary.chunk_indexes.is_empty());
+    assert_eq!(summary.stats.as_ref().map(|s| s.message_count), Some(total));
+    let names: Vec<String> = summary
+        .metadata_indexes
+        .iter()
+        .map(|i| mcap::read::metadata(&on_disk, i).expect("metadata").name)
+        .collect();
+    for name in ["session", "vessel/wamv-1", "vessel/wamv-2"] {
+        assert!(
+            names.iter().any(|n| n == name),
+            "no metadata {name}: {names:?}"
+        );
+    }
+    let session = summary
+        .metadata_indexes
+        .iter()
+        .map(|i| mcap::read::metadata(&on_disk, i).expect("metadata"))
+        .find(|m| m.name == "session")
+        .expect("session metadata");
+    assert_eq!(session.metadata["world"], "built-in test world");
+
+    // The independent reader: Python's mcap with CRCs, jsonschema against each channel's schema.
+    if let Some(script) = python_checker() {
+        let path = dir.0.join(&file);
+        let out = std::process::Command::new("python3")
+            .arg(&script)
+            .arg(&path)
+            .output()
+            .expect("python3 runs");
+        let stdout = String::from_utf8_lossy(&out.stdout);
+        assert!(
+            out.status.success(),
+            "{stdout}\n{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let counted: serde_json::Value = serde_json::from_str(&stdout).expect("a JSON report");
+        for (topic, n) in &per_topic {
+            assert_eq!(
+                counted["per_topic"][topic].as_u64(),
+                Some(*n),
+                "{topic}: {counted}"
+            );
+        }
+        assert_eq!(counted["messages"].as_u64(), Some(total));
+    }
+}
+
+/// An in-memory file both the writer and the test can see, as a crash would leave it.
+#[derive(Clone, Default)]
+struct SharedFile(Arc<Mutex<Cursor<Vec<u8>>>>);
+
+impl SharedFile {
+    fn bytes(&self) -> Vec<u8> {
+        self.0.lock().expect("lock").get_ref().clone()
+    }
+}
+
+impl Write for SharedFile {
+    fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+        self.0.lock().expect("lock").write(buf)
+    }
+    fn flush(&mut self) -> std::io::Result<()> {
+        Ok(())
+    }
+}
+
+impl Seek for SharedFile {
+    fn seek(&mut self, pos: SeekFrom) -> std::io::Result<u64> {
+        self.0.lock().expect("lock").seek(pos)
+    }
+}
+
+#[test]
+fn a_writer_that_dies_leaves_every_flushed_chunk_recoverable() {
+    let dir = TempDir::new("recover");
+    let file = SharedFile::default();
+    let meta = SessionMeta {
+        station: "shore".into(),
+        world: None,
+    };
+    let t0 = 1_800_000_000_000_000_000_i64;
+    let mut w = SessionWriter::new(file.clone(), &meta, t0).expect("writer");
+    let id = VesselId::simulated(0);
+    let mut flushed = 0;
+    // 3.45 s of heartbeats at 10 Hz: chunks close at each second.
+    for k in 0..35 {
+        let t = t0 + k * 100_000_000;
+        let payload = encode(&Envelope::new(
+            k as u64,
+            t,
+            t,
+            Heartbeat {
+                station: "shore".into(),
+                kill: false,
+            },
+        ))
+        .expect("encodes");
+        w.record(
+            t,
+            &Observation::Heartbeat {
+                id: id.clone(),
+                payload,
+            },
+        )
+        .expect("records");
+        if w.flush_due_ns().is_none() {
+            flushed = w.stats().messages;
+        }
+    }
+    assert!(flushed >= 30, "{flushed} messages flushed by 3.4 s");
+    assert!(w.stats().messages > flushed, "the last chunk is still open");
+
+    // The process dies here: the file is what reached it, with no summary.
+    let crashed = dir.0.join("crashed.mcap");
+    std::fs::write(&crashed, file.bytes()).expect("write");
+    assert!(summary_statistics(&crashed).expect("reads").is_none());
+    assert!(
+        read_all(&file.bytes()).is_err(),
+        "a strict reader refuses it"
+    );
+
+    let out = dir.0.join("recovered.mcap");
+    let found = recover(&crashed, &out).expect("recovers");
+    assert_eq!(found.messages, flushed, "{found:?}");
+    assert_eq!(found.metadata, 1, "the session metadata");
+    let stats = summary_statistics(&out).expect("reads").expect("complete");
+    assert_eq!(stats.message_count, flushed);
+    let messages = read_all(&std::fs::read(&out).expect("read")).expect("reads strictly");
+    assert_eq!(messages.len() as u64, flushed);
+    for m in &messages {
+        check(m).expect("valid");
+    }
+    assert_eq!(
+        messages[0].topic, "/log",
+        "the recording-started line first"
+    );
+    // Heartbeats in order, none lost before the cut.
+    let seqs: Vec<u32> = messages
+        .iter()
+        .filter(|m| m.topic == "fleet/wamv-1/heartbeat")
+        .map(|m| m.sequence)
+        .collect();
+    assert_eq!(seqs, (0..seqs.len() as u32).collect::<Vec<_>>());
+
+    // A complete file recovers to itself (same messages), and recover never overwrites.
+    let (stats, _) = w.finish(t0 + 4_000_000_000).expect("finishes");
+    let whole = dir.0.join("whole.mcap");
+    std::fs::write(&whole, file.bytes()).expect("write");
+    let again = dir.0.join("again.mcap");
+    let found = recover(&whole, &again).expect("recovers");
+    assert_eq!(found.messages, stats.messages);
+    assert_eq!(found.stopped, None);
+    assert!(recover(&whole, &again).is_err(), "the output exists");
+    let a = read_all(&std::fs::read(&whole).expect("read")).expect("reads");
+    let b = read_all(&std::fs::read(&again).expect("read")).expect("reads");
+    assert_eq!(a, b);
+}
