@@ -26,6 +26,7 @@ async fn heartbeat_loss_stops_every_thruster_within_600_ms() -> anyhow::Result<(
 
     let (_fleet, mut station, api) = crate::fleet_and_station(
         &["--vessels", "2", "--seed", "3"],
+        &[],
         vessel_base,
         gs_zenoh,
         http,

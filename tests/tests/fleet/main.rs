@@ -5,6 +5,7 @@
 
 mod dashboard;
 mod estop;
+mod recording;
 mod referee;
 mod robotx;
 
@@ -13,9 +14,11 @@ pub static SERIAL: tokio::sync::Mutex<()> = tokio::sync::Mutex::const_new(());
 
 /// A simulated fleet, `vessel sim` listening from `vessel_zenoh` (vessel i on `vessel_zenoh +
 /// i`) with `sim_args` after `sim`, connected to a ground station listening on `gs_zenoh`
-/// with its HTTP API on `http` and the operator `token`: the two processes and the API.
+/// with its HTTP API on `http`, the operator `token` and `station_args`: the two processes and
+/// the API.
 pub fn fleet_and_station(
     sim_args: &[&str],
+    station_args: &[&str],
     vessel_zenoh: u16,
     gs_zenoh: u16,
     http: u16,
@@ -31,15 +34,17 @@ pub fn fleet_and_station(
     ]);
     let fleet =
         fleet_tests::Child::spawn("vessel sim", env!("CARGO_BIN_EXE_fleet-vessel"), &args, &[])?;
+    let mut gs_args = vec![
+        "--listen".into(),
+        format!("tcp/127.0.0.1:{gs_zenoh}"),
+        "--http".into(),
+        format!("127.0.0.1:{http}"),
+    ];
+    gs_args.extend(station_args.iter().map(|a| a.to_string()));
     let station = fleet_tests::Child::spawn(
         "ground-station",
         env!("CARGO_BIN_EXE_fleet-ground-station"),
-        &[
-            "--listen".into(),
-            format!("tcp/127.0.0.1:{gs_zenoh}"),
-            "--http".into(),
-            format!("127.0.0.1:{http}"),
-        ],
+        &gs_args,
         &[("GS_OPERATOR_TOKEN", token)],
     )?;
     let api = fleet_tests::Api::new(format!("http://127.0.0.1:{http}"), token.into());

@@ -20,6 +20,7 @@ async fn the_referee_scores_a_mission_through_the_gate() -> anyhow::Result<()> {
     let http = free_ports(1)?;
     let (_fleet, _station, api) = crate::fleet_and_station(
         &["--vessels", "1", "--warp", "5"],
+        &[],
         vessel_zenoh,
         gs_zenoh,
         http,

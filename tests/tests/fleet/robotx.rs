@@ -139,6 +139,7 @@ async fn technical_director_sees_heartbeats_modes_and_a_reconnect() -> anyhow::R
     let td = format!("127.0.0.1:{td_port}");
     let (_fleet, _station, api) = crate::fleet_and_station(
         &["--vessels", "1", "--seed", "4", "--td-server", &td],
+        &[],
         vessel_zenoh,
         gs_zenoh,
         http,
