@@ -525,7 +525,7 @@ async function command(path, needsToken, what, body) {
   try {
     const r = await fetch(path, { method: 'POST', headers, body: body ? JSON.stringify(body) : undefined });
     const j = await r.json().catch(() => ({}));
-    if (r.ok) toast(`${what}: ${j.status || 'ok'}`);
+    if (r.ok) toast(`${what}: ${j.status || (j.file && (j.messages !== undefined ? `${j.file}, ${j.messages} messages` : j.file)) || 'ok'}`);
     else toast(`${what}: ${j.reason || j.error || r.status}`, true);
     return r.ok;
   } catch (e) {
@@ -534,6 +534,45 @@ async function command(path, needsToken, what, body) {
   }
 }
 function estopAll() { command('/api/estop', false, 'e-stop all'); }
+
+// ---- recording ----
+let recording = false;
+async function refreshRecorder() {
+  try {
+    const r = await (await fetch('/api/recording')).json();
+    recording = !!r.recording;
+    const b = $('#record');
+    b.textContent = recording ? '■ stop recording' : '● record';
+    b.className = recording ? 'on' : '';
+    $('#rec-status').textContent = recording ? `${r.file} · ${r.messages} msgs` : '';
+  } catch (e) { /* the station is unreachable; the link badge says so */ }
+}
+function megabytes(n) { return `${(n / 1e6).toFixed(1)} MB`; }
+async function listRecordings() {
+  const ul = $('#recording-list');
+  try {
+    const { recordings } = await (await fetch('/api/recordings')).json();
+    ul.replaceChildren(...(recordings.length ? recordings.reverse().map((r) => {
+      const li = document.createElement('li');
+      const a = document.createElement('a');
+      a.href = `/api/recordings/${encodeURIComponent(r.file)}`; a.textContent = r.file; a.download = r.file;
+      const info = document.createElement('span');
+      info.textContent = r.complete
+        ? `${megabytes(r.bytes)} · ${r.duration_s.toFixed(0)} s · ${r.messages} msgs`
+        : `${megabytes(r.bytes)} · ${recording ? 'recording' : 'incomplete (ground-station recover)'}`;
+      li.append(a, info);
+      return li;
+    }) : [Object.assign(document.createElement('li'), { textContent: 'none yet' })]));
+  } catch (e) { ul.replaceChildren(Object.assign(document.createElement('li'), { textContent: `${e}` })); }
+}
+$('#record').addEventListener('click', async () => {
+  await command(recording ? '/api/recording/stop' : '/api/recording/start', true, recording ? 'stop recording' : 'record');
+  await refreshRecorder();
+  if ($('#recordings').open) listRecordings();
+});
+$('#recordings').addEventListener('toggle', () => { if ($('#recordings').open) listRecordings(); });
+setInterval(refreshRecorder, 2000);
+refreshRecorder();
 $('#estop-all').addEventListener('click', estopAll);
 document.addEventListener('keydown', (ev) => {
   if (ev.target === tokenInput) return;

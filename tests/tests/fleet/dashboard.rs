@@ -25,11 +25,15 @@ async fn dashboard_shows_the_fleet_and_its_estop_buttons_work() -> anyhow::Resul
     }
     let zenoh_port = free_ports(1)?;
     let endpoint = format!("tcp/127.0.0.1:{zenoh_port}");
+    let recordings = std::env::temp_dir().join(format!("fleet-dash-rec-{}", std::process::id()));
     let running = start(
         &ZenohArgs::loopback(vec![endpoint.clone()], vec![]),
         "127.0.0.1:0".parse()?,
         "dash-token".into(),
-        StationConfig::default(),
+        StationConfig {
+            recordings_dir: recordings.clone(),
+            ..StationConfig::default()
+        },
     )
     .await?;
     let mut fleet = FleetOptions::new(2);
@@ -188,6 +192,20 @@ async fn dashboard_shows_the_fleet_and_its_estop_buttons_work() -> anyhow::Resul
             .await?
             .send_keys("dash-token")
             .await?;
+        // Record the rest of the session from the header's button.
+        browser.find(Locator::Id("record")).await?.click().await?;
+        let file = wait_for(Duration::from_secs(10), "recording started", || async {
+            let text = browser
+                .find(Locator::Id("rec-status"))
+                .await
+                .ok()?
+                .text()
+                .await
+                .ok()?;
+            let file = text.split(' ').next()?.to_owned();
+            file.ends_with(".mcap").then_some(file)
+        })
+        .await?;
         browser
             .find(Locator::Css(&button("plan")))
             .await?
@@ -315,6 +333,52 @@ async fn dashboard_shows_the_fleet_and_its_estop_buttons_work() -> anyhow::Resul
         .await?;
         let shot = browser.screenshot().await?;
         std::fs::write(std::env::temp_dir().join("fleet-dashboard.png"), shot)?;
+
+        // Stop the recording; the list offers it for download with its figures.
+        browser.find(Locator::Id("record")).await?.click().await?;
+        wait_for(Duration::from_secs(10), "recording stopped", || async {
+            let text = browser
+                .find(Locator::Css("#toast.show"))
+                .await
+                .ok()?
+                .text()
+                .await
+                .ok()?;
+            (text.contains(&file) && text.contains("messages")).then_some(())
+        })
+        .await?;
+        browser
+            .find(Locator::Css("#recordings summary"))
+            .await?
+            .click()
+            .await?;
+        let row = wait_for(Duration::from_secs(10), "the recording listed", || async {
+            let li = browser
+                .find(Locator::Css("#recording-list li"))
+                .await
+                .ok()?;
+            let text = li.text().await.ok()?;
+            text.contains("msgs").then_some(text)
+        })
+        .await?;
+        assert!(row.contains(&file), "{row}");
+        let href = browser
+            .find(Locator::Css("#recording-list a"))
+            .await?
+            .attr("href")
+            .await?
+            .unwrap_or_default();
+        let bytes = reqwest::get(format!("http://{}{href}", running.http))
+            .await?
+            .bytes()
+            .await?;
+        let messages = ground_station::recording::reader::read_all(&bytes)?;
+        assert!(
+            messages
+                .iter()
+                .any(|m| m.topic == "fleet/wamv-1/cmd/mission"),
+            "the mission sent from the map is in the recording"
+        );
         anyhow::Ok(())
     }
     .await;
@@ -323,5 +387,6 @@ async fn dashboard_shows_the_fleet_and_its_estop_buttons_work() -> anyhow::Resul
     sim.await??;
     running.station.close().await;
     let _ = std::fs::remove_dir_all(&profile);
+    let _ = std::fs::remove_dir_all(&recordings);
     result
 }
