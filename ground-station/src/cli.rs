@@ -57,6 +57,8 @@ pub enum GsCommand {
     Serve,
     /// Serve the station and a simulated fleet (3 vessels unless told) connected to it.
     Demo(FleetArgs),
+    /// Measure the recorder against plain file writes (see BENCHMARKS.md).
+    Bench(crate::bench::BenchArgs),
     /// Rewrite the readable part of a recording whose writer died (killed, power lost) into a
     /// complete MCAP file with summary and indexes.
     Recover {
@@ -167,8 +169,13 @@ pub fn recover(file: &std::path::Path, output: Option<PathBuf>) -> anyhow::Resul
 
 /// Run a parsed command line until Ctrl-C.
 pub async fn run(cli: Cli) -> anyhow::Result<()> {
-    if let Some(GsCommand::Recover { file, output }) = &cli.command {
-        return recover(file, output.clone());
+    match &cli.command {
+        Some(GsCommand::Recover { file, output }) => return recover(file, output.clone()),
+        Some(GsCommand::Bench(args)) => {
+            let args = args.clone();
+            return tokio::task::spawn_blocking(move || crate::bench::run(&args)).await?;
+        }
+        _ => {}
     }
     let generated = cli.operator_token.is_none();
     let token = cli.operator_token.clone().unwrap_or_else(generate_token);

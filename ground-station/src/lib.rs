@@ -2,6 +2,7 @@
 //! registry ([`registry`]), the web dashboard and API ([`web`]), and session recording to MCAP
 //! ([`recording`]).
 
+pub mod bench;
 pub mod cli;
 pub mod recording;
 pub mod registry;

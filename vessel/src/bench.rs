@@ -1181,7 +1181,8 @@ pub fn acoustic_ping_row(pings: u64) -> anyhow::Result<Row> {
     })
 }
 
-fn print_row(row: &Row, json: bool) {
+/// Print one row: a JSON object with `json`, else one line of text.
+pub fn print_row(row: &Row, json: bool) {
     if json {
         println!("{}", row.to_json());
     } else {

@@ -16,8 +16,8 @@ use shared::geodesy::{Geodetic, LocalNed};
 use shared::keys::{CommandName, Topic, VesselId};
 use shared::map::MapMirror;
 use shared::messages::{
-    AcousticFix, CameraFrame, Colour, CommandReply, Detections, Health, KillReason, MapUpdate,
-    NorthEast, ObjectClass, PlannedPath, VesselState,
+    AcousticFix, Colour, CommandReply, Detections, Health, KillReason, MapUpdate, NorthEast,
+    ObjectClass, PlannedPath, VesselState,
 };
 
 use super::foxglove::{self as fg, WellKnown};
@@ -184,7 +184,7 @@ impl FoxgloveView {
             Topic::Path => decode::<PlannedPath>(payload)
                 .map(|e| vec![path(id, &e)])
                 .unwrap_or_default(),
-            Topic::Camera(n) => decode::<CameraFrame>(payload)
+            Topic::Camera(n) => serde_json::from_slice::<FrameRef<'_>>(payload)
                 .map(|e| vec![image(id, n, &e)])
                 .unwrap_or_default(),
             Topic::Acoustic => decode::<AcousticFix>(payload)
@@ -574,14 +574,30 @@ fn acoustic(id: &VesselId, e: &Envelope<AcousticFix>) -> Derived {
     Derived::of(topic_of(id, "scene"), e.stamp_ns, &scene(entity))
 }
 
-fn image(id: &VesselId, n: u8, e: &Envelope<CameraFrame>) -> Derived {
+/// A camera frame's envelope, its JPEG left as the base64 text it travels as (Foxglove's JSON
+/// carries bytes as the same standard base64, so the image is copied, not decoded and
+/// re-encoded). The station has checked the whole message before it is recorded.
+#[derive(serde::Deserialize)]
+struct FrameRef<'a> {
+    stamp_ns: i64,
+    #[serde(borrow)]
+    body: FrameBodyRef<'a>,
+}
+
+#[derive(serde::Deserialize)]
+struct FrameBodyRef<'a> {
+    #[serde(borrow)]
+    jpeg: &'a str,
+}
+
+fn image(id: &VesselId, n: u8, e: &FrameRef<'_>) -> Derived {
     Derived::of(
         topic_of(id, &format!("camera/{n}")),
         e.stamp_ns,
         &fg::CompressedImage {
             timestamp: fg::Time::from_ns(e.stamp_ns),
             frame_id: format!("{id}/camera/{n}"),
-            data: base64::engine::general_purpose::STANDARD.encode(&e.body.jpeg),
+            data: e.body.jpeg.to_owned(),
             format: "jpeg".into(),
         },
     )

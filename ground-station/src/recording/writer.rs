@@ -142,6 +142,7 @@ impl<W: Write + Seek> SessionWriter<W> {
             .profile(PROFILE)
             .library(concat!("ground-station ", env!("CARGO_PKG_VERSION")))
             .compression(Some(mcap::Compression::Zstd))
+            .compression_level(1)
             .create(out)
             .map_err(fail)?;
         let native_schemas = shared::schema::all()
