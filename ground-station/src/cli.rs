@@ -57,6 +57,18 @@ pub enum GsCommand {
     Serve,
     /// Serve the station and a simulated fleet (3 vessels unless told) connected to it.
     Demo(FleetArgs),
+    /// Serve the dashboard from a recording instead of a fleet: play, pause, seek and speed
+    /// from the dashboard's replay bar or `POST /api/replay`; no Zenoh, nothing to command.
+    Replay {
+        /// The recording (a complete one; `recover` a damaged one first).
+        file: PathBuf,
+        /// Start playing at once (otherwise paused at the start).
+        #[arg(long)]
+        play: bool,
+        /// Replay speed, 0.1 to 20.
+        #[arg(long, default_value_t = 1.0)]
+        speed: f64,
+    },
     /// Measure the recorder against plain file writes (see BENCHMARKS.md).
     Bench(crate::bench::BenchArgs),
     /// Rewrite the readable part of a recording whose writer died (killed, power lost) into a
@@ -114,6 +126,19 @@ pub async fn start(
     );
     let session = shared::bus::open(zenoh.config(&[DEFAULT_LISTEN.into()])?).await?;
     let station = Station::start(session, config).await?;
+    serve(station, http, operator_token).await
+}
+
+/// Serve the dashboard and API of `station` on `http`.
+pub async fn serve(
+    station: Arc<Station>,
+    http: SocketAddr,
+    operator_token: String,
+) -> anyhow::Result<RunningStation> {
+    anyhow::ensure!(
+        !operator_token.trim().is_empty(),
+        "the operator token must not be empty"
+    );
     let listener = tokio::net::TcpListener::bind(http)
         .await
         .with_context(|| format!("binding HTTP on {http}"))?;
@@ -167,10 +192,44 @@ pub fn recover(file: &std::path::Path, output: Option<PathBuf>) -> anyhow::Resul
     Ok(())
 }
 
+/// `replay`: serve `file` until Ctrl-C.
+async fn replay(cli: &Cli, file: &std::path::Path, play: bool, speed: f64) -> anyhow::Result<()> {
+    let bytes = std::fs::read(file).with_context(|| format!("reading {}", file.display()))?;
+    let name = file
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let config = StationConfig {
+        name: cli.name.clone(),
+        origin: cli.origin,
+        ..StationConfig::default()
+    };
+    let station = Station::replay(&bytes, name, config)
+        .with_context(|| format!("replaying {}", file.display()))?;
+    let request = crate::station::ReplayRequest {
+        play: Some(play),
+        speed: Some(speed),
+        seek_ns: None,
+    };
+    if let Some(Err(e)) = station.control_replay(&request) {
+        anyhow::bail!("{e}");
+    }
+    let token = cli.operator_token.clone().unwrap_or_else(generate_token);
+    let running = serve(station, cli.http, token).await?;
+    println!("replaying {} on http://{}/", file.display(), running.http);
+    tokio::signal::ctrl_c()
+        .await
+        .context("waiting for Ctrl-C")?;
+    Ok(())
+}
+
 /// Run a parsed command line until Ctrl-C.
 pub async fn run(cli: Cli) -> anyhow::Result<()> {
     match &cli.command {
         Some(GsCommand::Recover { file, output }) => return recover(file, output.clone()),
+        Some(GsCommand::Replay { file, play, speed }) => {
+            return replay(&cli, file, *play, *speed).await;
+        }
         Some(GsCommand::Bench(args)) => {
             let args = args.clone();
             return tokio::task::spawn_blocking(move || crate::bench::run(&args)).await?;

@@ -6,5 +6,6 @@ pub mod bench;
 pub mod cli;
 pub mod recording;
 pub mod registry;
+pub mod replay;
 pub mod station;
 pub mod web;

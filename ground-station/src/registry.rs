@@ -227,7 +227,9 @@ pub struct VesselSummary {
 pub struct FleetRegistry {
     vessels: BTreeMap<VesselId, VesselRecord>,
     origin: Option<LocalNed>,
+    configured_origin: Option<LocalNed>,
     version: u64,
+    epoch: u64,
 }
 
 /// What [`FleetRegistry::on_message`] made of a sample.
@@ -246,13 +248,32 @@ impl FleetRegistry {
     pub fn new(origin: Option<Geodetic>) -> Self {
         Self {
             origin: origin.map(LocalNed::new),
+            configured_origin: origin.map(LocalNed::new),
             ..Self::default()
         }
     }
 
-    /// The change counter: bumped on every update.
+    /// The change counter: bumped on every update, and never reset.
     pub fn version(&self) -> u64 {
         self.version
+    }
+
+    /// Bumped by each [`reset`](Self::reset): a reader holding state of an older epoch must
+    /// drop it.
+    pub fn epoch(&self) -> u64 {
+        self.epoch
+    }
+
+    /// Forget every vessel (a replay seeking backwards rebuilds the registry from the
+    /// start); the map origin goes back to the configured one, the version counts on.
+    pub fn reset(&mut self) {
+        *self = Self {
+            origin: self.configured_origin,
+            configured_origin: self.configured_origin,
+            version: self.version + 1,
+            epoch: self.epoch + 1,
+            vessels: BTreeMap::new(),
+        };
     }
 
     /// The map origin.

@@ -2,6 +2,7 @@
 //! vessels' liveliness tokens, sends every known vessel its e-stop heartbeat at 10 Hz, and
 //! sends commands as queries that the vessel answers with an ack or a refusal.
 
+use std::sync::atomic::{AtomicI64, Ordering};
 use std::sync::{Arc, Mutex, MutexGuard};
 use std::time::Duration;
 
@@ -16,6 +17,7 @@ use zenoh::sample::SampleKind;
 
 use crate::recording::{Observation, Recorder, SessionMeta};
 use crate::registry::{FleetRegistry, Ingest};
+use crate::replay::{PlayClock, ReplayError, ReplayStatus, Timeline};
 
 /// Heartbeat period: 10 Hz (ARCHITECTURE.md).
 pub const HEARTBEAT_PERIOD: Duration = Duration::from_millis(100);
@@ -62,12 +64,37 @@ pub enum CommandOutcome {
 #[derive(Debug)]
 pub struct Station {
     config: StationConfig,
-    session: zenoh::Session,
+    session: Option<zenoh::Session>,
     registry: Mutex<FleetRegistry>,
     heartbeat_seq: Mutex<Sequencer>,
     command_seq: Mutex<Sequencer>,
     changes: watch::Sender<u64>,
     recorder: Recorder,
+    replay: Option<Replay>,
+}
+
+/// A station replaying a recording instead of listening to a fleet.
+#[derive(Debug)]
+struct Replay {
+    file: String,
+    clock: Mutex<PlayClock>,
+    timeline: Mutex<Timeline>,
+    now_ns: AtomicI64,
+}
+
+/// How often a replaying station brings its registry up to the replay clock.
+pub const REPLAY_STEP: Duration = Duration::from_millis(20);
+
+/// What a replay request asks (each part optional; applied seek, speed, then play/pause).
+#[derive(Debug, Clone, Default, PartialEq, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ReplayRequest {
+    /// Run (`true`) or stop (`false`).
+    pub play: Option<bool>,
+    /// Jump to this recording time, ns since the Unix epoch.
+    pub seek_ns: Option<i64>,
+    /// Recording seconds per wall second, 0.1 to 20.
+    pub speed: Option<f64>,
 }
 
 impl Station {
@@ -87,15 +114,15 @@ impl Station {
             recorder,
             registry: Mutex::new(FleetRegistry::new(config.origin)),
             config,
-            session,
+            session: Some(session.clone()),
             heartbeat_seq: Mutex::new(Sequencer::default()),
             command_seq: Mutex::new(Sequencer::default()),
             changes: watch::channel(0).0,
+            replay: None,
         });
 
         let s = station.clone();
-        station
-            .session
+        session
             .declare_subscriber(keys::ALL)
             .callback(move |sample| {
                 let Some(ParsedKey::Telemetry(id, topic)) = keys::parse(sample.key_expr().as_str())
@@ -125,8 +152,7 @@ impl Station {
             .map_err(|e| anyhow!("subscribing to {}: {e}", keys::ALL))?;
 
         let s = station.clone();
-        station
-            .session
+        session
             .liveliness()
             .declare_subscriber(keys::ALL_ALIVE)
             .history(true)
@@ -178,6 +204,124 @@ impl Station {
         Ok(station)
     }
 
+    /// A station serving the recording `bytes` (named `file`) instead of a fleet: the
+    /// registry follows a replay clock, paused at the recording's start; nothing can be
+    /// commanded or recorded.
+    pub fn replay(bytes: &[u8], file: String, config: StationConfig) -> anyhow::Result<Arc<Self>> {
+        let timeline = Timeline::load(bytes)?;
+        let (start, end) = timeline.span();
+        let recorder = Recorder::new(config.recordings_dir.clone(), SessionMeta::default());
+        let station = Arc::new(Self {
+            recorder,
+            registry: Mutex::new(FleetRegistry::new(config.origin)),
+            config,
+            session: None,
+            heartbeat_seq: Mutex::new(Sequencer::default()),
+            command_seq: Mutex::new(Sequencer::default()),
+            changes: watch::channel(0).0,
+            replay: Some(Replay {
+                file,
+                clock: Mutex::new(PlayClock::new(start, end)),
+                timeline: Mutex::new(timeline),
+                now_ns: AtomicI64::new(start),
+            }),
+        });
+        station.replay_step();
+        let weak = Arc::downgrade(&station);
+        tokio::spawn(async move {
+            let mut tick = tokio::time::interval(REPLAY_STEP);
+            tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
+            loop {
+                tick.tick().await;
+                let Some(s) = weak.upgrade() else { break };
+                s.replay_step();
+            }
+        });
+        Ok(station)
+    }
+
+    /// Bring the registry to the replay clock's time.
+    fn replay_step(&self) {
+        let Some(r) = &self.replay else { return };
+        let t = lock(&r.clock).at(wall_clock_ns());
+        let fed = {
+            let mut reg = self.registry();
+            let fed = lock(&r.timeline).advance(t, &mut reg);
+            (fed, reg.version())
+        };
+        r.now_ns.store(t, Ordering::Relaxed);
+        if fed.0 > 0 {
+            self.changes.send_replace(fed.1);
+        }
+    }
+
+    /// Whether this station replays a recording.
+    pub fn is_replay(&self) -> bool {
+        self.replay.is_some()
+    }
+
+    /// The replay's state, when replaying.
+    pub fn replay_status(&self) -> Option<ReplayStatus> {
+        let r = self.replay.as_ref()?;
+        let clock = lock(&r.clock);
+        let (start_ns, end_ns) = clock.span();
+        Some(ReplayStatus {
+            file: r.file.clone(),
+            start_ns,
+            end_ns,
+            t_ns: clock.at(wall_clock_ns()),
+            speed: clock.speed(),
+            playing: clock.playing(),
+        })
+    }
+
+    /// Apply a replay request: all of it, or (on a refusal) none of it. `None` when live.
+    pub fn control_replay(
+        &self,
+        request: &ReplayRequest,
+    ) -> Option<Result<ReplayStatus, ReplayError>> {
+        let r = self.replay.as_ref()?;
+        let now = wall_clock_ns();
+        {
+            let mut clock = lock(&r.clock);
+            let mut next = clock.clone();
+            let applied = (|| {
+                if let Some(t) = request.seek_ns {
+                    next.seek(t, now)?;
+                }
+                if let Some(speed) = request.speed {
+                    next.set_speed(speed, now)?;
+                }
+                match request.play {
+                    Some(true) => next.play(now),
+                    Some(false) => next.pause(now),
+                    None => {}
+                }
+                Ok(())
+            })();
+            if let Err(e) = applied {
+                return Some(Err(e));
+            }
+            *clock = next;
+        }
+        self.replay_step();
+        self.replay_status().map(Ok)
+    }
+
+    /// The station's time: the wall clock, or the replay clock when replaying.
+    pub fn now_ns(&self) -> i64 {
+        match &self.replay {
+            Some(r) => r.now_ns.load(Ordering::Relaxed),
+            None => wall_clock_ns(),
+        }
+    }
+
+    fn session(&self) -> anyhow::Result<&zenoh::Session> {
+        self.session.as_ref().ok_or_else(|| {
+            anyhow!("this station replays a recording: there is no vessel to command")
+        })
+    }
+
     /// The registry, locked. Never held across an await.
     pub fn registry(&self) -> MutexGuard<'_, FleetRegistry> {
         self.registry.lock().unwrap_or_else(|p| p.into_inner())
@@ -220,7 +364,7 @@ impl Station {
             payload: bytes.clone(),
         });
         let q = Qos::HEARTBEAT;
-        self.session
+        self.session()?
             .put(keys::heartbeat(id), bytes)
             .encoding(encoding::<Heartbeat>())
             .priority(q.priority)
@@ -248,7 +392,7 @@ impl Station {
         });
         let q = Qos::COMMAND;
         let replies = self
-            .session
+            .session()?
             .get(key.clone())
             .payload(bytes)
             .encoding(encoding::<Command>())
@@ -288,6 +432,7 @@ impl Station {
     /// Latch the e-stop for `id`: heartbeats carry the kill flag from now on, one goes out at
     /// once, and the vessel is told by command too. `false` if the vessel is unknown.
     pub async fn estop(&self, id: &VesselId) -> anyhow::Result<Option<CommandOutcome>> {
+        self.session()?;
         if !self.registry().set_estop(id, true) {
             return Ok(None);
         }
@@ -299,6 +444,7 @@ impl Station {
     /// Release the station's e-stop for `id` and ask it to arm. A kill-free heartbeat goes out
     /// first, at a higher priority than the command, so the vessel sees the flag cleared.
     pub async fn arm(&self, id: &VesselId) -> anyhow::Result<Option<CommandOutcome>> {
+        self.session()?;
         if !self.registry().set_estop(id, false) {
             return Ok(None);
         }
@@ -309,8 +455,13 @@ impl Station {
 
     /// Close the session.
     pub async fn close(&self) {
-        if let Err(e) = self.session.close().await {
+        let Some(session) = &self.session else { return };
+        if let Err(e) = session.close().await {
             tracing::debug!("closing the station session: {e}");
         }
     }
+}
+
+fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
+    m.lock().unwrap_or_else(|p| p.into_inner())
 }

@@ -18,7 +18,6 @@ use axum::routing::{get, post};
 use futures::{SinkExt, StreamExt};
 use serde::Deserialize;
 use serde_json::json;
-use shared::codec::wall_clock_ns;
 use shared::geodesy::{Geodetic, LocalNed};
 use shared::keys::VesselId;
 use shared::messages::{Command, GeodeticPosition, NorthEast, ThrusterSetpoint};
@@ -119,6 +118,7 @@ pub fn app(state: AppState) -> Router {
         .route("/api/recording/stop", post(recording_stop))
         .route("/api/recordings", get(recordings))
         .route("/api/recordings/{file}", get(recording_file))
+        .route("/api/replay", get(replay_status).post(replay_control))
         .route("/ws", get(ws))
         .with_state(state)
 }
@@ -161,6 +161,23 @@ fn constant_time_eq(a: &[u8], b: &[u8]) -> bool {
     a.len() == b.len() && a.iter().zip(b).fold(0u8, |acc, (x, y)| acc | (x ^ y)) == 0
 }
 
+/// Refuse commands while replaying: the vessels on screen are a recording.
+fn live(state: &AppState) -> Result<(), ApiError> {
+    if state.station.is_replay() {
+        Err(ApiError::Conflict(
+            "this station replays a recording: there is no vessel to command".into(),
+        ))
+    } else {
+        Ok(())
+    }
+}
+
+/// A vessel a command may go to: the station is live and knows it.
+fn commandable(state: &AppState, id: &str) -> Result<VesselId, ApiError> {
+    live(state)?;
+    known_vessel(state, id)
+}
+
 fn known_vessel(state: &AppState, id: &str) -> Result<VesselId, ApiError> {
     let vid = VesselId::new(id).map_err(|_| ApiError::UnknownVessel(id.to_owned()))?;
     if state.station.registry().get(&vid).is_some() {
@@ -183,14 +200,20 @@ fn outcome(id: VesselId, command: &str, o: Option<CommandOutcome>) -> Result<Res
 }
 
 fn fleet_json(station: &Station) -> serde_json::Value {
+    let now = station.now_ns();
+    let replay = station.replay_status();
     let reg = station.registry();
-    let now = wall_clock_ns();
-    json!({
+    let mut fleet = json!({
         "station": station.name(),
         "now_ns": now,
+        "epoch": reg.epoch(),
         "origin": reg.origin().map(GeodeticPosition::from),
         "vessels": reg.summaries(now),
-    })
+    });
+    if let Some(r) = replay {
+        fleet["replay"] = json!(r);
+    }
+    fleet
 }
 
 async fn fleet(State(state): State<AppState>) -> impl IntoResponse {
@@ -202,7 +225,10 @@ async fn vessel(
     Path(id): Path<String>,
 ) -> Result<Response, ApiError> {
     let vid = known_vessel(&state, &id)?;
-    let summary = state.station.registry().summary(&vid, wall_clock_ns());
+    let summary = state
+        .station
+        .registry()
+        .summary(&vid, state.station.now_ns());
     Ok(axum::Json(summary).into_response())
 }
 
@@ -252,7 +278,7 @@ async fn arm(
     headers: HeaderMap,
 ) -> Result<Response, ApiError> {
     authorize(&state, &headers)?;
-    let vid = known_vessel(&state, &id)?;
+    let vid = commandable(&state, &id)?;
     let o = state.station.arm(&vid).await.map_err(ApiError::Internal)?;
     outcome(vid, "arm", o)
 }
@@ -261,7 +287,7 @@ async fn estop(
     State(state): State<AppState>,
     Path(id): Path<String>,
 ) -> Result<Response, ApiError> {
-    let vid = known_vessel(&state, &id)?;
+    let vid = commandable(&state, &id)?;
     let o = state
         .station
         .estop(&vid)
@@ -291,6 +317,7 @@ async fn recording_start(
     headers: HeaderMap,
 ) -> Result<Response, ApiError> {
     authorize(&state, &headers)?;
+    live(&state)?;
     let station = state.station.clone();
     let file = tokio::task::spawn_blocking(move || station.recorder().start())
         .await
@@ -358,7 +385,33 @@ async fn recording_file(
         .into_response())
 }
 
+/// `GET /api/replay`: the replay's file, span, time, speed and whether it plays; 404 when
+/// the station is live.
+async fn replay_status(State(state): State<AppState>) -> Result<Response, ApiError> {
+    let status = state
+        .station
+        .replay_status()
+        .ok_or_else(|| ApiError::NotFound("this station is live, not replaying".into()))?;
+    Ok(axum::Json(status).into_response())
+}
+
+/// `POST /api/replay` with any of `{"play": bool, "seek_ns": t, "speed": x}`: the new
+/// status, 400 with the reason (and nothing changed) for a time outside the recording or a
+/// speed outside 0.1-20, 404 when live. Anyone watching may steer a replay.
+async fn replay_control(State(state): State<AppState>, body: Bytes) -> Result<Response, ApiError> {
+    let request: crate::station::ReplayRequest = serde_json::from_slice(&body)
+        .map_err(|e| ApiError::BadRequest(format!("a replay request: {e}")))?;
+    match state.station.control_replay(&request) {
+        None => Err(ApiError::NotFound(
+            "this station is live, not replaying".into(),
+        )),
+        Some(Err(e)) => Err(ApiError::BadRequest(e.to_string())),
+        Some(Ok(status)) => Ok(axum::Json(status).into_response()),
+    }
+}
+
 async fn estop_all(State(state): State<AppState>) -> Result<Response, ApiError> {
+    live(&state)?;
     let ids: Vec<VesselId> = state.station.registry().ids().cloned().collect();
     let results = futures::future::join_all(ids.iter().map(|id| state.station.estop(id))).await;
     let mut vessels = serde_json::Map::new();
@@ -403,7 +456,7 @@ async fn remote(
     body: Bytes,
 ) -> Result<Response, ApiError> {
     authorize(&state, &headers)?;
-    let vid = known_vessel(&state, &id)?;
+    let vid = commandable(&state, &id)?;
     let req: RemoteRequest = serde_json::from_slice(&body).map_err(|e| {
         ApiError::BadRequest(format!(
             "expected {{\"thrusters\":[{{\"force_n\",\"angle_rad\"}},...]}}: {e}"
@@ -484,7 +537,7 @@ async fn mission(
     body: Bytes,
 ) -> Result<Response, ApiError> {
     authorize(&state, &headers)?;
-    let vid = known_vessel(&state, &id)?;
+    let vid = commandable(&state, &id)?;
     let spec: MissionSpec = serde_json::from_slice(&body).map_err(|e| {
         ApiError::BadRequest(format!(
             "expected {{\"type\":\"waypoints\",\"waypoints\":[{{\"north_m\",\"east_m\"}} or \
@@ -516,6 +569,7 @@ async fn stream_to_browser(station: Arc<Station>, socket: WebSocket) {
     let (mut tx, mut rx) = socket.split();
     let mut changes = station.subscribe_changes();
     let mut sent_version = 0u64;
+    let mut epoch = station.registry().epoch();
     let mut summary = tokio::time::interval(FLEET_SUMMARY_PERIOD);
     summary.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
     loop {
@@ -524,7 +578,19 @@ async fn stream_to_browser(station: Arc<Station>, socket: WebSocket) {
                 if changed.is_err() {
                     break;
                 }
-                let entries = station.registry().changed_since(sent_version);
+                let (entries, now_epoch) = {
+                    let reg = station.registry();
+                    (reg.changed_since(sent_version), reg.epoch())
+                };
+                // The registry started over (a replay sought backwards): the browser drops
+                // what it built (trails, maps) before the new entries.
+                if now_epoch != epoch {
+                    epoch = now_epoch;
+                    let frame = format!(r#"{{"type":"reset","epoch":{epoch}}}"#);
+                    if tx.send(Message::Text(frame.into())).await.is_err() {
+                        return;
+                    }
+                }
                 for (id, topic, entry) in entries {
                     sent_version = sent_version.max(entry.version);
                     let frame = format!(

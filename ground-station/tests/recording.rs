@@ -261,6 +261,8 @@ async fn a_session_recorded_through_the_api_reads_back_whole() {
         .expect("session metadata");
     assert_eq!(session.metadata["world"], "built-in test world");
 
+    replay_reproduces_the_recorded_states(&on_disk, &file, &messages).await;
+
     // The independent reader: Python's mcap with CRCs, jsonschema against each channel's schema.
     if let Some(script) = python_checker() {
         let path = dir.0.join(&file);
@@ -284,6 +286,129 @@ async fn a_session_recorded_through_the_api_reads_back_whole() {
             );
         }
         assert_eq!(counted["messages"].as_u64(), Some(total));
+    }
+}
+
+/// The recorded state of `vessel` at `t_ns`: its last state message logged by then.
+fn recorded_state_at(
+    messages: &[RecordedMessage],
+    vessel: &str,
+    t_ns: i64,
+) -> Option<shared::messages::VesselState> {
+    let topic = format!("fleet/{vessel}/state");
+    messages
+        .iter()
+        .filter(|m| m.topic == topic && m.log_ns <= t_ns)
+        .max_by_key(|m| m.log_ns)
+        .and_then(|m| shared::codec::decode::<shared::messages::VesselState>(&m.data).ok())
+        .map(|e| e.body)
+}
+
+/// Replay the file: seek forwards and backwards, and at each time the fleet view is the
+/// recorded one; commands and recording are refused.
+async fn replay_reproduces_the_recorded_states(
+    bytes: &[u8],
+    file: &str,
+    messages: &[RecordedMessage],
+) {
+    use ground_station::station::{ReplayRequest, Station};
+    let station =
+        Station::replay(bytes, file.to_owned(), StationConfig::default()).expect("replays");
+    let state = ground_station::web::AppState {
+        station: station.clone(),
+        operator_token: TOKEN.into(),
+    };
+    let (status, replay) = call(&state, "GET", "/api/replay", None, None).await;
+    assert_eq!(status, StatusCode::OK);
+    assert_eq!(replay["file"], file);
+    assert_eq!(replay["playing"], false, "a replay starts paused");
+    let start = replay["start_ns"].as_i64().expect("start");
+    let end = replay["end_ns"].as_i64().expect("end");
+    let span = end - start;
+    for frac in [0.3, 0.9, 0.5, 0.05, 1.0] {
+        let t = start + (span as f64 * frac) as i64;
+        let body = serde_json::json!({ "seek_ns": t }).to_string();
+        let (status, r) = call(&state, "POST", "/api/replay", None, Some(&body)).await;
+        assert_eq!(status, StatusCode::OK, "{r}");
+        assert_eq!(r["t_ns"].as_i64(), Some(t));
+        let (_, fleet) = call(&state, "GET", "/api/fleet", None, None).await;
+        assert_eq!(fleet["now_ns"].as_i64(), Some(t), "{fleet}");
+        assert_eq!(fleet["replay"]["t_ns"].as_i64(), Some(t));
+        for vessel in ["wamv-1", "wamv-2"] {
+            let Some(want) = recorded_state_at(messages, vessel, t) else {
+                continue;
+            };
+            let row = fleet["vessels"]
+                .as_array()
+                .and_then(|v| v.iter().find(|v| v["id"] == vessel))
+                .unwrap_or_else(|| panic!("{vessel} missing at {frac}: {fleet}"));
+            assert_eq!(
+                row["lat_deg"].as_f64(),
+                Some(want.position.lat_deg),
+                "{vessel} at {frac}"
+            );
+            assert_eq!(
+                row["lon_deg"].as_f64(),
+                Some(want.position.lon_deg),
+                "{vessel} at {frac}"
+            );
+            assert_eq!(
+                row["yaw_rad"].as_f64(),
+                Some(want.yaw_rad),
+                "{vessel} at {frac}"
+            );
+            assert_eq!(row["alive"], true, "{vessel}");
+        }
+    }
+    // At the end wamv-2 is killed by the station's e-stop, as recorded.
+    let (_, fleet) = call(&state, "GET", "/api/fleet", None, None).await;
+    let w2 = fleet["vessels"]
+        .as_array()
+        .and_then(|v| v.iter().find(|v| v["id"] == "wamv-2"))
+        .expect("wamv-2")
+        .clone();
+    assert_eq!(w2["killed"], true, "{w2}");
+    assert_eq!(
+        w2["estop_requested"], true,
+        "from the recorded heartbeats: {w2}"
+    );
+    // Bad requests change nothing.
+    for bad in [
+        r#"{"speed": 50}"#,
+        r#"{"speed": 0.01}"#,
+        r#"{"seek_ns": 5}"#,
+        r#"{"speed": "fast"}"#,
+        r#"{"rewind": true}"#,
+        r#"not json"#,
+    ] {
+        let (status, body) = call(&state, "POST", "/api/replay", None, Some(bad)).await;
+        assert_eq!(status, StatusCode::BAD_REQUEST, "{bad}: {body}");
+    }
+    let (_, after) = call(&state, "GET", "/api/replay", None, None).await;
+    assert_eq!(after["t_ns"].as_i64(), Some(end));
+    assert_eq!(after["speed"].as_f64(), Some(1.0));
+    // Playing at 20x moves the clock; nothing can be commanded or recorded.
+    let play = ReplayRequest {
+        play: Some(true),
+        seek_ns: Some(start),
+        speed: Some(20.0),
+    };
+    station
+        .control_replay(&play)
+        .expect("replaying")
+        .expect("valid");
+    tokio::time::sleep(Duration::from_millis(200)).await;
+    let (_, playing) = call(&state, "GET", "/api/replay", None, None).await;
+    let moved = playing["t_ns"].as_i64().expect("t") - start;
+    assert!(moved >= 2_000_000_000, "{moved} ns in 0.2 s at 20x");
+    for (path, token) in [
+        ("/api/vessels/wamv-1/arm", Some(TOKEN)),
+        ("/api/vessels/wamv-1/estop", None),
+        ("/api/estop", None),
+        ("/api/recording/start", Some(TOKEN)),
+    ] {
+        let (status, body) = call(&state, "POST", path, token, None).await;
+        assert_eq!(status, StatusCode::CONFLICT, "{path}: {body}");
     }
 }
 
