@@ -306,6 +306,7 @@ function vesselToMap(v, north, east) {
 
 function onFleet(frame) {
   $('#station').textContent = `station ${frame.station}`;
+  showReplay(frame.replay);
   if (frame.origin && !origin) {
     origin = new LocalNed(frame.origin.lat_deg, frame.origin.lon_deg);
     origin.latDeg = frame.origin.lat_deg; origin.lonDeg = frame.origin.lon_deg;
@@ -535,9 +536,56 @@ async function command(path, needsToken, what, body) {
 }
 function estopAll() { command('/api/estop', false, 'e-stop all'); }
 
+// ---- replay ----
+// A replaying station sends its replay clock in every fleet frame; when it seeks backwards
+// it starts its registry over and says so with a reset frame, and the page drops what it
+// built (trails, grids, detections) so the view is the recording's at the new time.
+let replay = null;
+let seeking = false;
+function onReset() {
+  vessels.clear();
+  planning = null;
+  renderPanels();
+}
+function clockText(ns) { return new Date(ns / 1e6).toISOString().slice(11, 19) + ' UTC'; }
+function showReplay(r) {
+  replay = r || null;
+  const bar = $('#replay-bar');
+  bar.hidden = !replay;
+  $('#recorder').hidden = !!replay;
+  if (!replay) return;
+  if (wsOpen) $('#link-status').textContent = 'replay';
+  $('#replay-file').textContent = replay.file;
+  $('#replay-play').textContent = replay.playing ? '❚❚ pause' : '▶ play';
+  const span = Math.max(1, replay.end_ns - replay.start_ns);
+  if (!seeking) $('#replay-seek').value = Math.round(1000 * (replay.t_ns - replay.start_ns) / span);
+  const elapsed = (replay.t_ns - replay.start_ns) / 1e9;
+  $('#replay-time').textContent = `${clockText(replay.t_ns)} · ${elapsed.toFixed(1)} / ${(span / 1e9).toFixed(1)} s`;
+  const speed = $('#replay-speed');
+  if (document.activeElement !== speed) speed.value = String(replay.speed);
+}
+async function steerReplay(body) {
+  try {
+    const r = await fetch('/api/replay', { method: 'POST', headers: { 'content-type': 'application/json' }, body: JSON.stringify(body) });
+    const j = await r.json().catch(() => ({}));
+    if (r.ok) showReplay(j); else toast(`replay: ${j.error || r.status}`, true);
+  } catch (e) { toast(`replay: ${e}`, true); }
+}
+function toggleReplay() { if (replay) steerReplay({ play: !replay.playing }); }
+$('#replay-play').addEventListener('click', toggleReplay);
+$('#replay-seek').addEventListener('input', () => { seeking = true; });
+$('#replay-seek').addEventListener('change', async (ev) => {
+  if (!replay) return;
+  const t = replay.start_ns + Math.round((replay.end_ns - replay.start_ns) * Number(ev.target.value) / 1000);
+  await steerReplay({ seek_ns: t });
+  seeking = false;
+});
+$('#replay-speed').addEventListener('change', (ev) => steerReplay({ speed: Number(ev.target.value) }));
+
 // ---- recording ----
 let recording = false;
 async function refreshRecorder() {
+  if (replay) return;
   try {
     const r = await (await fetch('/api/recording')).json();
     recording = !!r.recording;
@@ -577,6 +625,7 @@ $('#estop-all').addEventListener('click', estopAll);
 document.addEventListener('keydown', (ev) => {
   if (ev.target === tokenInput) return;
   if (ev.code === 'Space') { ev.preventDefault(); estopAll(); }
+  if (replay && (ev.key === 'p' || ev.key === 'P')) toggleReplay();
   if (ev.key === 'f' || ev.key === 'F') { selected = null; fitFleet(); }
   if (planning && ev.key === 'Backspace') { ev.preventDefault(); planning.points.pop(); renderPanels(); }
   if (planning && ev.key === 'Escape') { planning = null; renderPanels(); }
@@ -805,6 +854,7 @@ function connect() {
     const f = JSON.parse(ev.data);
     if (f.type === 'telemetry') onTelemetry(f);
     else if (f.type === 'fleet') onFleet(f);
+    else if (f.type === 'reset') onReset();
   };
 }
 connect();

@@ -190,3 +190,64 @@ pub fn require_tool(program: &str, install: &str) -> bool {
     );
     false
 }
+
+/// Headless Chromium driven through a ChromeDriver child process, with its own profile
+/// directory (removed on [`Browser::close`]).
+#[derive(Debug)]
+pub struct Browser {
+    /// The WebDriver client.
+    pub client: fantoccini::Client,
+    _driver: Child,
+    profile: std::path::PathBuf,
+}
+
+impl Browser {
+    /// Start ChromeDriver and a headless Chromium window of 1400 × 850; `None` (with the loud
+    /// notice of [`require_tool`]) where either is missing.
+    pub async fn start(tag: &str) -> anyhow::Result<Option<Self>> {
+        let apt = "apt-get install chromium chromium-driver";
+        if !require_tool("chromium", apt) || !require_tool("chromedriver", apt) {
+            return Ok(None);
+        }
+        let port = free_ports(1)?;
+        let driver = Child::spawn(
+            "chromedriver",
+            "chromedriver",
+            &[format!("--port={port}")],
+            &[],
+        )?;
+        let profile = std::env::temp_dir().join(format!("fleet-{tag}-{}", std::process::id()));
+        let caps = serde_json::json!({
+            "goog:chromeOptions": {
+                "binary": "/usr/bin/chromium",
+                "args": ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+                         "--disable-background-networking", "--disable-component-update", "--disable-sync",
+                         "--window-size=1400,850", format!("--user-data-dir={}", profile.display())]
+            }
+        });
+        let caps = caps.as_object().cloned().unwrap_or_default();
+        let client = wait_for(Duration::from_secs(20), "chromedriver", || {
+            let caps = caps.clone();
+            async move {
+                fantoccini::ClientBuilder::rustls()
+                    .ok()?
+                    .capabilities(caps)
+                    .connect(&format!("http://127.0.0.1:{port}"))
+                    .await
+                    .ok()
+            }
+        })
+        .await?;
+        Ok(Some(Self {
+            client,
+            _driver: driver,
+            profile,
+        }))
+    }
+
+    /// Close the window, stop the driver and remove the profile.
+    pub async fn close(self) {
+        let _ = self.client.close().await;
+        let _ = std::fs::remove_dir_all(&self.profile);
+    }
+}

@@ -8,9 +8,9 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
+use fantoccini::Locator;
 use fantoccini::actions::{InputSource, MOUSE_BUTTON_LEFT, MouseActions, PointerAction};
-use fantoccini::{ClientBuilder, Locator};
-use fleet_tests::{Api, Child, free_ports, require_tool, wait_for};
+use fleet_tests::{Api, Browser, free_ports, wait_for};
 use ground_station::cli::start;
 use ground_station::station::StationConfig;
 use shared::bus::ZenohArgs;
@@ -19,10 +19,9 @@ use vessel::services::{FleetOptions, Warp, run_fleet};
 #[tokio::test(flavor = "multi_thread")]
 async fn dashboard_shows_the_fleet_and_its_estop_buttons_work() -> anyhow::Result<()> {
     let _serial = crate::SERIAL.lock().await;
-    let apt = "apt-get install chromium chromium-driver";
-    if !require_tool("chromium", apt) || !require_tool("chromedriver", apt) {
+    let Some(browser_handle) = Browser::start("dash").await? else {
         return Ok(());
-    }
+    };
     let zenoh_port = free_ports(1)?;
     let endpoint = format!("tcp/127.0.0.1:{zenoh_port}");
     let recordings = std::env::temp_dir().join(format!("fleet-dash-rec-{}", std::process::id()));
@@ -43,35 +42,7 @@ async fn dashboard_shows_the_fleet_and_its_estop_buttons_work() -> anyhow::Resul
     let sim = tokio::spawn(run_fleet(fleet, stop.clone()));
     let api = Api::new(format!("http://{}", running.http), "dash-token".into());
 
-    let driver_port = free_ports(1)?;
-    let _driver = Child::spawn(
-        "chromedriver",
-        "chromedriver",
-        &[format!("--port={driver_port}")],
-        &[],
-    )?;
-    let profile = std::env::temp_dir().join(format!("fleet-dash-{}", std::process::id()));
-    let caps = serde_json::json!({
-        "goog:chromeOptions": {
-            "binary": "/usr/bin/chromium",
-            "args": ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
-                     "--disable-background-networking", "--disable-component-update", "--disable-sync",
-                     "--window-size=1400,850", format!("--user-data-dir={}", profile.display())]
-        }
-    });
-    let caps = caps.as_object().cloned().unwrap_or_default();
-    let browser = wait_for(Duration::from_secs(20), "chromedriver", || {
-        let caps = caps.clone();
-        async move {
-            ClientBuilder::rustls()
-                .ok()?
-                .capabilities(caps)
-                .connect(&format!("http://127.0.0.1:{driver_port}"))
-                .await
-                .ok()
-        }
-    })
-    .await?;
+    let browser = &browser_handle.client;
 
     let result = async {
         browser.goto(&format!("http://{}/", running.http)).await?;
@@ -382,11 +353,10 @@ async fn dashboard_shows_the_fleet_and_its_estop_buttons_work() -> anyhow::Resul
         anyhow::Ok(())
     }
     .await;
-    let _ = browser.close().await;
+    browser_handle.close().await;
     stop.store(true, Ordering::Relaxed);
     sim.await??;
     running.station.close().await;
-    let _ = std::fs::remove_dir_all(&profile);
     let _ = std::fs::remove_dir_all(&recordings);
     result
 }

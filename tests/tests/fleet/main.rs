@@ -7,6 +7,7 @@ mod dashboard;
 mod estop;
 mod recording;
 mod referee;
+mod replay;
 mod robotx;
 
 /// Held for the whole of each scenario.
