@@ -69,6 +69,23 @@ pub enum GsCommand {
         #[arg(long, default_value_t = 1.0)]
         speed: f64,
     },
+    /// Relay TCP between a vessel's and the shore's Zenoh endpoints through an emulated radio
+    /// link (bandwidth, latency, jitter, loss bursts, outages): point a vessel's `--connect`
+    /// at LISTEN and relay to the station's listener.
+    LinkEmulator {
+        /// Where vessels connect (loopback unless you mean otherwise).
+        #[arg(long, default_value = "127.0.0.1:7500")]
+        listen: SocketAddr,
+        /// The station's Zenoh TCP listener.
+        #[arg(long, default_value = "127.0.0.1:7447")]
+        to: SocketAddr,
+        /// `802.11g-good`, `802.11g-edge` or a profile TOML file (see config/links/).
+        #[arg(long, default_value = "802.11g-good")]
+        profile: String,
+        /// Seed of the link's randomness.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+    },
     /// Measure the recorder against plain file writes (see BENCHMARKS.md).
     Bench(crate::bench::BenchArgs),
     /// Rewrite the readable part of a recording whose writer died (killed, power lost) into a
@@ -229,6 +246,31 @@ pub async fn run(cli: Cli) -> anyhow::Result<()> {
         Some(GsCommand::Recover { file, output }) => return recover(file, output.clone()),
         Some(GsCommand::Replay { file, play, speed }) => {
             return replay(&cli, file, *play, *speed).await;
+        }
+        Some(GsCommand::LinkEmulator {
+            listen,
+            to,
+            profile,
+            seed,
+        }) => {
+            let profile = crate::link::LinkProfile::named(profile)?;
+            let emulator =
+                crate::link::LinkEmulator::start(*listen, *to, profile.clone(), *seed).await?;
+            println!(
+                "link emulator ({}): {} -> {}",
+                profile.name,
+                emulator.local_addr(),
+                to
+            );
+            tokio::signal::ctrl_c()
+                .await
+                .context("waiting for Ctrl-C")?;
+            let c = emulator.counters();
+            println!(
+                "{} connections, {} bytes up, {} bytes down",
+                c.connections, c.up_bytes, c.down_bytes
+            );
+            return Ok(());
         }
         Some(GsCommand::Bench(args)) => {
             let args = args.clone();

@@ -4,6 +4,7 @@
 
 pub mod bench;
 pub mod cli;
+pub mod link;
 pub mod recording;
 pub mod registry;
 pub mod replay;

@@ -5,6 +5,7 @@
 
 mod dashboard;
 mod estop;
+mod link;
 mod recording;
 mod referee;
 mod replay;

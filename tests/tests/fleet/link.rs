@@ -1,0 +1,142 @@
+//! A vessel and the station over the emulated `802.11g-edge` link (1 Mbit/s, 25 ms, jitter,
+//! loss bursts): heartbeats keep it armed with no false kill, commands are acked, and the
+//! station measures the link's latency; when the link is cut the vessel kills itself within
+//! 0.6 s, and the station shows it killed as soon as the link returns.
+
+use std::time::{Duration, Instant};
+
+use fleet_tests::{Child, free_ports, observer_config, wait_for};
+use ground_station::link::{LinkEmulator, LinkProfile};
+use shared::codec::decode;
+use shared::messages::{Health, KillReason};
+
+const TOKEN: &str = "link-test-token";
+
+#[tokio::test(flavor = "multi_thread")]
+async fn over_an_edge_link_heartbeats_hold_and_a_cut_kills_within_600_ms() -> anyhow::Result<()> {
+    let _serial = crate::SERIAL.lock().await;
+    let gs_zenoh = free_ports(1)?;
+    let vessel_zenoh = free_ports(1)?;
+    let http = free_ports(1)?;
+    let _station = Child::spawn(
+        "ground-station",
+        env!("CARGO_BIN_EXE_fleet-ground-station"),
+        &[
+            "--listen".into(),
+            format!("tcp/127.0.0.1:{gs_zenoh}"),
+            "--http".into(),
+            format!("127.0.0.1:{http}"),
+        ],
+        &[("GS_OPERATOR_TOKEN", TOKEN)],
+    )?;
+    let emulator = LinkEmulator::start(
+        "127.0.0.1:0".parse()?,
+        format!("127.0.0.1:{gs_zenoh}").parse()?,
+        LinkProfile::named("802.11g-edge")?,
+        9,
+    )
+    .await?;
+    let _fleet = Child::spawn(
+        "vessel sim",
+        env!("CARGO_BIN_EXE_fleet-vessel"),
+        &[
+            "sim".into(),
+            "--vessels".into(),
+            "1".into(),
+            "--seed".into(),
+            "2".into(),
+            "--listen".into(),
+            format!("tcp/127.0.0.1:{vessel_zenoh}"),
+            "--connect".into(),
+            format!("tcp/{}", emulator.local_addr()),
+        ],
+        &[],
+    )?;
+    // The vessel's own view of its safety, straight from its endpoint (not over the link).
+    let observer = zenoh::open(observer_config(&[format!("tcp/127.0.0.1:{vessel_zenoh}")])?)
+        .await
+        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    let health = observer
+        .declare_subscriber("fleet/wamv-1/health")
+        .await
+        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    let api = fleet_tests::Api::new(format!("http://127.0.0.1:{http}"), TOKEN.into());
+    wait_for(Duration::from_secs(30), "wamv-1 over the link", || async {
+        let v = api.vessel("wamv-1").await?;
+        v["health_age_s"].is_number().then_some(())
+    })
+    .await?;
+    let (status, body) = api.post("/api/vessels/wamv-1/arm", None, true).await?;
+    assert_eq!(status, 200, "arm over the edge link: {body}");
+
+    // 15 s on the edge link: armed throughout, never killed.
+    let until = Instant::now() + Duration::from_secs(15);
+    let mut reports = 0;
+    while Instant::now() < until {
+        let Ok(Ok(sample)) =
+            tokio::time::timeout(Duration::from_secs(3), health.recv_async()).await
+        else {
+            panic!("no health from the vessel for 3 s");
+        };
+        let h = decode::<Health>(&sample.payload().to_bytes())?.body;
+        assert!(!h.killed, "a false kill on the edge link: {h:?}");
+        reports += 1;
+    }
+    assert!(reports >= 10, "{reports} health reports in 15 s");
+    let v = api.vessel("wamv-1").await.expect("row");
+    assert_eq!(v["armed"], true, "{v}");
+    let latency = v["link"]["latency_p50_ms"].as_f64().unwrap_or(0.0);
+    assert!(latency >= 25.0, "the station sees the link's latency: {v}");
+    let c = emulator.counters();
+    assert!(c.up_bytes > 10_000 && c.down_bytes > 1_000, "{c:?}");
+
+    // Cut the link: the vessel's heartbeat stops arriving and it kills itself.
+    while health.try_recv().ok().flatten().is_some() {}
+    emulator.set_cut(true);
+    let cut_at = Instant::now();
+    let killed_after = loop {
+        let Ok(Ok(sample)) =
+            tokio::time::timeout(Duration::from_secs(3), health.recv_async()).await
+        else {
+            panic!("no kill within 3 s of the cut");
+        };
+        let h = decode::<Health>(&sample.payload().to_bytes())?.body;
+        if h.killed {
+            assert_eq!(h.kill_reason, Some(KillReason::HeartbeatLost));
+            break cut_at.elapsed();
+        }
+    };
+    eprintln!(
+        "killed {:.0} ms after the cut",
+        killed_after.as_secs_f64() * 1e3
+    );
+    assert!(
+        killed_after <= Duration::from_millis(600),
+        "{killed_after:?}"
+    );
+    tokio::time::sleep(Duration::from_millis(1500)).await;
+    let v = api.vessel("wamv-1").await.expect("row");
+    assert_eq!(v["killed"], false, "the station cannot know yet: {v}");
+
+    // The link returns: the station shows the kill within a few seconds, latched.
+    emulator.set_cut(false);
+    let restored = Instant::now();
+    wait_for(
+        Duration::from_secs(5),
+        "the kill shown at the station",
+        || async {
+            let v = api.vessel("wamv-1").await?;
+            (v["killed"] == true).then_some(())
+        },
+    )
+    .await?;
+    eprintln!(
+        "shown {:.0} ms after the link returned",
+        restored.elapsed().as_secs_f64() * 1e3
+    );
+    tokio::time::sleep(Duration::from_millis(1000)).await;
+    let v = api.vessel("wamv-1").await.expect("row");
+    assert_eq!(v["killed"], true, "the kill stays latched: {v}");
+    assert_eq!(v["armed"], false, "{v}");
+    Ok(())
+}
