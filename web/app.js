@@ -38,6 +38,7 @@ class LocalNed {
 // ---- state ----
 const COLOURS = ['#3fa7ff', '#f0b429', '#2fbf71', '#e879f9', '#fb7185', '#22d3ee', '#a3e635', '#fdba74'];
 const TRAIL_POINTS = 600;
+const LINK_BUDGET_KBIT_S = 200;
 const STALE_S = 2.0;
 const vessels = new Map();   // id -> { summary, state, health, mission, path, detections, frame, trail: [[n,e]], colour }
 let origin = null;           // LocalNed
@@ -427,7 +428,12 @@ function renderPanels() {
     el.querySelector('.heading').textContent = s.yaw_rad === null ? '—' : `${((deg(s.yaw_rad) + 360) % 360).toFixed(0)}°`;
     el.querySelector('.thrust').textContent = s.thrusters.length === 2
       ? s.thrusters.map((t) => `${t.force_n.toFixed(0)} N ${deg(t.angle_rad).toFixed(0)}°`).join(' / ') : '—';
-    el.querySelector('.link').textContent = `${s.link.rate_hz.toFixed(1)} msg/s · ${(s.link.bytes_per_s * 8 / 1000).toFixed(1)} kbit/s`;
+    // Downlink against the per-vessel budget of ARCHITECTURE.md (200 kbit/s, so 50 vessels
+    // fit in half of a real 802.11g link).
+    const kbit = s.link.bytes_per_s * 8 / 1000;
+    const link = el.querySelector('.link');
+    link.textContent = `${s.link.rate_hz.toFixed(1)} msg/s · ${kbit.toFixed(1)} / ${LINK_BUDGET_KBIT_S} kbit/s`;
+    link.classList.toggle('over-budget', kbit > LINK_BUDGET_KBIT_S);
     el.querySelector('.latency').textContent = `${fmt(s.link.latency_p50_ms, 1)} / ${fmt(s.link.latency_p99_ms, 1)} ms`;
     el.querySelector('.loss').textContent = `${(100 * s.link.loss).toFixed(1)} %`;
     el.querySelector('.source').innerHTML = stale
