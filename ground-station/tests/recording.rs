@@ -114,6 +114,8 @@ fn python_checker() -> Option<PathBuf> {
         .is_ok_and(|o| o.status.success());
     if ok {
         Some(script)
+    } else if std::env::var_os("CI").is_some() {
+        panic!("python3 with mcap and jsonschema is missing under CI: .ci/run must install them");
     } else {
         eprintln!(
             "\n*** SKIPPING the independent check of the recording: python3 with the `mcap` and \
