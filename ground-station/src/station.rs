@@ -243,13 +243,17 @@ impl Station {
     /// Bring the registry to the replay clock's time.
     fn replay_step(&self) {
         let Some(r) = &self.replay else { return };
-        let t = lock(&r.clock).at(wall_clock_ns());
+        // The clock stays locked through the step: a step that read the time before a seek
+        // must not feed after it (it would take the registry back to the old time).
+        let clock = lock(&r.clock);
+        let t = clock.at(wall_clock_ns());
         let fed = {
             let mut reg = self.registry();
             let fed = lock(&r.timeline).advance(t, &mut reg);
             (fed, reg.version())
         };
         r.now_ns.store(t, Ordering::Relaxed);
+        drop(clock);
         if fed.0 > 0 {
             self.changes.send_replace(fed.1);
         }
