@@ -46,7 +46,7 @@ let view = { north: 0, east: 0, pxPerM: 4 };
 let fitted = false;
 let selected = null;
 let wsOpen = false;
-const layers = { grid: true, hulls: true, detections: true, acoustic: true };
+const layers = { grid: true, hulls: true, detections: true, acoustic: true, world: true };
 let planning = null;         // { vessel, points: [[n, e]] } while an operator plans a mission (map frame)
 
 const $ = (sel) => document.querySelector(sel);
@@ -92,6 +92,8 @@ function onTelemetry(frame) {
     v.mission = frame.msg.body;
   } else if (frame.topic === 'task') {
     v.task = frame.msg.body;
+  } else if (frame.topic === 'world') {
+    v.world = frame.msg.body;
   } else if (frame.topic === 'path') {
     v.path = frame.msg.body;
   } else if (frame.topic === 'detections') {
@@ -295,6 +297,38 @@ function drawDetections(v) {
     else ctx.arc(x, y, r, 0, 2 * Math.PI);
     ctx.fill(); ctx.stroke();
   }
+}
+
+// The simulator's truth of the course (fleet/{id}/world): hollow rings at the objects' true
+// size, so what the vessels detect and map can be judged against it. Vessels of one world send
+// the same objects; it is drawn once.
+function drawWorld() {
+  if (!layers.world) return;
+  const v = [...vessels.values()].find((v) => v.world && v.frame);
+  if (!v) return;
+  const dpr = devicePixelRatio;
+  ctx.lineWidth = 1.5 * dpr; ctx.globalAlpha = 0.8;
+  for (const o of v.world.objects) {
+    const p = vesselToMap(v, o.position.north_m, o.position.east_m);
+    if (!p) continue;
+    const [x, y] = toScreen(p[0], p[1]);
+    const r = Math.max(o.radius_m * view.pxPerM * dpr, 2.5 * dpr);
+    ctx.strokeStyle = DETECTION_COLOURS[o.colour] || '#cccccc';
+    ctx.beginPath();
+    if (o.class === 'placard') ctx.rect(x - r, y - r, 2 * r, 2 * r);
+    else ctx.arc(x, y, r, 0, 2 * Math.PI);
+    ctx.stroke();
+  }
+  if (v.world.pinger) {
+    const p = vesselToMap(v, v.world.pinger.north_m, v.world.pinger.east_m);
+    if (p) {
+      const [x, y] = toScreen(p[0], p[1]);
+      const r = 5 * dpr;
+      ctx.strokeStyle = '#cc66ff';
+      ctx.beginPath(); ctx.moveTo(x - r, y - r); ctx.lineTo(x + r, y + r); ctx.moveTo(x + r, y - r); ctx.lineTo(x - r, y + r); ctx.stroke();
+    }
+  }
+  ctx.globalAlpha = 1;
 }
 
 // A point in the vessel's own NED frame (its datum) on the station's map.
@@ -833,6 +867,7 @@ function frame() {
   for (const v of vessels.values()) drawOccupancy(v);
   drawGrid();
   for (const v of vessels.values()) drawHulls(v);
+  drawWorld();
   for (const v of vessels.values()) drawMission(v);
   for (const v of vessels.values()) if (v.north !== undefined) drawDetections(v);
   for (const v of vessels.values()) drawAcoustic(v);

@@ -377,6 +377,9 @@ impl FleetRegistry {
             Topic::Task => {
                 decode::<shared::mission::TaskScore>(payload).map(|e| (e.seq, e.sent_ns))
             }
+            Topic::World => {
+                decode::<shared::messages::WorldView>(payload).map(|e| (e.seq, e.sent_ns))
+            }
             Topic::Mission => decode::<MissionStatus>(payload).map(|env| {
                 let h = (env.seq, env.sent_ns);
                 record.mission = Some(env);

@@ -157,7 +157,8 @@ async fn a_session_recorded_through_the_api_reads_back_whole() {
     assert_eq!(status, StatusCode::OK, "{body}");
     let (status, body) = call(st, "POST", "/api/vessels/wamv-2/estop", None, None).await;
     assert_eq!(status, StatusCode::OK, "{body}");
-    tokio::time::sleep(Duration::from_millis(2500)).await;
+    // Long enough for the simulator's world (every 5 s) to go out once.
+    tokio::time::sleep(Duration::from_millis(4500)).await;
 
     let (status, stopped) = call(st, "POST", "/api/recording/stop", Some(TOKEN), None).await;
     assert_eq!(status, StatusCode::OK, "{stopped}");
@@ -176,7 +177,7 @@ async fn a_session_recorded_through_the_api_reads_back_whole() {
     assert_eq!(entry["complete"], true, "{entry}");
     assert_eq!(entry["messages"].as_u64(), Some(total), "{entry}");
     let duration = entry["duration_s"].as_f64().expect("a duration");
-    assert!((3.0..30.0).contains(&duration), "{entry}");
+    assert!((5.0..30.0).contains(&duration), "{entry}");
     let on_disk = std::fs::read(dir.0.join(&file)).expect("the file");
     assert_eq!(entry["bytes"].as_u64(), Some(on_disk.len() as u64));
     let (status, downloaded) = download(st, &format!("/api/recordings/{file}")).await;
@@ -205,6 +206,8 @@ async fn a_session_recorded_through_the_api_reads_back_whole() {
         "fleet/wamv-1/cmd/arm",
         "fleet/wamv-1/cmd/arm/reply",
         "fleet/wamv-2/cmd/estop",
+        "fleet/wamv-1/world",
+        "/wamv-1/scene",
         "/wamv-1/location",
         "/wamv-2/location",
         "/tf",
@@ -249,7 +252,7 @@ async fn a_session_recorded_through_the_api_reads_back_whole() {
         .iter()
         .map(|i| mcap::read::metadata(&on_disk, i).expect("metadata").name)
         .collect();
-    for name in ["session", "vessel/wamv-1", "vessel/wamv-2"] {
+    for name in ["session", "vessel/wamv-1", "vessel/wamv-2", "world/wamv-1"] {
         assert!(
             names.iter().any(|n| n == name),
             "no metadata {name}: {names:?}"

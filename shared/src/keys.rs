@@ -10,6 +10,8 @@
 //! fleet/{id}/camera/{n}     vessel -> shore   <=1 Hz       Background, drop
 //! fleet/{id}/acoustic       vessel -> shore    per ping    Data, drop
 //! fleet/{id}/mission        vessel -> shore    1 Hz + on change   Data, drop
+//! fleet/{id}/task           vessel -> shore    1 Hz (simulated)   Data, drop
+//! fleet/{id}/world          vessel -> shore    0.2 Hz (simulated) Background, drop
 //! fleet/{id}/alive          liveliness token while the vessel runs
 //! fleet/{id}/heartbeat      shore -> vessel   10 Hz        RealTime, express
 //! fleet/{id}/cmd/{name}     shore -> vessel   query + ack  InteractiveHigh, block
@@ -126,6 +128,8 @@ pub enum Topic {
     Mission,
     /// The simulator's referee's task score, 1 Hz (simulated vessels only).
     Task,
+    /// The simulated world's objects, every 5 simulated s (simulated vessels only).
+    World,
 }
 
 impl Topic {
@@ -141,6 +145,7 @@ impl Topic {
             Topic::Acoustic => "acoustic".into(),
             Topic::Mission => "mission".into(),
             Topic::Task => "task".into(),
+            Topic::World => "world".into(),
         }
     }
 }
@@ -250,6 +255,7 @@ pub fn parse(key: &str) -> Option<ParsedKey> {
         ["acoustic"] => ParsedKey::Telemetry(id, Topic::Acoustic),
         ["mission"] => ParsedKey::Telemetry(id, Topic::Mission),
         ["task"] => ParsedKey::Telemetry(id, Topic::Task),
+        ["world"] => ParsedKey::Telemetry(id, Topic::World),
         ["camera", n] => ParsedKey::Telemetry(id, Topic::Camera(n.parse().ok()?)),
         ["alive"] => ParsedKey::Alive(id),
         ["heartbeat"] => ParsedKey::Heartbeat(id),
@@ -279,6 +285,7 @@ mod tests {
             Topic::Acoustic,
             Topic::Mission,
             Topic::Task,
+            Topic::World,
         ];
         for t in topics {
             assert_eq!(

@@ -550,6 +550,43 @@ impl Message for AcousticFix {
     const KIND: &'static str = "acoustic";
 }
 
+/// One object of a simulated world, as the simulator placed it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct WorldItem {
+    /// What it is.
+    pub class: ObjectClass,
+    /// Its colour (a placard's symbol's, the light buoy's post's).
+    pub colour: Colour,
+    /// A placard's symbol.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub symbol: Option<Symbol>,
+    /// Where, in the vessel's NED frame.
+    pub position: NorthEast,
+    /// Its radius, m (half a placard's width).
+    pub radius_m: f64,
+    /// Its height above the water, m.
+    pub height_m: f64,
+}
+
+/// `fleet/{id}/world`: the simulator's truth of the course (never on a real vessel, never
+/// used by the autonomy), every 5 simulated s, for the dashboard and recordings.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct WorldView {
+    /// The world's name.
+    pub name: String,
+    /// The objects on the water.
+    pub objects: Vec<WorldItem>,
+    /// The pinger's surface position, if the world has one.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub pinger: Option<NorthEast>,
+}
+
+impl Message for WorldView {
+    const KIND: &'static str = "world";
+}
+
 /// `fleet/{id}/heartbeat`: the shore's e-stop heartbeat, 10 Hz.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]

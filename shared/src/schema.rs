@@ -24,6 +24,7 @@ pub fn all() -> Vec<(&'static str, Schema)> {
         (Health::KIND, envelope_schema::<Health>()),
         (CameraFrame::KIND, envelope_schema::<CameraFrame>()),
         (AcousticFix::KIND, envelope_schema::<AcousticFix>()),
+        (WorldView::KIND, envelope_schema::<WorldView>()),
         (
             crate::mission::MissionStatus::KIND,
             envelope_schema::<crate::mission::MissionStatus>(),

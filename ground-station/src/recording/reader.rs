@@ -79,6 +79,7 @@ pub fn check(m: &RecordedMessage) -> Result<(), String> {
         "fleet.acoustic" => native::<AcousticFix>(d)?,
         "fleet.mission" => native::<MissionStatus>(d)?,
         "fleet.task" => native::<TaskScore>(d)?,
+        "fleet.world" => native::<WorldView>(d)?,
         "fleet.heartbeat" => native::<Heartbeat>(d)?,
         "fleet.command" => native::<Command>(d)?,
         "fleet.command_reply" => native::<CommandReply>(d)?,

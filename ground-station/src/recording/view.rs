@@ -17,7 +17,7 @@ use shared::keys::{CommandName, Topic, VesselId};
 use shared::map::MapMirror;
 use shared::messages::{
     AcousticFix, Colour, CommandReply, Detections, Health, KillReason, MapUpdate, NorthEast,
-    ObjectClass, PlannedPath, VesselState,
+    ObjectClass, PlannedPath, VesselState, WorldView,
 };
 
 use super::foxglove::{self as fg, WellKnown};
@@ -189,6 +189,9 @@ impl FoxgloveView {
                 .unwrap_or_default(),
             Topic::Acoustic => decode::<AcousticFix>(payload)
                 .map(|e| vec![acoustic(id, &e)])
+                .unwrap_or_default(),
+            Topic::World => decode::<WorldView>(payload)
+                .map(|e| vec![world(id, &e)])
                 .unwrap_or_default(),
             Topic::Mission | Topic::Task => Vec::new(),
         }
@@ -509,6 +512,62 @@ fn detections(id: &VesselId, e: &Envelope<Detections>) -> Derived {
                 text: format!("{} {}", d.colour.name(), symbol.name()),
             });
         }
+    }
+    Derived::of(topic_of(id, "scene"), e.stamp_ns, &scene(entity))
+}
+
+/// The simulated world's objects as the entity `world`, drawn as they are (translucent, so
+/// the detections inside them show).
+fn world(id: &VesselId, e: &Envelope<WorldView>) -> Derived {
+    let t = fg::Time::from_ns(e.stamp_ns);
+    let mut entity = fg::SceneEntity::new(t, id.as_str(), "world", fg::Duration::FOREVER);
+    entity.metadata.push(fg::KeyValuePair {
+        key: "world".into(),
+        value: e.body.name.clone(),
+    });
+    for o in &e.body.objects {
+        let mut color = colour_of(o.colour);
+        color.a = 0.5;
+        let (x, y) = (o.position.east_m, o.position.north_m);
+        let d = 2.0 * o.radius_m;
+        match o.class {
+            ObjectClass::Buoy | ObjectClass::Obstacle => entity.spheres.push(fg::SpherePrimitive {
+                pose: fg::Pose::at(x, y, o.radius_m),
+                size: fg::Vector3 { x: d, y: d, z: d },
+                color,
+            }),
+            ObjectClass::Totem | ObjectClass::LightBuoy | ObjectClass::Vessel => {
+                entity.cylinders.push(fg::CylinderPrimitive {
+                    pose: fg::Pose::at(x, y, o.height_m / 2.0),
+                    size: fg::Vector3 {
+                        x: d,
+                        y: d,
+                        z: o.height_m,
+                    },
+                    bottom_scale: 1.0,
+                    top_scale: 1.0,
+                    color,
+                })
+            }
+            ObjectClass::Placard => entity.cubes.push(fg::CubePrimitive {
+                pose: fg::Pose::at(x, y, o.height_m - o.radius_m),
+                size: fg::Vector3 { x: d, y: d, z: d },
+                color,
+            }),
+        }
+    }
+    if let Some(p) = e.body.pinger {
+        entity.cylinders.push(fg::CylinderPrimitive {
+            pose: fg::Pose::at(p.east_m, p.north_m, 0.0),
+            size: fg::Vector3 {
+                x: 0.6,
+                y: 0.6,
+                z: 0.05,
+            },
+            bottom_scale: 1.0,
+            top_scale: 1.0,
+            color: ACOUSTIC_COLOUR,
+        });
     }
     Derived::of(topic_of(id, "scene"), e.stamp_ns, &scene(entity))
 }

@@ -117,6 +117,7 @@ pub struct SessionWriter<W: Write + Seek> {
     derived_seq: HashMap<u16, u32>,
     view: FoxgloveView,
     vessels_described: std::collections::BTreeSet<VesselId>,
+    worlds_described: std::collections::BTreeSet<VesselId>,
     stats: RecordingStats,
     unflushed_since_ns: Option<i64>,
     station: String,
@@ -160,6 +161,7 @@ impl<W: Write + Seek> SessionWriter<W> {
             derived_seq: HashMap::new(),
             view: FoxgloveView::new(),
             vessels_described: Default::default(),
+            worlds_described: Default::default(),
             stats: RecordingStats::default(),
             unflushed_since_ns: None,
             station: meta.station.clone(),
@@ -322,12 +324,35 @@ impl<W: Write + Seek> SessionWriter<W> {
             .map_err(fail)
     }
 
+    /// Name a simulated vessel's world in the metadata the first time the vessel sends it.
+    fn describe_world(&mut self, id: &VesselId, payload: &[u8]) -> anyhow::Result<()> {
+        if self.worlds_described.contains(id) {
+            return Ok(());
+        }
+        let Ok(w) = shared::codec::decode::<shared::messages::WorldView>(payload) else {
+            return Ok(());
+        };
+        self.worlds_described.insert(id.clone());
+        self.mcap
+            .write_metadata(&mcap::records::Metadata {
+                name: format!("world/{id}"),
+                metadata: BTreeMap::from([
+                    ("vessel".to_owned(), id.to_string()),
+                    ("world".to_owned(), w.body.name),
+                    ("objects".to_owned(), w.body.objects.len().to_string()),
+                ]),
+            })
+            .map_err(fail)
+    }
+
     /// Record one observation received (or sent) at `log_ns`.
     pub fn record(&mut self, log_ns: i64, observation: &Observation) -> anyhow::Result<()> {
         match observation {
             Observation::Telemetry { id, topic, payload } => {
-                if *topic == Topic::Health {
-                    self.describe_vessel(id, payload)?;
+                match topic {
+                    Topic::Health => self.describe_vessel(id, payload)?,
+                    Topic::World => self.describe_world(id, payload)?,
+                    _ => {}
                 }
                 self.write_native(log_ns, &keys::telemetry(id, *topic), id, payload)?;
                 for d in self.view.on_telemetry(id, *topic, payload) {

@@ -155,6 +155,15 @@ async fn dashboard_shows_the_fleet_and_its_estop_buttons_work() -> anyhow::Resul
             "an estimate: {fix:?}"
         );
 
+        // The simulator's world reaches the page (drawn as the "world" layer).
+        let objects = wait_for(Duration::from_secs(15), "the simulated world", || async {
+            let js = "const v = window.dashboard.vessels.get('wamv-1'); \
+                      return v && v.world ? v.world.objects.length : null;";
+            browser.execute(js, vec![]).await.ok()?.as_u64()
+        })
+        .await?;
+        assert!(objects >= 4, "{objects} world objects");
+
         // Plan two waypoints north of the fleet by clicking the map.
         let button =
             |action: &str| format!("button[data-action=\"{action}\"][data-vessel=\"wamv-1\"]");

@@ -148,6 +148,7 @@ struct Schedule {
     detections_every: u64,
     map_every: u64,
     thumbnail_every: Option<u64>,
+    world_every: u64,
 }
 
 /// What, changed, makes the mission status go out at once rather than at the next period.
@@ -172,6 +173,9 @@ impl MissionSummary {
 /// The planned path is re-sent this often for stations that joined late, simulated s.
 const PATH_REPEAT_S: f64 = 5.0;
 
+/// The simulated world goes out this often (for stations that joined late), simulated s.
+const WORLD_REPEAT_S: f64 = 5.0;
+
 impl Schedule {
     fn new(settings: &VesselSettings) -> Self {
         let every = |hz: f64| ((1.0 / (hz * PHYSICS_DT_S)).round() as u64).max(1);
@@ -184,6 +188,7 @@ impl Schedule {
             detections_every: every(r.detections_hz),
             map_every: every(r.map_hz),
             thumbnail_every: (r.thumbnail_hz > 0.0).then(|| every(r.thumbnail_hz)),
+            world_every: every(1.0 / WORLD_REPEAT_S),
         }
     }
 }
@@ -197,6 +202,7 @@ pub async fn run_fleet(
         bail!("a fleet needs at least one vessel");
     }
     let spec = options.world.clone();
+    let world_view = spec.view();
     let datum_msg = spec.file().datum;
     let frame = LocalNed::new(Geodetic::from(datum_msg));
     let config = options.settings.get().clone();
@@ -419,6 +425,10 @@ pub async fn run_fleet(
                 });
                 let score = referees[i].score(pinger);
                 report.bytes += node.task.put(stamp_ns, score).await? as u64;
+                report.messages += 1;
+            }
+            if step.is_multiple_of(schedule.world_every) {
+                report.bytes += node.world.put(stamp_ns, world_view.clone()).await? as u64;
                 report.messages += 1;
             }
             let summary = MissionSummary::of(node.stack.mission());

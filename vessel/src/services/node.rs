@@ -79,6 +79,8 @@ pub struct VesselNode {
     pub acoustic: TypedPublisher<shared::messages::AcousticFix>,
     /// `fleet/{id}/task`: the simulator's referee (a simulated vessel only publishes it).
     pub task: TypedPublisher<shared::mission::TaskScore>,
+    /// `fleet/{id}/world`: the simulated world (a simulated vessel only publishes it).
+    pub world: TypedPublisher<shared::messages::WorldView>,
     /// What could not be decoded.
     pub errors: Arc<InboundErrors>,
     session: zenoh::Session,
@@ -160,6 +162,12 @@ impl VesselNode {
         let task =
             TypedPublisher::declare(&session, keys::telemetry(&id, Topic::Task), Qos::TELEMETRY)
                 .await?;
+        let world = TypedPublisher::declare(
+            &session,
+            keys::telemetry(&id, Topic::World),
+            Qos::BACKGROUND,
+        )
+        .await?;
         let mut cameras = Vec::new();
         for n in 0..stack.settings().get().cameras.len() {
             let n = u8::try_from(n).context("camera index")?;
@@ -190,6 +198,7 @@ impl VesselNode {
             map,
             acoustic,
             task,
+            world,
             cameras,
             errors,
             session,

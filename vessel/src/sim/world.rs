@@ -513,7 +513,35 @@ impl WorldSpec {
         Ok(spec)
     }
 
-    /// The description.
+    /// The world as the simulator publishes it on `fleet/{id}/world`: its name, every
+    /// object's class, colour, position and size, and the pinger's surface position.
+    pub fn view(&self) -> shared::messages::WorldView {
+        let f = &self.file;
+        shared::messages::WorldView {
+            name: f.name.clone(),
+            objects: f
+                .objects
+                .iter()
+                .map(|o| shared::messages::WorldItem {
+                    class: o.kind.class(),
+                    colour: o.colour,
+                    symbol: o.symbol,
+                    position: NorthEast {
+                        north_m: o.north_m,
+                        east_m: o.east_m,
+                    },
+                    radius_m: o.radius_m,
+                    height_m: o.height(),
+                })
+                .collect(),
+            pinger: f.pinger.as_ref().map(|p| NorthEast {
+                north_m: p.north_m,
+                east_m: p.east_m,
+            }),
+        }
+    }
+
+    /// The world file.
     pub fn file(&self) -> &WorldFile {
         &self.file
     }
@@ -766,6 +794,39 @@ mod tests {
             ThrusterConfig::wamv(Side::Left),
             ThrusterConfig::wamv(Side::Right),
         ]
+    }
+
+    #[test]
+    fn the_published_view_holds_every_object_and_the_pinger() {
+        let spec = WorldSpec::default_world();
+        let view = spec.view();
+        let file = spec.file();
+        assert_eq!(view.name, file.name);
+        assert_eq!(view.objects.len(), file.objects.len());
+        for (o, v) in file.objects.iter().zip(&view.objects) {
+            assert_eq!(v.class, o.kind.class());
+            assert_eq!(v.colour, o.colour);
+            assert_eq!(
+                (v.position.north_m, v.position.east_m),
+                (o.north_m, o.east_m)
+            );
+            assert_eq!(v.height_m, o.height());
+        }
+        let pinger = file
+            .pinger
+            .as_ref()
+            .expect("the default world has a pinger");
+        assert_eq!(
+            view.pinger,
+            Some(NorthEast {
+                north_m: pinger.north_m,
+                east_m: pinger.east_m
+            })
+        );
+        // Small enough to repeat every few seconds inside the link budget.
+        let bytes =
+            shared::codec::encode(&shared::codec::Envelope::new(0, 0, 0, view)).expect("encodes");
+        assert!(bytes.len() < 8_000, "{} bytes", bytes.len());
     }
 
     #[test]
