@@ -71,6 +71,8 @@ function onTelemetry(frame) {
   if (frame.topic === 'state') {
     const s = frame.msg.body;
     v.state = s;
+    record(v, 'speed', frame.msg.stamp_ns, [s.speed_mps]);
+    record(v, 'heading', frame.msg.stamp_ns, [(deg(s.yaw_rad) + 360) % 360]);
     v.stateReceivedMs = Date.now();
     if (origin) {
       const [n, e] = origin.toNed(s.position.lat_deg, s.position.lon_deg);
@@ -83,6 +85,13 @@ function onTelemetry(frame) {
     }
   } else if (frame.topic === 'health') {
     v.health = frame.msg.body;
+    const th = v.health.thrusters;
+    if (th.length === 2) record(v, 'thrust', frame.msg.stamp_ns, [th[0].force_n, th[1].force_n]);
+    const est = v.health.estimator;
+    if (est) record(v, 'nis', frame.msg.stamp_ns, PLOTS.nis.series.map((name) => {
+      const k = est.sensors.find((x) => x.sensor === name);
+      return k ? k.nis_last : null;
+    }));
     const d = v.health.datum;
     if (!v.frame || v.frame.latDeg !== d.lat_deg || v.frame.lonDeg !== d.lon_deg) {
       v.frame = new LocalNed(d.lat_deg, d.lon_deg);
@@ -108,6 +117,69 @@ function onTelemetry(frame) {
     showThumbnail(frame.vessel, frame.msg.body);
   }
 }
+
+// ---- live plots: the last minute of the vessel's own time (so a replay's plots follow it) ----
+const PLOT_WINDOW_S = 60;
+const PLOTS = {
+  speed: { title: 'speed m/s', series: ['speed'], colours: ['#3fa7ff'] },
+  heading: { title: 'heading °', series: ['heading'], colours: ['#f0b429'], min: 0, max: 360 },
+  thrust: { title: 'thrust N (L, R)', series: ['left', 'right'], colours: ['#2fbf71', '#e5484d'] },
+  nis: { title: 'NIS gps·lmk·mag', series: ['gps', 'landmark', 'magnetometer'], colours: ['#3fa7ff', '#f0b429', '#cc66ff'], min: 0 },
+};
+function record(v, plot, stampNs, values) {
+  v.plots = v.plots || {};
+  const p = v.plots[plot] = v.plots[plot] || [];
+  const t = stampNs / 1e9;
+  if (p.length && t < p[p.length - 1][0]) p.length = 0;   // time went back: a replay seeking
+  p.push([t, values]);
+  while (p.length && p[0][0] < t - PLOT_WINDOW_S) p.shift();
+}
+function drawPlot(canvasEl, spec, points) {
+  const dpr = devicePixelRatio;
+  const w = canvasEl.clientWidth * dpr, h = canvasEl.clientHeight * dpr;
+  if (canvasEl.width !== w || canvasEl.height !== h) { canvasEl.width = w; canvasEl.height = h; }
+  const c = canvasEl.getContext('2d');
+  c.clearRect(0, 0, w, h);
+  c.fillStyle = '#8aa0b4'; c.font = `${10 * dpr}px system-ui`; c.textAlign = 'left';
+  c.fillText(spec.title, 4 * dpr, 11 * dpr);
+  if (!points || points.length < 2) return;
+  const t1 = points[points.length - 1][0], t0 = t1 - PLOT_WINDOW_S;
+  let lo = spec.min ?? Infinity, hi = spec.max ?? -Infinity;
+  if (spec.min === undefined || spec.max === undefined) {
+    for (const [, vals] of points) for (const x of vals) if (x !== null) {
+      if (spec.min === undefined) lo = Math.min(lo, x);
+      if (spec.max === undefined) hi = Math.max(hi, x);
+    }
+  }
+  if (!(hi > lo)) { hi = lo + 1; }
+  const y = (x) => h - 2 * dpr - (x - lo) / (hi - lo) * (h - 16 * dpr);
+  const x = (t) => (t - t0) / PLOT_WINDOW_S * w;
+  spec.series.forEach((_, k) => {
+    c.strokeStyle = spec.colours[k]; c.lineWidth = 1.5 * dpr; c.beginPath();
+    let pen = false;
+    for (const [t, vals] of points) {
+      const val = vals[k];
+      if (val === null || val === undefined) { pen = false; continue; }
+      if (pen) c.lineTo(x(t), y(val)); else c.moveTo(x(t), y(val));
+      pen = true;
+    }
+    c.stroke();
+  });
+  c.fillStyle = '#8aa0b4'; c.textAlign = 'right';
+  c.fillText(`${hi.toFixed(hi >= 100 ? 0 : 1)}`, w - 3 * dpr, 11 * dpr);
+  c.fillText(`${lo.toFixed(lo <= -100 || lo >= 100 ? 0 : 1)}`, w - 3 * dpr, h - 3 * dpr);
+}
+function drawPlots() {
+  for (const [id, v] of vessels) {
+    const el = document.querySelector(`.vessel[data-vessel="${id}"]`);
+    if (!el) continue;
+    for (const [name, spec] of Object.entries(PLOTS)) {
+      const cv = el.querySelector(`canvas[data-plot="${name}"]`);
+      if (cv) drawPlot(cv, spec, v.plots && v.plots[name]);
+    }
+  }
+}
+setInterval(drawPlots, 250);
 
 // ---- occupancy grid and obstacle hulls (fleet/{id}/map) ----
 // The vessel sends changed 32x32 tiles of i8 log-odds (1/16 per unit), zlib + base64; the
@@ -395,6 +467,7 @@ function renderPanels() {
           <dt>map</dt><dd class="map-summary"></dd>
           <dt>pinger</dt><dd class="acoustic-summary"></dd>
         </dl>
+        <div class="plots">${Object.keys(PLOTS).map((p) => `<canvas data-plot="${p}"></canvas>`).join('')}</div>
         <div class="cameras"></div>
         <div class="actions">
           <button class="arm" data-action="arm" data-vessel="${id}">Arm</button>

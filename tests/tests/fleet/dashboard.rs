@@ -163,6 +163,15 @@ async fn dashboard_shows_the_fleet_and_its_estop_buttons_work() -> anyhow::Resul
         })
         .await?;
         assert!(objects >= 4, "{objects} world objects");
+        // The live plots hold the last seconds of speed, heading and thrust.
+        let js = "const p = window.dashboard.vessels.get('wamv-1').plots; \
+                  return [p.speed.length, p.heading.length, p.thrust.length];";
+        let lens = browser.execute(js, vec![]).await?;
+        let len = |k: usize| lens[k].as_u64().unwrap_or(0);
+        assert!(
+            len(0) > 20 && len(1) > 20 && len(2) > 2,
+            "plot points {lens:?}"
+        );
 
         // Plan two waypoints north of the fleet by clicking the map.
         let button =
