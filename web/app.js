@@ -51,7 +51,7 @@ let planning = null;         // { vessel, points: [[n, e]] } while an operator p
 
 const $ = (sel) => document.querySelector(sel);
 // The dashboard's state, for the browser console and the browser tests.
-window.dashboard = { vessels, layers };
+window.dashboard = { vessels, layers, plan: () => planning, view };
 const canvas = $('#map');
 const ctx = canvas.getContext('2d');
 const tokenInput = $('#token');
@@ -771,10 +771,36 @@ function fitFleet() {
   view.pxPerM = Math.min(r.width, r.height) / (span * 1.6);
 }
 let drag = null;
-canvas.addEventListener('mousedown', (ev) => { drag = { x: ev.clientX, y: ev.clientY, n: view.north, e: view.east, moved: false }; canvas.style.cursor = 'grabbing'; });
+// While planning, a planned waypoint under the pointer (within 10 px) is dragged, and deleted
+// by a right click; anywhere else a drag pans and a click adds a waypoint.
+function plannedPointAt(clientX, clientY) {
+  if (!planning) return -1;
+  const r = canvas.getBoundingClientRect();
+  const dpr = devicePixelRatio;
+  const px = (clientX - r.left) * dpr, py = (clientY - r.top) * dpr;
+  let best = -1, bestD = 10 * dpr;
+  planning.points.forEach(([n, e], i) => {
+    const [x, y] = toScreen(n, e);
+    const d = Math.hypot(x - px, y - py);
+    if (d < bestD) { best = i; bestD = d; }
+  });
+  return best;
+}
+canvas.addEventListener('mousedown', (ev) => {
+  if (ev.button !== 0) return;
+  drag = { x: ev.clientX, y: ev.clientY, n: view.north, e: view.east, moved: false, point: plannedPointAt(ev.clientX, ev.clientY) };
+  canvas.style.cursor = 'grabbing';
+});
+canvas.addEventListener('contextmenu', (ev) => {
+  const k = plannedPointAt(ev.clientX, ev.clientY);
+  if (k < 0) return;
+  ev.preventDefault();
+  planning.points.splice(k, 1);
+  renderPanels();
+});
 window.addEventListener('mouseup', (ev) => {
   // A click (no drag) on the map while planning adds a waypoint there.
-  if (drag && !drag.moved && planning && ev.target === canvas && ev.button === 0) {
+  if (drag && !drag.moved && drag.point < 0 && planning && ev.target === canvas && ev.button === 0) {
     const r = canvas.getBoundingClientRect();
     planning.points.push(toLocal(ev.clientX - r.left, ev.clientY - r.top));
     renderPanels();
@@ -784,7 +810,9 @@ window.addEventListener('mouseup', (ev) => {
 canvas.addEventListener('mousemove', (ev) => {
   const r = canvas.getBoundingClientRect();
   if (drag && Math.hypot(ev.clientX - drag.x, ev.clientY - drag.y) > 4) drag.moved = true;
-  if (drag && drag.moved) {
+  if (drag && drag.moved && drag.point >= 0 && planning && planning.points[drag.point]) {
+    planning.points[drag.point] = toLocal(ev.clientX - r.left, ev.clientY - r.top);
+  } else if (drag && drag.moved) {
     selected = null;
     view.north = drag.n + (ev.clientY - drag.y) / view.pxPerM;
     view.east = drag.e - (ev.clientX - drag.x) / view.pxPerM;

@@ -9,7 +9,9 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
 use fantoccini::Locator;
-use fantoccini::actions::{InputSource, MOUSE_BUTTON_LEFT, MouseActions, PointerAction};
+use fantoccini::actions::{
+    InputSource, MOUSE_BUTTON_LEFT, MOUSE_BUTTON_RIGHT, MouseActions, PointerAction,
+};
 use fleet_tests::{Api, Browser, free_ports, wait_for};
 use ground_station::cli::start;
 use ground_station::station::StationConfig;
@@ -219,6 +221,62 @@ async fn dashboard_shows_the_fleet_and_its_estop_buttons_work() -> anyhow::Resul
         }
         let plan = browser.find(Locator::Css(&button("plan"))).await?;
         assert_eq!(plan.text().await?, "Planning (2)");
+        // A third waypoint, deleted again with a right click; the second dragged 40 px east.
+        let at = |x: f64, y: f64| PointerAction::MoveToElement {
+            element: map.clone(),
+            duration: None,
+            x,
+            y,
+        };
+        let press = |button| PointerAction::Down { button };
+        let release = |button| PointerAction::Up { button };
+        browser
+            .perform_actions(
+                MouseActions::new("mouse".into())
+                    .then(at(60.0, -160.0))
+                    .then(press(MOUSE_BUTTON_LEFT))
+                    .then(release(MOUSE_BUTTON_LEFT)),
+            )
+            .await?;
+        assert_eq!(plan.text().await?, "Planning (3)");
+        browser
+            .perform_actions(
+                MouseActions::new("mouse".into())
+                    .then(at(60.0, -160.0))
+                    .then(press(MOUSE_BUTTON_RIGHT))
+                    .then(release(MOUSE_BUTTON_RIGHT)),
+            )
+            .await?;
+        assert_eq!(plan.text().await?, "Planning (2)", "right click deletes");
+        let second = "const p = window.dashboard.plan().points[1]; return [p[0], p[1]];";
+        let before = browser.execute(second, vec![]).await?;
+        browser
+            .perform_actions(
+                MouseActions::new("mouse".into())
+                    .then(at(0.0, -160.0))
+                    .then(press(MOUSE_BUTTON_LEFT))
+                    .then(PointerAction::MoveBy {
+                        duration: Some(Duration::from_millis(100)),
+                        x: 40.0,
+                        y: 0.0,
+                    })
+                    .then(release(MOUSE_BUTTON_LEFT)),
+            )
+            .await?;
+        let after = browser.execute(second, vec![]).await?;
+        let px_per_m = browser
+            .execute("return window.dashboard.view.pxPerM;", vec![])
+            .await?
+            .as_f64()
+            .unwrap_or(1.0);
+        let moved_east = after[1].as_f64().unwrap_or(0.0) - before[1].as_f64().unwrap_or(0.0);
+        let moved_north = after[0].as_f64().unwrap_or(0.0) - before[0].as_f64().unwrap_or(0.0);
+        assert!(
+            (moved_east - 40.0 / px_per_m).abs() < 2.0 / px_per_m
+                && moved_north.abs() < 2.0 / px_per_m,
+            "dragged by ({moved_north}, {moved_east}) m at {px_per_m} px/m"
+        );
+        assert_eq!(plan.text().await?, "Planning (2)", "a drag adds nothing");
         // Disarmed: the vessel refuses, and the operator sees why.
         browser
             .find(Locator::Css(&button("send-mission")))
