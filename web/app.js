@@ -46,7 +46,7 @@ let view = { north: 0, east: 0, pxPerM: 4 };
 let fitted = false;
 let selected = null;
 let wsOpen = false;
-const layers = { grid: true, hulls: true, detections: true, acoustic: true, world: true };
+const layers = { grid: true, hulls: true, detections: true, acoustic: true, world: true, fence: true, paths: true, trails: true, uncertainty: true };
 let planning = null;         // { vessel, points: [[n, e]] } while an operator plans a mission (map frame)
 
 const $ = (sel) => document.querySelector(sel);
@@ -862,7 +862,7 @@ function drawGrid() {
 function drawUncertainty(v) {
   const dpr = devicePixelRatio;
   const s = v.state;
-  if (!s || !s.horizontal_covariance_m2) return;
+  if (!layers.uncertainty || !s || !s.horizontal_covariance_m2) return;
   const [a, b, c] = s.horizontal_covariance_m2;
   const mid = (a + c) / 2, rad2 = Math.sqrt(((a - c) / 2) ** 2 + b * b);
   const k = Math.sqrt(5.991); // χ²(2) at 95 %
@@ -887,7 +887,7 @@ function drawUncertainty(v) {
 
 function drawVessel(id, v) {
   const dpr = devicePixelRatio;
-  if (v.trail.length > 1) {
+  if (layers.trails && v.trail.length > 1) {
     ctx.strokeStyle = v.colour; ctx.globalAlpha = 0.5; ctx.lineWidth = 1.5 * dpr;
     ctx.beginPath();
     v.trail.forEach(([n, e], i) => { const [x, y] = toScreen(n, e); i ? ctx.lineTo(x, y) : ctx.moveTo(x, y); });
@@ -923,11 +923,12 @@ function drawMission(v) {
   const dpr = devicePixelRatio;
   const m = v.mission;
   const toMap = (p) => vesselToMap(v, p.north_m, p.east_m);
-  if (m && m.geofence && m.geofence.length > 2) {
+  if (layers.fence && m && m.geofence && m.geofence.length > 2) {
     const fence = m.geofence.map(toMap).filter(Boolean);
     ctx.strokeStyle = 'rgba(240,180,41,0.7)'; ctx.lineWidth = 1.5 * dpr; ctx.setLineDash([8 * dpr, 6 * dpr]);
     drawPolyline(fence, true); ctx.setLineDash([]);
   }
+  if (!layers.paths) return;
   if (v.path && v.path.waypoints.length > 1 && m && m.kind !== 'idle') {
     ctx.strokeStyle = v.colour; ctx.lineWidth = 2 * dpr; ctx.setLineDash([4 * dpr, 4 * dpr]);
     drawPolyline(v.path.waypoints.map(toMap).filter(Boolean), false); ctx.setLineDash([]);

@@ -165,6 +165,15 @@ async fn dashboard_shows_the_fleet_and_its_estop_buttons_work() -> anyhow::Resul
         })
         .await?;
         assert!(objects >= 4, "{objects} world objects");
+        // Layers toggle from their boxes.
+        for layer in ["detections", "trails"] {
+            let boxed = format!("#layers input[data-layer=\"{layer}\"]");
+            let js = format!("return window.dashboard.layers['{layer}'];");
+            browser.find(Locator::Css(&boxed)).await?.click().await?;
+            assert_eq!(browser.execute(&js, vec![]).await?, false, "{layer} off");
+            browser.find(Locator::Css(&boxed)).await?.click().await?;
+            assert_eq!(browser.execute(&js, vec![]).await?, true, "{layer} on");
+        }
         // The live plots hold the last seconds of speed, heading and thrust.
         let js = "const p = window.dashboard.vessels.get('wamv-1').plots; \
                   return [p.speed.length, p.heading.length, p.thrust.length];";
