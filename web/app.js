@@ -438,7 +438,14 @@ function safetyBadge(s) {
   return '<span class="badge dim">DISARMED</span>';
 }
 function renderPanels() {
+  const alarms = renderVesselPanels();
+  const a = $('#alarm');
+  a.hidden = alarms.length === 0;
+  a.textContent = alarms.length ? `⚠ ${alarms.join(' · ')}` : '';
+}
+function renderVesselPanels() {
   const pane = $('#vessels');
+  const alarms = [];
   for (const [id, v] of vessels) {
     const s = v.summary;
     if (!s) continue;
@@ -525,6 +532,9 @@ function renderPanels() {
     }
     const stale = !s.alive || s.state_age_s === null || s.state_age_s > STALE_S;
     el.classList.toggle('stale', stale);
+    if (!s.alive) alarms.push(`${id} lost`);
+    else if (stale) alarms.push(`${id} telemetry ${s.state_age_s === null ? 'missing' : `${s.state_age_s.toFixed(1)} s old`}`);
+    else if (s.heartbeat_age_s !== null && s.heartbeat_age_s > 0.5) alarms.push(`${id} heartbeat ${s.heartbeat_age_s.toFixed(1)} s old`);
     el.classList.toggle('selected', selected === id);
     el.dataset.armed = s.armed; el.dataset.killed = s.killed; el.dataset.alive = s.alive;
     el.querySelector('.safety').innerHTML = safetyBadge(s) + (s.estop_requested ? ' <span class="badge warn">E-STOP SENT</span>' : '');
@@ -562,6 +572,7 @@ function renderPanels() {
     el.querySelector('[data-action="plan"]').textContent = planningThis ? `Planning (${planning.points.length})` : 'Plan';
     el.querySelector('[data-action="send-mission"]').disabled = !(planningThis && planning.points.length);
   }
+  return alarms;
 }
 function missionText(s, m) {
   if (!s.mission) return '—';

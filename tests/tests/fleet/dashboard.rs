@@ -174,15 +174,15 @@ async fn dashboard_shows_the_fleet_and_its_estop_buttons_work() -> anyhow::Resul
             browser.find(Locator::Css(&boxed)).await?.click().await?;
             assert_eq!(browser.execute(&js, vec![]).await?, true, "{layer} on");
         }
-        // The live plots hold the last seconds of speed, heading and thrust.
-        let js = "const p = window.dashboard.vessels.get('wamv-1').plots; \
-                  return [p.speed.length, p.heading.length, p.thrust.length];";
-        let lens = browser.execute(js, vec![]).await?;
-        let len = |k: usize| lens[k].as_u64().unwrap_or(0);
-        assert!(
-            len(0) > 20 && len(1) > 20 && len(2) > 2,
-            "plot points {lens:?}"
-        );
+        // The live plots fill with the last seconds of speed, heading and thrust.
+        wait_for(Duration::from_secs(15), "plot points", || async {
+            let js = "const p = window.dashboard.vessels.get('wamv-1').plots; \
+                      return [p.speed.length, p.heading.length, p.thrust.length];";
+            let lens = browser.execute(js, vec![]).await.ok()?;
+            let len = |k: usize| lens[k].as_u64().unwrap_or(0);
+            (len(0) > 20 && len(1) > 20 && len(2) > 2).then_some(())
+        })
+        .await?;
 
         // Plan two waypoints north of the fleet by clicking the map.
         let button =
@@ -435,6 +435,19 @@ async fn dashboard_shows_the_fleet_and_its_estop_buttons_work() -> anyhow::Resul
                 .any(|m| m.topic == "fleet/wamv-1/cmd/mission"),
             "the mission sent from the map is in the recording"
         );
+
+        // The fleet stops: the header raises the alarm for each vessel.
+        stop.store(true, Ordering::Relaxed);
+        let alarm = wait_for(Duration::from_secs(15), "the stale alarm", || async {
+            let el = browser
+                .find(Locator::Css("#alarm:not([hidden])"))
+                .await
+                .ok()?;
+            let text = el.text().await.ok()?;
+            (text.contains("wamv-1") && text.contains("wamv-2")).then_some(text)
+        })
+        .await?;
+        eprintln!("alarm: {alarm}");
         anyhow::Ok(())
     }
     .await;
