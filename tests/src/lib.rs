@@ -201,6 +201,19 @@ pub struct Browser {
     profile: std::path::PathBuf,
 }
 
+impl Drop for Browser {
+    /// A test that panics never reaches [`Browser::close`]; killing ChromeDriver leaves its
+    /// Chromium running, holding the test's stdout open (a pipe reading it never ends). Kill
+    /// every process of this profile.
+    fn drop(&mut self) {
+        let _ = std::process::Command::new("pkill")
+            .arg("-f")
+            .arg(format!("user-data-dir={}", self.profile.display()))
+            .status();
+        let _ = std::fs::remove_dir_all(&self.profile);
+    }
+}
+
 impl Browser {
     /// Start ChromeDriver and a headless Chromium window of 1400 × 850; `None` (with the loud
     /// notice of [`require_tool`]) where either is missing.
@@ -247,7 +260,6 @@ impl Browser {
 
     /// Close the window, stop the driver and remove the profile.
     pub async fn close(self) {
-        let _ = self.client.close().await;
-        let _ = std::fs::remove_dir_all(&self.profile);
+        let _ = self.client.clone().close().await;
     }
 }
