@@ -144,6 +144,9 @@ impl<W: Write + Seek> SessionWriter<W> {
             .library(concat!("ground-station ", env!("CARGO_PKG_VERSION")))
             .compression(Some(mcap::Compression::Zstd))
             .compression_level(1)
+            // Large enough that zstd's workers get whole jobs under a burst; in normal
+            // traffic the one-second flush closes chunks long before (BENCHMARKS.md).
+            .chunk_size(Some(16 << 20))
             .create(out)
             .map_err(fail)?;
         let native_schemas = shared::schema::all()
