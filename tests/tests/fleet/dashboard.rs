@@ -1,7 +1,7 @@
 //! The dashboard in a real browser: headless Chromium through ChromeDriver loads the page
 //! served by a running station with a simulated fleet, sees the vessels appear, plans a
 //! mission by clicking the map (refused while disarmed, with the vessel's reason shown; sent
-//! once armed), and presses e-stop, one vessel's and then the all-vessels button. On the way
+//! once armed), and presses e-stop, one vessel's button and then Space for all. On the way
 //! it checks that the vessels' camera thumbnails and detections reach the panel.
 
 use std::sync::Arc;
@@ -373,10 +373,11 @@ async fn dashboard_shows_the_fleet_and_its_estop_buttons_work() -> anyhow::Resul
         let other = api.vessel("wamv-2").await.expect("wamv-2 row");
         assert_eq!(other["killed"], false, "only wamv-1 was stopped: {other}");
 
+        // E-stop every vessel from the keyboard: Space anywhere but in the token box.
         browser
-            .find(Locator::Id("estop-all"))
+            .find(Locator::Css("body"))
             .await?
-            .click()
+            .send_keys(" ")
             .await?;
         wait_for(
             Duration::from_secs(10),
