@@ -224,7 +224,8 @@ impl LinkModel {
     /// (`f64::INFINITY` while the link is cut until further notice). Times never run
     /// backwards (TCP delivers in order).
     pub fn deliver_at(&mut self, now_s: f64, bytes: usize) -> f64 {
-        let p = self.profile.clone();
+        // The profile's numbers, copied out so the state below can change while they are read.
+        let p = LinkNumbers::of(&self.profile);
         let serialise_s = bytes as f64 * 8.0 / (p.bandwidth_kbit_s * 1000.0);
         let start = self.up_at(now_s.max(self.wire_free_s));
         let sent = start + serialise_s;
@@ -258,6 +259,33 @@ impl LinkModel {
         let arrive = arrive.max(self.last_delivery_s);
         self.last_delivery_s = arrive;
         arrive
+    }
+}
+
+/// The figures of a profile [`LinkModel::deliver_at`] reads per segment (a copy, without the
+/// name).
+#[derive(Debug, Clone, Copy)]
+struct LinkNumbers {
+    bandwidth_kbit_s: f64,
+    latency_ms: f64,
+    jitter_ms: f64,
+    burst_start: f64,
+    burst_end: f64,
+    loss_in_burst: f64,
+    retransmit_ms: f64,
+}
+
+impl LinkNumbers {
+    fn of(p: &LinkProfile) -> Self {
+        Self {
+            bandwidth_kbit_s: p.bandwidth_kbit_s,
+            latency_ms: p.latency_ms,
+            jitter_ms: p.jitter_ms,
+            burst_start: p.burst_start,
+            burst_end: p.burst_end,
+            loss_in_burst: p.loss_in_burst,
+            retransmit_ms: p.retransmit_ms,
+        }
     }
 }
 

@@ -275,15 +275,19 @@ impl<W: Write + Seek> SessionWriter<W> {
             self.stats.skipped += 1;
             return Ok(());
         };
-        let Some((kind, schema)) = self
-            .native_schemas
-            .get_key_value(stamp.kind.as_str())
-            .map(|(k, s)| (*k, s.clone()))
-        else {
+        let Some((kind, _)) = self.native_schemas.get_key_value(stamp.kind.as_str()) else {
             self.stats.skipped += 1;
             return Ok(());
         };
-        let channel = self.channel_id(key, &format!("fleet.{kind}"), &schema, Some(vessel))?;
+        // The schema text is only needed (and copied) for a channel's first message.
+        let channel = match self.channel_ids.get(key) {
+            Some(id) => *id,
+            None => {
+                let kind = *kind;
+                let schema = self.native_schemas[kind].clone();
+                self.channel_id(key, &format!("fleet.{kind}"), &schema, Some(vessel))?
+            }
+        };
         // MCAP sequences are 32-bit; the envelope's counts on past them modulo 2³².
         self.write_message(
             channel,
