@@ -5,6 +5,7 @@
 
 mod dashboard;
 mod estop;
+mod estop_trials;
 mod link;
 mod recording;
 mod referee;
