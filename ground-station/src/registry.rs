@@ -230,6 +230,21 @@ pub struct FleetRegistry {
     configured_origin: Option<LocalNed>,
     version: u64,
     epoch: u64,
+    strays: StrayCounts,
+}
+
+/// The most vessels one station tracks; samples from further ids are counted and dropped, so
+/// a flood of invented ids cannot grow the station without bound.
+pub const MAX_VESSELS: usize = 256;
+
+/// Samples that did not reach any vessel's record.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
+pub struct StrayCounts {
+    /// Undecodable samples under an id the station did not know: dropped without creating a
+    /// vessel (a vessel joins with a valid message or its liveliness token).
+    pub malformed_from_unknown: u64,
+    /// Samples from new ids once [`MAX_VESSELS`] are known.
+    pub over_capacity: u64,
 }
 
 /// What [`FleetRegistry::on_message`] made of a sample.
@@ -241,6 +256,8 @@ pub enum Ingest {
     Rejected(DecodeError),
     /// A topic this station does not decode (stored raw for the dashboard).
     StoredRaw,
+    /// From a new id while the station already tracks [`MAX_VESSELS`]; counted and dropped.
+    Dropped,
 }
 
 impl FleetRegistry {
@@ -273,6 +290,7 @@ impl FleetRegistry {
             version: self.version + 1,
             epoch: self.epoch + 1,
             vessels: BTreeMap::new(),
+            strays: StrayCounts::default(),
         };
     }
 
@@ -300,8 +318,17 @@ impl FleetRegistry {
         self.vessels.get(id)
     }
 
+    /// Samples that reached no vessel.
+    pub fn strays(&self) -> StrayCounts {
+        self.strays
+    }
+
     /// Liveliness token appeared (`true`) or went (`false`).
     pub fn on_liveliness(&mut self, id: VesselId, alive: bool) {
+        if !self.vessels.contains_key(&id) && self.vessels.len() >= MAX_VESSELS {
+            self.strays.over_capacity += 1;
+            return;
+        }
         self.vessels.entry(id).or_default().alive = alive;
         self.version += 1;
     }
@@ -335,6 +362,20 @@ impl FleetRegistry {
         topic: Topic,
         payload: &[u8],
     ) -> Ingest {
+        let known = self.vessels.contains_key(id);
+        if !known && self.vessels.len() >= MAX_VESSELS {
+            self.strays.over_capacity += 1;
+            return Ingest::Dropped;
+        }
+        let ingest = self.ingest(now_ns, id, topic, payload);
+        if !known && matches!(ingest, Ingest::Rejected(_)) {
+            self.vessels.remove(id);
+            self.strays.malformed_from_unknown += 1;
+        }
+        ingest
+    }
+
+    fn ingest(&mut self, now_ns: i64, id: &VesselId, topic: Topic, payload: &[u8]) -> Ingest {
         let record = self.vessels.entry(id.clone()).or_default();
         let suffix = topic.suffix();
         // Decode what the station uses; every other topic must at least be a valid envelope.
@@ -552,6 +593,7 @@ mod tests {
                 simulated: true,
                 steering_by: None,
                 estimator: None,
+                rejected: None,
             },
         ))
         .expect("encodes")
@@ -661,6 +703,48 @@ mod tests {
         assert_eq!(rec.state, before);
         assert_eq!(rec.decode_errors, 3);
         assert_eq!(rec.link.summary(1).received_total, 1);
+    }
+
+    #[test]
+    fn garbage_under_an_unknown_id_creates_no_vessel() {
+        let mut r = FleetRegistry::new(None);
+        let ghost = VesselId::new("ghost-1").expect("id");
+        let v = r.version();
+        assert!(matches!(
+            r.on_message(0, &ghost, Topic::State, b"{\"schema\":1"),
+            Ingest::Rejected(_)
+        ));
+        assert!(r.get(&ghost).is_none());
+        assert!(r.summaries(0).is_empty());
+        assert_eq!(r.strays().malformed_from_unknown, 1);
+        assert!(r.changed_since(v).is_empty());
+        // A valid message does make it known, and later garbage counts against it.
+        r.on_message(1, &ghost, Topic::State, &state_payload(0, 0, 1.0));
+        r.on_message(2, &ghost, Topic::State, b"null");
+        assert_eq!(r.get(&ghost).expect("known").decode_errors, 1);
+        assert_eq!(r.strays().malformed_from_unknown, 1);
+    }
+
+    #[test]
+    fn new_ids_beyond_the_capacity_are_counted_and_dropped() {
+        let mut r = FleetRegistry::new(None);
+        for i in 0..MAX_VESSELS {
+            r.on_liveliness(VesselId::simulated(i), true);
+        }
+        let extra = VesselId::simulated(MAX_VESSELS);
+        assert!(matches!(
+            r.on_message(0, &extra, Topic::State, &state_payload(0, 0, 1.0)),
+            Ingest::Dropped
+        ));
+        r.on_liveliness(extra.clone(), true);
+        assert!(r.get(&extra).is_none());
+        assert_eq!(r.strays().over_capacity, 2);
+        // Known vessels still update.
+        let first = VesselId::simulated(0);
+        assert!(matches!(
+            r.on_message(1, &first, Topic::State, &state_payload(0, 0, 1.0)),
+            Ingest::Stored
+        ));
     }
 
     #[test]

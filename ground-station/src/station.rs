@@ -139,7 +139,7 @@ impl Station {
                 s.changes.send_replace(version);
                 // What the registry refused is counted there and not recorded: every recorded
                 // message is valid against its channel's schema.
-                if !matches!(ingest, Ingest::Rejected(_)) {
+                if matches!(ingest, Ingest::Stored | Ingest::StoredRaw) {
                     s.recorder.observe(now, || Observation::Telemetry {
                         id,
                         topic,

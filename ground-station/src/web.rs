@@ -209,6 +209,7 @@ fn fleet_json(station: &Station) -> serde_json::Value {
         "epoch": reg.epoch(),
         "origin": reg.origin().map(GeodeticPosition::from),
         "vessels": reg.summaries(now),
+        "strays": reg.strays(),
     });
     if let Some(r) = replay {
         fleet["replay"] = json!(r);

@@ -395,6 +395,10 @@ mod tests {
                 gps_resets: 0,
                 failures: 0,
             }),
+            rejected: Some(InboundRejects {
+                heartbeats: 2,
+                commands: 1,
+            }),
         });
         round_trip(CameraFrame {
             camera: 0,

@@ -458,6 +458,19 @@ pub struct Health {
     /// The navigation filter's health, once it runs.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub estimator: Option<EstimatorHealth>,
+    /// Inbound samples the vessel could not decode and dropped, since it started.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rejected: Option<InboundRejects>,
+}
+
+/// Counts of undecodable samples a vessel received and dropped.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct InboundRejects {
+    /// On `heartbeat`.
+    pub heartbeats: u64,
+    /// On `cmd/**` (each answered with a refusal).
+    pub commands: u64,
 }
 
 /// Innovation statistics of one sensor in the navigation filter.

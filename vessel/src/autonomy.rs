@@ -1150,6 +1150,8 @@ impl VesselStack {
                     failures: s.failures,
                 }
             }),
+            // The node's decoders count these; the shell fills them in.
+            rejected: None,
         }
     }
 }

@@ -414,7 +414,8 @@ pub async fn run_fleet(
             let periodic = step.is_multiple_of(schedule.health_every);
             if flags != last_flags[i] || periodic {
                 last_flags[i] = flags;
-                let health = node.stack.health(now_link);
+                let mut health = node.stack.health(now_link);
+                health.rejected = Some(node.errors.rejects());
                 report.bytes += node.health.put(stamp_ns, health).await? as u64;
                 report.messages += 1;
             }

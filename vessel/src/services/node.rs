@@ -11,8 +11,8 @@ use shared::bus::{Qos, TypedPublisher, encoding};
 use shared::codec::{Envelope, Sequencer, decode, encode, wall_clock_ns};
 use shared::keys::{self, ParsedKey, Topic};
 use shared::messages::{
-    CameraFrame, Command, CommandReply, Detections, Health, Heartbeat, MapUpdate, PlannedPath,
-    VesselState,
+    CameraFrame, Command, CommandReply, Detections, Health, Heartbeat, InboundRejects, MapUpdate,
+    PlannedPath, VesselState,
 };
 use shared::mission::MissionStatus;
 use tokio::sync::{mpsc, oneshot};
@@ -52,6 +52,16 @@ pub struct InboundErrors {
     pub bad_heartbeats: AtomicU64,
     /// Commands that failed to decode or did not match their key.
     pub bad_commands: AtomicU64,
+}
+
+impl InboundErrors {
+    /// The counts, as `health` reports them.
+    pub fn rejects(&self) -> InboundRejects {
+        InboundRejects {
+            heartbeats: self.bad_heartbeats.load(Ordering::Relaxed),
+            commands: self.bad_commands.load(Ordering::Relaxed),
+        }
+    }
 }
 
 /// One vessel on the bus.
