@@ -165,17 +165,7 @@ pub async fn serve(
         station: station.clone(),
         operator_token: operator_token.clone(),
     });
-    // Telemetry frames are small and latency matters more than packet count: no Nagle.
-    let listener = axum::serve::ListenerExt::tap_io(listener, |tcp| {
-        if let Err(e) = tcp.set_nodelay(true) {
-            tracing::debug!("TCP_NODELAY: {e}");
-        }
-    });
-    let server = tokio::spawn(async move {
-        if let Err(e) = axum::serve(listener, router).await {
-            tracing::error!("HTTP server stopped: {e}");
-        }
-    });
+    let server = tokio::spawn(crate::web::serve_http(listener, router));
     Ok(RunningStation {
         station,
         http,

@@ -97,6 +97,109 @@ impl IntoResponse for ApiError {
     }
 }
 
+/// The largest request body the API reads: a mission of the most waypoints allowed is ~20 kB.
+pub const MAX_BODY_BYTES: usize = 64 * 1024;
+/// The longest a request may take from its headers to its answer (a command waits at most
+/// 1.5 s for its vessel): a client that sends its body slowly gets 408.
+pub const REQUEST_TIMEOUT: Duration = Duration::from_secs(10);
+/// The longest a client may take to send a request's headers before the connection closes.
+pub const HEADER_READ_TIMEOUT: Duration = Duration::from_secs(10);
+/// The most connections served at once; further clients wait in the listen queue.
+pub const MAX_CONNECTIONS: usize = 512;
+
+/// Serve `router` on `listener` over HTTP/1.1 (with WebSocket upgrades) until the task is
+/// dropped: no Nagle (telemetry frames are small and latency matters more than packet
+/// count), [`HEADER_READ_TIMEOUT`] per request, at most [`MAX_CONNECTIONS`] at once.
+pub async fn serve_http(listener: tokio::net::TcpListener, router: Router) {
+    let slots = Arc::new(tokio::sync::Semaphore::new(MAX_CONNECTIONS));
+    loop {
+        let Ok(permit) = slots.clone().acquire_owned().await else {
+            return;
+        };
+        let tcp = match listener.accept().await {
+            Ok((tcp, _)) => tcp,
+            Err(e) => {
+                // Out of file descriptors and the like: back off instead of spinning.
+                tracing::warn!("accepting an HTTP connection: {e}");
+                tokio::time::sleep(Duration::from_millis(100)).await;
+                continue;
+            }
+        };
+        if let Err(e) = tcp.set_nodelay(true) {
+            tracing::debug!("TCP_NODELAY: {e}");
+        }
+        let service = hyper_util::service::TowerToHyperService::new(router.clone());
+        tokio::spawn(async move {
+            let connection = hyper::server::conn::http1::Builder::new()
+                .timer(hyper_util::rt::TokioTimer::new())
+                .header_read_timeout(HEADER_READ_TIMEOUT)
+                .serve_connection(hyper_util::rt::TokioIo::new(tcp), service)
+                .with_upgrades();
+            if let Err(e) = connection.await {
+                tracing::debug!("HTTP connection ended: {e}");
+            }
+            drop(permit);
+        });
+    }
+}
+
+/// Every request: a body announced over [`MAX_BODY_BYTES`] refused at once (413), answered
+/// within [`REQUEST_TIMEOUT`] (408 otherwise), and every API error
+/// as JSON `{"error"}`, including those axum produces itself (no route, wrong method, body
+/// too large, wrong content).
+async fn guard(request: axum::extract::Request, next: axum::middleware::Next) -> Response {
+    let api = request.uri().path().starts_with("/api/");
+    let announced = request
+        .headers()
+        .get(header::CONTENT_LENGTH)
+        .and_then(|v| v.to_str().ok()?.parse::<u64>().ok());
+    if announced.is_some_and(|n| n > MAX_BODY_BYTES as u64) {
+        // Refused before a byte of it is read (the extractors' own limit only trips once
+        // the body has arrived, or a slow sender has held the request for its timeout).
+        let error = format!("length limit exceeded: bodies are at most {MAX_BODY_BYTES} bytes");
+        return (
+            StatusCode::PAYLOAD_TOO_LARGE,
+            axum::Json(json!({ "error": error })),
+        )
+            .into_response();
+    }
+    let Ok(response) = tokio::time::timeout(REQUEST_TIMEOUT, next.run(request)).await else {
+        let error = format!(
+            "the request was not complete and answered within {} s",
+            REQUEST_TIMEOUT.as_secs()
+        );
+        return (
+            StatusCode::REQUEST_TIMEOUT,
+            axum::Json(json!({ "error": error })),
+        )
+            .into_response();
+    };
+    let status = response.status();
+    let is_json = response
+        .headers()
+        .get(header::CONTENT_TYPE)
+        .is_some_and(|v| v.as_bytes().starts_with(b"application/json"));
+    if !api || is_json || !(status.is_client_error() || status.is_server_error()) {
+        return response;
+    }
+    let (parts, body) = response.into_parts();
+    let text = axum::body::to_bytes(body, 4096).await.unwrap_or_default();
+    let mut error = String::from_utf8_lossy(&text).trim().to_owned();
+    if error.is_empty() {
+        error = status
+            .canonical_reason()
+            .unwrap_or("request refused")
+            .to_lowercase();
+    }
+    let mut out = (status, axum::Json(json!({ "error": error }))).into_response();
+    for (name, value) in &parts.headers {
+        if name != header::CONTENT_TYPE && name != header::CONTENT_LENGTH {
+            out.headers_mut().insert(name.clone(), value.clone());
+        }
+    }
+    out
+}
+
 /// The router.
 pub fn app(state: AppState) -> Router {
     Router::new()
@@ -120,7 +223,14 @@ pub fn app(state: AppState) -> Router {
         .route("/api/recordings/{file}", get(recording_file))
         .route("/api/replay", get(replay_status).post(replay_control))
         .route("/ws", get(ws))
+        .fallback(no_route)
+        .layer(axum::extract::DefaultBodyLimit::max(MAX_BODY_BYTES))
+        .layer(axum::middleware::from_fn(guard))
         .with_state(state)
+}
+
+async fn no_route(uri: axum::http::Uri) -> ApiError {
+    ApiError::NotFound(format!("no such page or endpoint: {}", uri.path()))
 }
 
 async fn index() -> impl IntoResponse {
