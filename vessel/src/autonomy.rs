@@ -29,7 +29,7 @@ use crate::guidance::route::RoutePlanner;
 use crate::guidance::trajectory::Pose2;
 use crate::mapping::ObstacleMap;
 use crate::mission::{Mission, MissionRefusal};
-use crate::safety::{ArmRefusal, HeartbeatMonitor, SafetyState};
+use crate::safety::{AfterKill, ArmRefusal, HeartbeatMonitor, SafetyState};
 use crate::sim::sensors::Readings;
 use crate::thrust::{PropellerModel, ThrusterDemand, ThrusterReading};
 use crate::vision::pipeline::VisionDetection;
@@ -142,6 +142,8 @@ pub struct VesselStack {
     navigator: Navigator,
     remote: Option<RemoteSetpoint>,
     nav: Option<PlanarMotion>,
+    /// A kill paused the mission (`safety.after_kill = "resume"`): the re-arm resumes it.
+    paused_by_kill: bool,
     autonomous_last_step: bool,
     allocation: Option<Allocation>,
     output: ActuatorOutput,
@@ -224,6 +226,7 @@ impl VesselStack {
             site,
             remote: None,
             nav: None,
+            paused_by_kill: false,
             autonomous_last_step: false,
             allocation: None,
             output: ActuatorOutput {
@@ -761,6 +764,16 @@ impl VesselStack {
             Command::Arm => {
                 self.safety.on_arm(link_s)?;
                 self.remote = None;
+                if std::mem::take(&mut self.paused_by_kill)
+                    && let Some(nav) = self.nav
+                    && let Err(e) = self.mission.resume(Pose2::of(&nav))
+                {
+                    // Armed all the same: the mission stays paused, holding, for the operator.
+                    tracing::warn!(
+                        "{}: the mission paused by the kill cannot resume: {e}",
+                        self.id
+                    );
+                }
             }
             Command::Estop => {
                 self.safety.on_estop();
@@ -1033,7 +1046,20 @@ impl VesselStack {
                 SafetyState::Killed(KillReason::HeartbeatLost) => "killed: heartbeat lost",
                 _ => "disarmed",
             };
-            self.mission.stop(why);
+            let killed = matches!(self.safety.state(), SafetyState::Killed(_));
+            let resume = killed && self.settings.get().safety.after_kill == AfterKill::Resume;
+            if resume && self.mission.is_paused() {
+                // Paused by this kill (or by the operator before it): kept as it is.
+            } else if resume
+                && self.mission.is_active()
+                && let Some(nav) = self.nav
+                && self.mission.pause(Pose2::of(&nav)).is_ok()
+            {
+                self.paused_by_kill = true;
+            } else {
+                self.paused_by_kill = false;
+                self.mission.stop(why);
+            }
             for (d, s) in self.output.demands.iter_mut().zip(&mut self.output.status) {
                 d.speed_radps = 0.0;
                 s.force_n = 0.0;
@@ -1284,6 +1310,89 @@ mod tests {
             !s.control_step(0.6, 0.6, None, &[ThrusterReading::default(); 2])
                 .powered
         );
+    }
+
+    /// A stack steering by the simulated truth, with `after_kill`, armed and on its way to a
+    /// waypoint 30 m north: the stack and the link time reached.
+    fn on_a_mission(after_kill: AfterKill) -> (VesselStack, f64) {
+        let mut c = crate::config::VesselConfig::default();
+        c.navigation = NavigationSource::Truth;
+        c.safety.after_kill = after_kill;
+        let mut s = VesselStack::new(
+            VesselId::simulated(0),
+            c.validate().expect("valid"),
+            test_site(),
+        )
+        .expect("builds");
+        let at_origin = PlanarMotion {
+            q: nalgebra::Vector3::zeros(),
+            q_dot: nalgebra::Vector3::zeros(),
+        };
+        let r = [ThrusterReading::default(); 2];
+        s.on_heartbeat(0.0, &hb(false));
+        s.control_step(0.0, 0.0, Some(at_origin), &r);
+        s.on_command(0.0, &Command::Arm).expect("arms");
+        let go = Command::Mission {
+            mission: MissionSpec::Waypoints {
+                waypoints: vec![shared::mission::Waypoint::Local(
+                    shared::mission::LocalWaypoint {
+                        north_m: 30.0,
+                        east_m: 0.0,
+                        yaw_rad: None,
+                    },
+                )],
+            },
+        };
+        s.on_command(0.0, &go).expect("mission starts");
+        s.control_step(0.05, 0.05, Some(at_origin), &r);
+        assert_eq!(s.mission().kind(), shared::mission::MissionKind::Waypoints);
+        (s, 0.05)
+    }
+
+    #[test]
+    fn a_kill_aborts_the_mission_or_pauses_it_for_the_re_arm_as_configured() {
+        let r = [ThrusterReading::default(); 2];
+        let moved = PlanarMotion {
+            q: nalgebra::Vector3::new(5.0, 0.0, 0.0),
+            q_dot: nalgebra::Vector3::zeros(),
+        };
+        // Abort (the default): killed by heartbeat loss, re-armed, idle.
+        let (mut s, t) = on_a_mission(AfterKill::Abort);
+        let out = s.control_step(t + 0.6, t + 0.6, Some(moved), &r);
+        assert!(!out.powered);
+        assert!(!s.mission().is_active());
+        s.on_heartbeat(1.0, &hb(false));
+        s.on_command(1.0, &Command::Arm).expect("re-arms");
+        assert!(!s.mission().is_active(), "an aborted mission stays ended");
+
+        // Resume: paused while killed (no thrust), resumed by the operator's re-arm.
+        let (mut s, t) = on_a_mission(AfterKill::Resume);
+        let out = s.control_step(t + 0.6, t + 0.6, Some(moved), &r);
+        assert!(!out.powered, "killed means no thrust, whatever the mission");
+        assert!(s.mission().is_paused());
+        // Heartbeats return: still killed and paused until the operator re-arms.
+        s.on_heartbeat(1.0, &hb(false));
+        let out = s.control_step(1.0, 1.0, Some(moved), &r);
+        assert!(!out.powered && s.mission().is_paused());
+        s.on_command(1.0, &Command::Arm).expect("re-arms");
+        assert!(!s.mission().is_paused());
+        assert_eq!(s.mission().kind(), shared::mission::MissionKind::Waypoints);
+        let out = s.control_step(1.05, 1.05, Some(moved), &r);
+        assert!(out.powered);
+        assert_eq!(s.mission().target().map(|p| p.north_m), Some(30.0));
+
+        // An e-stop pauses the same way; a mission the operator paused stays paused.
+        s.on_command(
+            1.1,
+            &Command::Mission {
+                mission: MissionSpec::Pause,
+            },
+        )
+        .expect("pauses");
+        s.on_command(1.1, &Command::Estop).expect("e-stop");
+        s.on_heartbeat(1.2, &hb(false));
+        s.on_command(1.2, &Command::Arm).expect("re-arms");
+        assert!(s.mission().is_paused(), "the operator's pause is kept");
     }
 
     #[test]

@@ -28,14 +28,31 @@ use shared::messages::KillReason;
 pub struct SafetyConfig {
     /// Kill when no heartbeat arrived for this long, seconds. RobotX and ARCHITECTURE.md: 0.5 s.
     pub heartbeat_timeout_s: f64,
+    /// What a kill does to the running mission.
+    #[serde(default)]
+    pub after_kill: AfterKill,
 }
 
 impl Default for SafetyConfig {
     fn default() -> Self {
         Self {
             heartbeat_timeout_s: 0.5,
+            after_kill: AfterKill::default(),
         }
     }
+}
+
+/// What becomes of a running mission when the vessel is killed. Either way the thrusters stop
+/// at once and stay stopped until an operator re-arms.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum AfterKill {
+    /// The mission ends; after the re-arm the vessel idles until given a new one.
+    #[default]
+    Abort,
+    /// The mission is paused where the vessel was; the operator's re-arm resumes it with the
+    /// waypoints it still had to visit (a mission the operator had paused stays paused).
+    Resume,
 }
 
 /// Where the monitor is.
