@@ -6,6 +6,7 @@
 mod dashboard;
 mod estop;
 mod estop_trials;
+mod faults;
 mod link;
 mod recording;
 mod referee;
