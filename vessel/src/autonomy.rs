@@ -1315,8 +1315,10 @@ mod tests {
     /// A stack steering by the simulated truth, with `after_kill`, armed and on its way to a
     /// waypoint 30 m north: the stack and the link time reached.
     fn on_a_mission(after_kill: AfterKill) -> (VesselStack, f64) {
-        let mut c = crate::config::VesselConfig::default();
-        c.navigation = NavigationSource::Truth;
+        let mut c = crate::config::VesselConfig {
+            navigation: NavigationSource::Truth,
+            ..Default::default()
+        };
         c.safety.after_kill = after_kill;
         let mut s = VesselStack::new(
             VesselId::simulated(0),
