@@ -215,3 +215,127 @@ async fn read_reply(c: &mut tokio::net::TcpStream, limit: Duration) -> String {
     }
     String::from_utf8_lossy(&out).into_owned()
 }
+
+#[tokio::test(flavor = "multi_thread")]
+async fn malformed_zenoh_messages_on_every_key_are_counted_and_dropped() {
+    use shared::keys::{CommandName, Topic, VesselId};
+    let s = setup().await;
+    let st = &s.state;
+    let zenoh =
+        shared::bus::ZenohArgs::loopback(vec!["tcp/127.0.0.1:0".into()], vec![s.endpoint.clone()])
+            .config(&[])
+            .expect("config");
+    let intruder = shared::bus::open(zenoh).await.expect("session");
+    let health = intruder
+        .declare_subscriber("fleet/wamv-1/health")
+        .await
+        .expect("subscriber");
+    let before = snapshot(st).await;
+    let (_, row) = call(st, "GET", "/api/vessels/wamv-1", None, None).await;
+    let errors_before = row["decode_errors"].as_u64().expect("count");
+
+    let id = VesselId::simulated(0);
+    let topics = [
+        Topic::State,
+        Topic::Detections,
+        Topic::Map,
+        Topic::Path,
+        Topic::Health,
+        Topic::Camera(0),
+        Topic::Acoustic,
+        Topic::Mission,
+        Topic::Task,
+        Topic::World,
+    ];
+    let garbage: [&[u8]; 3] = [
+        b"{",
+        b"\xff\x00\xfe",
+        br#"{"schema":1,"kind":"state","seq":"x"}"#,
+    ];
+    for topic in topics {
+        for g in garbage {
+            intruder
+                .put(shared::keys::telemetry(&id, topic), g.to_vec())
+                .await
+                .expect("put");
+        }
+    }
+    // Under ids the station does not know, and on keys that are not ours at all.
+    let ghost = VesselId::new("ghost-7").expect("id");
+    intruder
+        .put(shared::keys::telemetry(&ghost, Topic::State), b"{".to_vec())
+        .await
+        .expect("put");
+    intruder
+        .put("fleet/%%%/state", b"{".to_vec())
+        .await
+        .expect("put");
+    intruder.put("fleet", b"{".to_vec()).await.expect("put");
+    // At the vessel: garbage heartbeats and commands.
+    for g in garbage {
+        intruder
+            .put(shared::keys::heartbeat(&id), g.to_vec())
+            .await
+            .expect("put");
+    }
+    for name in CommandName::ALL {
+        let replies = intruder
+            .get(shared::keys::command(&id, name))
+            .payload(b"{".to_vec())
+            .timeout(Duration::from_secs(2))
+            .await
+            .expect("query");
+        let reply = replies.recv_async().await.expect("an answer");
+        let sample = reply.result().expect("a reply sample");
+        let refused =
+            shared::codec::decode::<shared::messages::CommandReply>(&sample.payload().to_bytes())
+                .expect("a command reply");
+        assert!(
+            matches!(refused.body, shared::messages::CommandReply::Refused { .. }),
+            "{name:?}: {refused:?}"
+        );
+    }
+
+    // Counted at the station, against the vessel; the stray counted apart; no ghost.
+    let start = Instant::now();
+    let row = loop {
+        let (_, row) = call(st, "GET", "/api/vessels/wamv-1", None, None).await;
+        let n = row["decode_errors"].as_u64().expect("count") - errors_before;
+        if n >= (topics.len() * garbage.len()) as u64 {
+            break row;
+        }
+        assert!(
+            start.elapsed() < Duration::from_secs(5),
+            "{n} counted: {row}"
+        );
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    };
+    assert!(row["health_age_s"].is_number(), "{row}");
+    let (_, fleet) = call(st, "GET", "/api/fleet", None, None).await;
+    assert_eq!(fleet["strays"]["malformed_from_unknown"], 1, "{fleet}");
+    assert_eq!(snapshot(st).await, before, "garbage changed something");
+
+    // Counted at the vessel, which goes on reporting.
+    let start = Instant::now();
+    loop {
+        let sample = tokio::time::timeout(Duration::from_secs(3), health.recv_async())
+            .await
+            .expect("the vessel still reports")
+            .expect("sample");
+        // (This session hears its own garbage on `health` too.)
+        let Ok(env) =
+            shared::codec::decode::<shared::messages::Health>(&sample.payload().to_bytes())
+        else {
+            continue;
+        };
+        let h = env.body;
+        let r = h.rejected.expect("counts");
+        if r.heartbeats >= garbage.len() as u64 && r.commands >= CommandName::ALL.len() as u64 {
+            assert!(!h.armed && !h.killed, "{h:?}");
+            break;
+        }
+        assert!(start.elapsed() < Duration::from_secs(5), "{r:?}");
+    }
+    intruder.close().await.expect("close");
+    teardown(s).await;
+}
