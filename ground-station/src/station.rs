@@ -178,29 +178,13 @@ impl Station {
             .await
             .map_err(|e| anyhow!("subscribing to liveliness: {e}"))?;
 
-        let s = station.clone();
-        tokio::spawn(async move {
-            let mut tick = tokio::time::interval(HEARTBEAT_PERIOD);
-            tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
-            loop {
-                tick.tick().await;
-                let targets: Vec<(VesselId, bool)> = {
-                    let reg = s.registry();
-                    reg.alive_ids()
-                        .into_iter()
-                        .map(|id| {
-                            let kill = reg.get(&id).is_some_and(|r| r.estop_requested);
-                            (id, kill)
-                        })
-                        .collect()
-                };
-                for (id, kill) in targets {
-                    if let Err(e) = s.send_heartbeat(&id, kill).await {
-                        tracing::warn!("heartbeat to {id}: {e}");
-                    }
-                }
-            }
-        });
+        // The e-stop heartbeats keep their own thread: however busy the async runtime is
+        // (twenty dashboards catching up on fifty vessels), they leave every 100 ms.
+        let weak = Arc::downgrade(&station);
+        std::thread::Builder::new()
+            .name("heartbeats".into())
+            .spawn(move || heartbeat_loop(weak))
+            .map_err(|e| anyhow!("starting the heartbeat thread: {e}"))?;
         Ok(station)
     }
 
@@ -346,8 +330,23 @@ impl Station {
         &self.recorder
     }
 
-    /// Send `id` one heartbeat now.
-    pub async fn send_heartbeat(&self, id: &VesselId, kill: bool) -> anyhow::Result<()> {
+    /// Send `id` one heartbeat now, from a thread outside the async runtime.
+    fn send_heartbeat_blocking(&self, id: &VesselId, kill: bool) -> anyhow::Result<()> {
+        use zenoh::Wait;
+        let bytes = self.heartbeat_bytes(id, kill)?;
+        let q = Qos::HEARTBEAT;
+        self.session()?
+            .put(keys::heartbeat(id), bytes)
+            .encoding(encoding::<Heartbeat>())
+            .priority(q.priority)
+            .congestion_control(q.congestion)
+            .express(q.express)
+            .wait()
+            .map_err(|e| anyhow!("{e}"))
+    }
+
+    /// The next heartbeat for `id`, recorded.
+    fn heartbeat_bytes(&self, id: &VesselId, kill: bool) -> anyhow::Result<Vec<u8>> {
         let seq = self
             .heartbeat_seq
             .lock()
@@ -367,6 +366,12 @@ impl Station {
             id: id.clone(),
             payload: bytes.clone(),
         });
+        Ok(bytes)
+    }
+
+    /// Send `id` one heartbeat now.
+    pub async fn send_heartbeat(&self, id: &VesselId, kill: bool) -> anyhow::Result<()> {
+        let bytes = self.heartbeat_bytes(id, kill)?;
         let q = Qos::HEARTBEAT;
         self.session()?
             .put(keys::heartbeat(id), bytes)
@@ -463,6 +468,47 @@ impl Station {
         if let Err(e) = session.close().await {
             tracing::debug!("closing the station session: {e}");
         }
+    }
+}
+
+/// Every [`HEARTBEAT_PERIOD`], a heartbeat to every live vessel (with the kill flag where
+/// the operator pressed e-stop), until the station is dropped or its session closes.
+fn heartbeat_loop(station: std::sync::Weak<Station>) {
+    let mut next = std::time::Instant::now();
+    loop {
+        next += HEARTBEAT_PERIOD;
+        let Some(s) = station.upgrade() else { return };
+        if s.session.as_ref().is_none_or(|session| session.is_closed()) {
+            return;
+        }
+        let targets: Vec<(VesselId, bool)> = {
+            let reg = s.registry();
+            reg.alive_ids()
+                .into_iter()
+                .map(|id| {
+                    let kill = reg.get(&id).is_some_and(|r| r.estop_requested);
+                    (id, kill)
+                })
+                .collect()
+        };
+        let round = std::time::Instant::now();
+        let n = targets.len();
+        for (id, kill) in targets {
+            if let Err(e) = s.send_heartbeat_blocking(&id, kill) {
+                tracing::warn!("heartbeat to {id}: {e}");
+            }
+        }
+        let took = round.elapsed();
+        if took > HEARTBEAT_PERIOD / 2 {
+            tracing::warn!("heartbeats to {n} vessels took {took:?}");
+        }
+        drop(s);
+        // Late (the machine stalled): go on from now rather than sending a burst.
+        let now = std::time::Instant::now();
+        if next < now {
+            next = now;
+        }
+        std::thread::sleep(next - now);
     }
 }
 

@@ -58,6 +58,11 @@ impl Child {
         })
     }
 
+    /// The process id, while it runs.
+    pub fn pid(&self) -> Option<u32> {
+        self.child.id()
+    }
+
     /// SIGKILL and reap.
     pub async fn kill(&mut self) -> anyhow::Result<()> {
         self.child

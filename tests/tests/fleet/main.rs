@@ -8,6 +8,7 @@ mod estop;
 mod estop_trials;
 mod faults;
 mod link;
+mod load;
 mod recording;
 mod referee;
 mod replay;

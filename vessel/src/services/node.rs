@@ -45,6 +45,9 @@ pub enum Inbound {
     },
 }
 
+/// A gap between heartbeats this long is logged (the kill comes at 0.5 s).
+const HEARTBEAT_GAP_WARNING: Duration = Duration::from_millis(300);
+
 /// Counters of inbound traffic the node could not use.
 #[derive(Debug, Default)]
 pub struct InboundErrors {
@@ -108,11 +111,20 @@ impl VesselNode {
         let errors = Arc::new(InboundErrors::default());
 
         let hb_tx = tx.clone();
+        let last_heartbeat = std::sync::Mutex::new(None);
         let hb_errors = errors.clone();
         let heartbeats = session
             .declare_subscriber(keys::heartbeat(&id))
             .callback(move |sample| {
                 let at = Instant::now();
+                let mut last = last_heartbeat.lock().unwrap_or_else(|p| p.into_inner());
+                if let Some(gap) = last.map(|l: Instant| at.duration_since(l))
+                    && gap > HEARTBEAT_GAP_WARNING
+                {
+                    tracing::warn!("{}: {gap:?} since the last heartbeat", sample.key_expr());
+                }
+                *last = Some(at);
+                drop(last);
                 match decode::<Heartbeat>(&sample.payload().to_bytes()) {
                     Ok(env) => {
                         let _ = hb_tx.send(Inbound::Heartbeat {
