@@ -8,7 +8,6 @@
 use std::time::{Duration, Instant};
 
 use fleet_tests::{Child, free_ports, observer_config, wait_for};
-use ground_station::link::{LinkEmulator, LinkProfile};
 use serde_json::json;
 use shared::codec::decode;
 use shared::keys::{self, ParsedKey};
@@ -280,7 +279,11 @@ async fn a_vessel_process_restarted_comes_back_disarmed_and_the_station_sees_it_
     }
 
     // Restarted on the same endpoint: back, fresh, and disarmed until the operator arms.
-    let fleet2 = respawn_fleet(&sim_args, vessel_zenoh, gs_zenoh)?;
+    let fleet2 = crate::spawn_fleet(
+        &sim_args,
+        vessel_zenoh,
+        &format!("tcp/127.0.0.1:{gs_zenoh}"),
+    )?;
     let v = wait_for(Duration::from_secs(30), "wamv-1 back and fresh", || async {
         let v = api.vessel("wamv-1").await?;
         let fresh = v["alive"] == true && v["state_age_s"].as_f64().is_some_and(|a| a < 1.0);
@@ -301,62 +304,18 @@ async fn a_vessel_process_restarted_comes_back_disarmed_and_the_station_sees_it_
     Ok(())
 }
 
-fn respawn_fleet(sim_args: &[&str], vessel_zenoh: u16, gs_zenoh: u16) -> anyhow::Result<Child> {
-    let mut args: Vec<String> = vec!["sim".into()];
-    args.extend(sim_args.iter().map(|a| a.to_string()));
-    args.extend([
-        "--listen".into(),
-        format!("tcp/127.0.0.1:{vessel_zenoh}"),
-        "--connect".into(),
-        format!("tcp/127.0.0.1:{gs_zenoh}"),
-    ]);
-    Child::spawn("vessel sim", env!("CARGO_BIN_EXE_fleet-vessel"), &args, &[])
-}
-
 #[tokio::test(flavor = "multi_thread")]
 async fn link_outages_of_1_5_and_30_s_kill_within_600_ms_and_need_the_operator_to_re_arm()
 -> anyhow::Result<()> {
     let _serial = crate::SERIAL.lock().await;
-    let gs_zenoh = free_ports(1)?;
-    let vessel_zenoh = free_ports(1)?;
-    let http = free_ports(1)?;
-    let _gs = station(gs_zenoh, http)?;
-    let emulator = LinkEmulator::start(
-        "127.0.0.1:0".parse()?,
-        format!("127.0.0.1:{gs_zenoh}").parse()?,
-        LinkProfile::named("802.11g-good")?,
-        21,
-    )
-    .await?;
-    let _fleet = Child::spawn(
-        "vessel sim",
-        env!("CARGO_BIN_EXE_fleet-vessel"),
-        &[
-            "sim".into(),
-            "--vessels".into(),
-            "1".into(),
-            "--seed".into(),
-            "6".into(),
-            "--listen".into(),
-            format!("tcp/127.0.0.1:{vessel_zenoh}"),
-            "--connect".into(),
-            format!("tcp/{}", emulator.local_addr()),
-        ],
-        &[],
-    )?;
-    let observer = zenoh::open(observer_config(&[format!("tcp/127.0.0.1:{vessel_zenoh}")])?)
-        .await
-        .map_err(|e| anyhow::anyhow!("{e}"))?;
-    let health = observer
-        .declare_subscriber("fleet/wamv-1/health")
-        .await
-        .map_err(|e| anyhow::anyhow!("{e}"))?;
-    let api = fleet_tests::Api::new(format!("http://127.0.0.1:{http}"), TOKEN.into());
-    wait_for(Duration::from_secs(30), "wamv-1 over the link", || async {
-        let v = api.vessel("wamv-1").await?;
-        v["health_age_s"].is_number().then_some(())
-    })
-    .await?;
+    let crate::OverLink {
+        emulator,
+        observer,
+        health,
+        api,
+        station: _station,
+        fleet: _fleet,
+    } = crate::OverLink::start("802.11g-good", 21, 6, TOKEN).await?;
     let drive = json!({"thrusters": [{"force_n": 80.0, "angle_rad": 0.0}, {"force_n": 80.0, "angle_rad": 0.0}]});
     for outage in [1u64, 5, 30] {
         arm_when_possible(&api, "wamv-1", Duration::from_secs(30)).await?;

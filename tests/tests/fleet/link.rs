@@ -5,8 +5,7 @@
 
 use std::time::{Duration, Instant};
 
-use fleet_tests::{Child, free_ports, observer_config, wait_for};
-use ground_station::link::{LinkEmulator, LinkProfile};
+use fleet_tests::wait_for;
 use shared::codec::decode;
 use shared::messages::{Health, KillReason};
 
@@ -15,57 +14,14 @@ const TOKEN: &str = "link-test-token";
 #[tokio::test(flavor = "multi_thread")]
 async fn over_an_edge_link_heartbeats_hold_and_a_cut_kills_within_600_ms() -> anyhow::Result<()> {
     let _serial = crate::SERIAL.lock().await;
-    let gs_zenoh = free_ports(1)?;
-    let vessel_zenoh = free_ports(1)?;
-    let http = free_ports(1)?;
-    let _station = Child::spawn(
-        "ground-station",
-        env!("CARGO_BIN_EXE_fleet-ground-station"),
-        &[
-            "--listen".into(),
-            format!("tcp/127.0.0.1:{gs_zenoh}"),
-            "--http".into(),
-            format!("127.0.0.1:{http}"),
-        ],
-        &[("GS_OPERATOR_TOKEN", TOKEN)],
-    )?;
-    let emulator = LinkEmulator::start(
-        "127.0.0.1:0".parse()?,
-        format!("127.0.0.1:{gs_zenoh}").parse()?,
-        LinkProfile::named("802.11g-edge")?,
-        9,
-    )
-    .await?;
-    let _fleet = Child::spawn(
-        "vessel sim",
-        env!("CARGO_BIN_EXE_fleet-vessel"),
-        &[
-            "sim".into(),
-            "--vessels".into(),
-            "1".into(),
-            "--seed".into(),
-            "2".into(),
-            "--listen".into(),
-            format!("tcp/127.0.0.1:{vessel_zenoh}"),
-            "--connect".into(),
-            format!("tcp/{}", emulator.local_addr()),
-        ],
-        &[],
-    )?;
-    // The vessel's own view of its safety, straight from its endpoint (not over the link).
-    let observer = zenoh::open(observer_config(&[format!("tcp/127.0.0.1:{vessel_zenoh}")])?)
-        .await
-        .map_err(|e| anyhow::anyhow!("{e}"))?;
-    let health = observer
-        .declare_subscriber("fleet/wamv-1/health")
-        .await
-        .map_err(|e| anyhow::anyhow!("{e}"))?;
-    let api = fleet_tests::Api::new(format!("http://127.0.0.1:{http}"), TOKEN.into());
-    wait_for(Duration::from_secs(30), "wamv-1 over the link", || async {
-        let v = api.vessel("wamv-1").await?;
-        v["health_age_s"].is_number().then_some(())
-    })
-    .await?;
+    let crate::OverLink {
+        emulator,
+        observer: _observer,
+        health,
+        api,
+        station: _station,
+        fleet: _fleet,
+    } = crate::OverLink::start("802.11g-edge", 9, 2, TOKEN).await?;
     let (status, body) = api.post("/api/vessels/wamv-1/arm", None, true).await?;
     assert_eq!(status, 200, "arm over the edge link: {body}");
 

@@ -3,6 +3,8 @@
 //! The scenarios run one at a time: each starts a fleet, a station and perhaps a browser, and
 //! the e-stop timing check should not share two cores with another scenario's start-up.
 
+use std::time::Duration;
+
 mod dashboard;
 mod estop;
 mod estop_trials;
@@ -29,16 +31,7 @@ pub fn fleet_and_station(
     http: u16,
     token: &str,
 ) -> anyhow::Result<(fleet_tests::Child, fleet_tests::Child, fleet_tests::Api)> {
-    let mut args: Vec<String> = vec!["sim".into()];
-    args.extend(sim_args.iter().map(|a| a.to_string()));
-    args.extend([
-        "--listen".into(),
-        format!("tcp/127.0.0.1:{vessel_zenoh}"),
-        "--connect".into(),
-        format!("tcp/127.0.0.1:{gs_zenoh}"),
-    ]);
-    let fleet =
-        fleet_tests::Child::spawn("vessel sim", env!("CARGO_BIN_EXE_fleet-vessel"), &args, &[])?;
+    let fleet = spawn_fleet(sim_args, vessel_zenoh, &format!("tcp/127.0.0.1:{gs_zenoh}"))?;
     let mut gs_args = vec![
         "--listen".into(),
         format!("tcp/127.0.0.1:{gs_zenoh}"),
@@ -54,4 +47,101 @@ pub fn fleet_and_station(
     )?;
     let api = fleet_tests::Api::new(format!("http://127.0.0.1:{http}"), token.into());
     Ok((fleet, station, api))
+}
+
+/// `vessel sim` with `sim_args`, listening from `vessel_zenoh` (vessel i on `vessel_zenoh + i`)
+/// and connecting to `connect`.
+pub fn spawn_fleet(
+    sim_args: &[&str],
+    vessel_zenoh: u16,
+    connect: &str,
+) -> anyhow::Result<fleet_tests::Child> {
+    let mut args: Vec<String> = vec!["sim".into()];
+    args.extend(sim_args.iter().map(|a| a.to_string()));
+    args.extend([
+        "--listen".into(),
+        format!("tcp/127.0.0.1:{vessel_zenoh}"),
+        "--connect".into(),
+        connect.into(),
+    ]);
+    fleet_tests::Child::spawn("vessel sim", env!("CARGO_BIN_EXE_fleet-vessel"), &args, &[])
+}
+
+/// A station (HTTP on `http`, `token`), one vessel (`sim_seed`) connected to it through a
+/// link emulator with `profile` (`link_seed`), and an observer of the vessel's `health` on
+/// its own endpoint (not over the link), once the station hears the vessel.
+#[derive(Debug)]
+pub struct OverLink {
+    /// The station process.
+    pub station: fleet_tests::Child,
+    /// The emulated link.
+    pub emulator: ground_station::link::LinkEmulator,
+    /// The fleet process.
+    pub fleet: fleet_tests::Child,
+    /// The observer's session.
+    pub observer: zenoh::Session,
+    /// `fleet/wamv-1/health`, heard from the vessel directly.
+    pub health:
+        zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHandler<zenoh::sample::Sample>>,
+    /// The station's API.
+    pub api: fleet_tests::Api,
+}
+
+impl OverLink {
+    pub async fn start(
+        profile: &str,
+        link_seed: u64,
+        sim_seed: u64,
+        token: &str,
+    ) -> anyhow::Result<Self> {
+        use fleet_tests::{free_ports, observer_config, wait_for};
+        let gs_zenoh = free_ports(1)?;
+        let vessel_zenoh = free_ports(1)?;
+        let http = free_ports(1)?;
+        let station = fleet_tests::Child::spawn(
+            "ground-station",
+            env!("CARGO_BIN_EXE_fleet-ground-station"),
+            &[
+                "--listen".into(),
+                format!("tcp/127.0.0.1:{gs_zenoh}"),
+                "--http".into(),
+                format!("127.0.0.1:{http}"),
+            ],
+            &[("GS_OPERATOR_TOKEN", token)],
+        )?;
+        let emulator = ground_station::link::LinkEmulator::start(
+            "127.0.0.1:0".parse()?,
+            format!("127.0.0.1:{gs_zenoh}").parse()?,
+            ground_station::link::LinkProfile::named(profile)?,
+            link_seed,
+        )
+        .await?;
+        let seed = sim_seed.to_string();
+        let fleet = spawn_fleet(
+            &["--vessels", "1", "--seed", &seed],
+            vessel_zenoh,
+            &format!("tcp/{}", emulator.local_addr()),
+        )?;
+        let observer = zenoh::open(observer_config(&[format!("tcp/127.0.0.1:{vessel_zenoh}")])?)
+            .await
+            .map_err(|e| anyhow::anyhow!("{e}"))?;
+        let health = observer
+            .declare_subscriber("fleet/wamv-1/health")
+            .await
+            .map_err(|e| anyhow::anyhow!("{e}"))?;
+        let api = fleet_tests::Api::new(format!("http://127.0.0.1:{http}"), token.into());
+        wait_for(Duration::from_secs(30), "wamv-1 over the link", || async {
+            let v = api.vessel("wamv-1").await?;
+            v["health_age_s"].is_number().then_some(())
+        })
+        .await?;
+        Ok(Self {
+            station,
+            emulator,
+            fleet,
+            observer,
+            health,
+            api,
+        })
+    }
 }
