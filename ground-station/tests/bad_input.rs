@@ -230,6 +230,22 @@ async fn malformed_zenoh_messages_on_every_key_are_counted_and_dropped() {
         .declare_subscriber("fleet/wamv-1/health")
         .await
         .expect("subscriber");
+    // Wait until this session has found its way to the vessel (gossip tells it where the
+    // vessel listens): the vessel's own reports arrive.
+    let found = tokio::time::timeout(Duration::from_secs(10), async {
+        while let Ok(sample) = health.recv_async().await {
+            if shared::codec::decode::<shared::messages::Health>(&sample.payload().to_bytes())
+                .is_ok()
+            {
+                return;
+            }
+        }
+    })
+    .await;
+    assert!(
+        found.is_ok(),
+        "the foreign session never reached the vessel"
+    );
     let before = snapshot(st).await;
     let (_, row) = call(st, "GET", "/api/vessels/wamv-1", None, None).await;
     let errors_before = row["decode_errors"].as_u64().expect("count");

@@ -62,9 +62,8 @@ async fn fifty_vessels_and_twenty_dashboards_hold_steady() -> anyhow::Result<()>
         },
     )
     .await?;
-    // Fifty peers in one process mesh with each other as they start (1,275 links); while
-    // they do, heartbeats stall by up to 0.7 s (docs/reliability.md). Arm once that is over.
-    tokio::time::sleep(Duration::from_secs(8)).await;
+    // Armed straight away: fifty vessels starting as peers used to mesh with each other
+    // (1,275 links) and stall the heartbeats for seconds (docs/reliability.md).
     for i in 1..=VESSELS {
         let (status, body) = api
             .post(&format!("/api/vessels/wamv-{i}/arm"), None, true)

@@ -137,7 +137,16 @@ pub fn vessel_zenoh_config(args: &ZenohArgs, index: usize) -> anyhow::Result<zen
     if args.connect.is_empty() && args.config_file.is_none() {
         args.connect = vec![DEFAULT_CONNECT.into()];
     }
-    Ok(args.config(&["tcp/127.0.0.1:0".into()])?)
+    let mut config = args.config(&["tcp/127.0.0.1:0".into()])?;
+    if args.config_file.is_none() {
+        // The vessels of one simulation do not open sessions to each other: they talk to the
+        // shore, and fifty peers meshing (1,275 links) at start stalled the heartbeats for
+        // seconds. Others may still connect to a vessel (an observer, a second station).
+        config
+            .insert_json5("scouting/gossip/autoconnect", r#"{"peer": ["router"]}"#)
+            .map_err(|e| anyhow::anyhow!("zenoh config: gossip autoconnect: {e}"))?;
+    }
+    Ok(config)
 }
 
 struct Schedule {
