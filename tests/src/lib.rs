@@ -244,6 +244,10 @@ impl Browser {
             }
         });
         let caps = caps.as_object().cloned().unwrap_or_default();
+        // Zenoh's TLS and the WebDriver client both bring rustls, with different crypto
+        // backends between them, so rustls cannot pick one by itself: name it once per process
+        // (a second call finds it installed, which is fine).
+        let _ = rustls::crypto::aws_lc_rs::default_provider().install_default();
         let client = wait_for(Duration::from_secs(20), "chromedriver", || {
             let caps = caps.clone();
             async move {
