@@ -308,6 +308,8 @@ async fn a_vessel_process_restarted_comes_back_disarmed_and_the_station_sees_it_
 async fn link_outages_of_1_5_and_30_s_kill_within_600_ms_and_need_the_operator_to_re_arm()
 -> anyhow::Result<()> {
     let _serial = crate::SERIAL.lock().await;
+    let recordings = std::env::temp_dir().join(format!("faults-outages-{}", std::process::id()));
+    std::fs::create_dir_all(&recordings)?;
     let crate::OverLink {
         emulator,
         observer,
@@ -315,15 +317,27 @@ async fn link_outages_of_1_5_and_30_s_kill_within_600_ms_and_need_the_operator_t
         api,
         station: _station,
         fleet: _fleet,
-    } = crate::OverLink::start("802.11g-good", 21, 6, TOKEN).await?;
+    } = crate::OverLink::start("802.11g-good", 21, 6, TOKEN, &recordings).await?;
+    let (status, body) = api.post("/api/recording/start", None, true).await?;
+    assert_eq!(status, 200, "{body}");
+    // When each outage began and the link came back, on the recording's clock.
+    let mut up_intervals: Vec<(i64, i64)> = Vec::new();
+    let mut up_since = shared::codec::wall_clock_ns();
     let drive = json!({"thrusters": [{"force_n": 80.0, "angle_rad": 0.0}, {"force_n": 80.0, "angle_rad": 0.0}]});
     for outage in [1u64, 5, 30] {
         arm_when_possible(&api, "wamv-1", Duration::from_secs(30)).await?;
-        let (status, body) = api
-            .post("/api/vessels/wamv-1/remote", Some(drive.clone()), true)
-            .await?;
-        assert_eq!(status, 200, "{body}");
+        // Three seconds of driving on a working link, the set point refreshed as a stick
+        // would, so that each stretch of link has telemetry to account for.
+        let driving = Instant::now();
+        while driving.elapsed() < Duration::from_secs(3) {
+            let (status, body) = api
+                .post("/api/vessels/wamv-1/remote", Some(drive.clone()), true)
+                .await?;
+            assert_eq!(status, 200, "{body}");
+            tokio::time::sleep(Duration::from_millis(400)).await;
+        }
         while health.try_recv().ok().flatten().is_some() {}
+        up_intervals.push((up_since, shared::codec::wall_clock_ns()));
         emulator.set_cut(true);
         let cut = Instant::now();
         let t = kills(&health, &["wamv-1"], cut, Duration::from_secs(3)).await?[0];
@@ -336,6 +350,8 @@ async fn link_outages_of_1_5_and_30_s_kill_within_600_ms_and_need_the_operator_t
         stays_killed(&health, left).await?;
         emulator.set_cut(false);
         let back = Instant::now();
+        // What the link held during the outage arrives first; the stretch starts after it.
+        up_since = shared::codec::wall_clock_ns() + 1_000_000_000;
         // The station sees the vessel again (after a long outage Zenoh has reconnected) and
         // shows it killed; it stays killed while the heartbeats flow again.
         wait_for(
@@ -358,5 +374,34 @@ async fn link_outages_of_1_5_and_30_s_kill_within_600_ms_and_need_the_operator_t
     }
     arm_when_possible(&api, "wamv-1", Duration::from_secs(30)).await?;
     observer.close().await.map_err(|e| anyhow::anyhow!("{e}"))?;
+
+    // Nothing recorded is lost up to each fault: in the recording (CRCs checked) the
+    // vessel's `state` and `health` sequence numbers run without a gap through every stretch
+    // of link that was up, and every message is valid against its schema.
+    let (status, body) = api.post("/api/recording/stop", None, true).await?;
+    assert_eq!(status, 200, "{body}");
+    let file = recordings.join(body["file"].as_str().expect("file name"));
+    let messages = ground_station::recording::reader::read_all(&std::fs::read(&file)?)?;
+    // At least this many in each 3 s stretch: `state` at 10 Hz, `health` at 1 Hz and on change.
+    for (topic, least) in [("fleet/wamv-1/state", 20), ("fleet/wamv-1/health", 3)] {
+        for (i, (from, to)) in up_intervals.iter().enumerate() {
+            let seqs: Vec<u32> = messages
+                .iter()
+                .filter(|m| m.topic == topic && (*from..*to).contains(&m.log_ns))
+                .map(|m| m.sequence)
+                .collect();
+            assert!(seqs.len() >= least, "{topic}, stretch {i}: {seqs:?}");
+            let gaps = seqs.windows(2).filter(|w| w[1] != w[0] + 1).count();
+            eprintln!(
+                "{topic}, link-up stretch {i}: {} recorded, {gaps} gaps",
+                seqs.len()
+            );
+            assert_eq!(gaps, 0, "{topic}, stretch {i}: {seqs:?}");
+        }
+    }
+    for m in &messages {
+        ground_station::recording::reader::check(m).map_err(|e| anyhow::anyhow!("{e}"))?;
+    }
+    let _ = std::fs::remove_dir_all(&recordings);
     Ok(())
 }

@@ -21,7 +21,7 @@ async fn over_an_edge_link_heartbeats_hold_and_a_cut_kills_within_600_ms() -> an
         api,
         station: _station,
         fleet: _fleet,
-    } = crate::OverLink::start("802.11g-edge", 9, 2, TOKEN).await?;
+    } = crate::OverLink::start("802.11g-edge", 9, 2, TOKEN, &std::env::temp_dir()).await?;
     let (status, body) = api.post("/api/vessels/wamv-1/arm", None, true).await?;
     assert_eq!(status, 200, "arm over the edge link: {body}");
 

@@ -67,9 +67,10 @@ pub fn spawn_fleet(
     fleet_tests::Child::spawn("vessel sim", env!("CARGO_BIN_EXE_fleet-vessel"), &args, &[])
 }
 
-/// A station (HTTP on `http`, `token`), one vessel (`sim_seed`) connected to it through a
-/// link emulator with `profile` (`link_seed`), and an observer of the vessel's `health` on
-/// its own endpoint (not over the link), once the station hears the vessel.
+/// A station (HTTP on `http`, `token`, recordings into `recordings`), one vessel
+/// (`sim_seed`) connected to it through a link emulator with `profile` (`link_seed`), and an
+/// observer of the vessel's `health` on its own endpoint (not over the link), once the
+/// station hears the vessel.
 #[derive(Debug)]
 pub struct OverLink {
     /// The station process.
@@ -93,6 +94,7 @@ impl OverLink {
         link_seed: u64,
         sim_seed: u64,
         token: &str,
+        recordings: &std::path::Path,
     ) -> anyhow::Result<Self> {
         use fleet_tests::{free_ports, observer_config, wait_for};
         let gs_zenoh = free_ports(1)?;
@@ -106,6 +108,8 @@ impl OverLink {
                 format!("tcp/127.0.0.1:{gs_zenoh}"),
                 "--http".into(),
                 format!("127.0.0.1:{http}"),
+                "--recordings".into(),
+                recordings.to_string_lossy().into_owned(),
             ],
             &[("GS_OPERATOR_TOKEN", token)],
         )?;
