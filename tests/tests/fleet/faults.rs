@@ -7,7 +7,7 @@
 
 use std::time::{Duration, Instant};
 
-use fleet_tests::{Child, free_ports, observer_config, wait_for};
+use fleet_tests::{free_ports, observer_config, wait_for};
 use serde_json::json;
 use shared::codec::decode;
 use shared::keys::{self, ParsedKey};
@@ -79,20 +79,6 @@ async fn stays_killed(health: &HealthSub, span: Duration) -> anyhow::Result<usiz
         heard += 1;
     }
     Ok(heard)
-}
-
-fn station(gs_zenoh: u16, http: u16) -> anyhow::Result<Child> {
-    Child::spawn(
-        "ground-station",
-        env!("CARGO_BIN_EXE_fleet-ground-station"),
-        &[
-            "--listen".into(),
-            format!("tcp/127.0.0.1:{gs_zenoh}"),
-            "--http".into(),
-            format!("127.0.0.1:{http}"),
-        ],
-        &[("GS_OPERATOR_TOKEN", TOKEN)],
-    )
 }
 
 async fn arm_when_possible(
@@ -202,7 +188,7 @@ async fn a_station_restarted_mid_mission_leaves_vessels_killed_until_re_armed_th
     );
 
     // It comes back: the vessels are shown, killed and latched, heartbeats or not.
-    let _gs = station(gs_zenoh, http)?;
+    let _gs = crate::spawn_station(gs_zenoh, http, TOKEN, &[])?;
     for id in ids {
         wait_for(
             Duration::from_secs(30),

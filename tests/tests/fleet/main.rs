@@ -32,21 +32,32 @@ pub fn fleet_and_station(
     token: &str,
 ) -> anyhow::Result<(fleet_tests::Child, fleet_tests::Child, fleet_tests::Api)> {
     let fleet = spawn_fleet(sim_args, vessel_zenoh, &format!("tcp/127.0.0.1:{gs_zenoh}"))?;
-    let mut gs_args = vec![
+    let station = spawn_station(gs_zenoh, http, token, station_args)?;
+    let api = fleet_tests::Api::new(format!("http://127.0.0.1:{http}"), token.into());
+    Ok((fleet, station, api))
+}
+
+/// `ground-station` listening on `gs_zenoh`, HTTP on `http`, operator `token`, with
+/// `station_args`.
+pub fn spawn_station(
+    gs_zenoh: u16,
+    http: u16,
+    token: &str,
+    station_args: &[&str],
+) -> anyhow::Result<fleet_tests::Child> {
+    let mut args = vec![
         "--listen".into(),
         format!("tcp/127.0.0.1:{gs_zenoh}"),
         "--http".into(),
         format!("127.0.0.1:{http}"),
     ];
-    gs_args.extend(station_args.iter().map(|a| a.to_string()));
-    let station = fleet_tests::Child::spawn(
+    args.extend(station_args.iter().map(|a| a.to_string()));
+    fleet_tests::Child::spawn(
         "ground-station",
         env!("CARGO_BIN_EXE_fleet-ground-station"),
-        &gs_args,
+        &args,
         &[("GS_OPERATOR_TOKEN", token)],
-    )?;
-    let api = fleet_tests::Api::new(format!("http://127.0.0.1:{http}"), token.into());
-    Ok((fleet, station, api))
+    )
 }
 
 /// `vessel sim` with `sim_args`, listening from `vessel_zenoh` (vessel i on `vessel_zenoh + i`)
@@ -100,19 +111,8 @@ impl OverLink {
         let gs_zenoh = free_ports(1)?;
         let vessel_zenoh = free_ports(1)?;
         let http = free_ports(1)?;
-        let station = fleet_tests::Child::spawn(
-            "ground-station",
-            env!("CARGO_BIN_EXE_fleet-ground-station"),
-            &[
-                "--listen".into(),
-                format!("tcp/127.0.0.1:{gs_zenoh}"),
-                "--http".into(),
-                format!("127.0.0.1:{http}"),
-                "--recordings".into(),
-                recordings.to_string_lossy().into_owned(),
-            ],
-            &[("GS_OPERATOR_TOKEN", token)],
-        )?;
+        let recordings = recordings.to_string_lossy();
+        let station = spawn_station(gs_zenoh, http, token, &["--recordings", &recordings])?;
         let emulator = ground_station::link::LinkEmulator::start(
             "127.0.0.1:0".parse()?,
             format!("127.0.0.1:{gs_zenoh}").parse()?,
