@@ -333,20 +333,24 @@ impl Station {
     /// Send `id` one heartbeat now, from a thread outside the async runtime.
     fn send_heartbeat_blocking(&self, id: &VesselId, kill: bool) -> anyhow::Result<()> {
         use zenoh::Wait;
-        let bytes = self.heartbeat_bytes(id, kill)?;
-        let q = Qos::HEARTBEAT;
-        self.session()?
-            .put(keys::heartbeat(id), bytes)
-            .encoding(encoding::<Heartbeat>())
-            .priority(q.priority)
-            .congestion_control(q.congestion)
-            .express(q.express)
+        self.heartbeat_put(id, kill)?
             .wait()
             .map_err(|e| anyhow!("{e}"))
     }
 
-    /// The next heartbeat for `id`, recorded.
-    fn heartbeat_bytes(&self, id: &VesselId, kill: bool) -> anyhow::Result<Vec<u8>> {
+    /// Send `id` one heartbeat now.
+    pub async fn send_heartbeat(&self, id: &VesselId, kill: bool) -> anyhow::Result<()> {
+        self.heartbeat_put(id, kill)?
+            .await
+            .map_err(|e| anyhow!("{e}"))
+    }
+
+    /// The next heartbeat for `id`, recorded, ready to put with the heartbeat's QoS.
+    fn heartbeat_put(
+        &self,
+        id: &VesselId,
+        kill: bool,
+    ) -> anyhow::Result<zenoh::session::SessionPutBuilder<'_, 'static>> {
         let seq = self
             .heartbeat_seq
             .lock()
@@ -366,21 +370,14 @@ impl Station {
             id: id.clone(),
             payload: bytes.clone(),
         });
-        Ok(bytes)
-    }
-
-    /// Send `id` one heartbeat now.
-    pub async fn send_heartbeat(&self, id: &VesselId, kill: bool) -> anyhow::Result<()> {
-        let bytes = self.heartbeat_bytes(id, kill)?;
         let q = Qos::HEARTBEAT;
-        self.session()?
+        Ok(self
+            .session()?
             .put(keys::heartbeat(id), bytes)
             .encoding(encoding::<Heartbeat>())
             .priority(q.priority)
             .congestion_control(q.congestion)
-            .express(q.express)
-            .await
-            .map_err(|e| anyhow!("{e}"))
+            .express(q.express))
     }
 
     /// Send `command` to `id` and wait for its answer.

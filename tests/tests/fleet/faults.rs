@@ -81,6 +81,25 @@ async fn stays_killed(health: &HealthSub, span: Duration) -> anyhow::Result<usiz
     Ok(heard)
 }
 
+/// Wait up to 20 s until `n` vessels in `/api/fleet` satisfy `pred`.
+async fn all_vessels(
+    api: &fleet_tests::Api,
+    n: usize,
+    what: &str,
+    pred: impl Fn(&serde_json::Value) -> bool,
+) -> anyhow::Result<()> {
+    wait_for(Duration::from_secs(20), what, || async {
+        let fleet = api.fleet().await?;
+        let count = fleet["vessels"]
+            .as_array()?
+            .iter()
+            .filter(|v| pred(v))
+            .count();
+        (count == n).then_some(())
+    })
+    .await
+}
+
 async fn arm_when_possible(
     api: &fleet_tests::Api,
     id: &str,
@@ -152,21 +171,9 @@ async fn a_station_restarted_mid_mission_leaves_vessels_killed_until_re_armed_th
             .await?;
         assert_eq!(status, 200, "{id}: {body}");
     }
-    wait_for(
-        Duration::from_secs(20),
-        "both vessels under way",
-        || async {
-            let fleet = api.fleet().await?;
-            let vs = fleet["vessels"].as_array()?;
-            let moving = vs
-                .iter()
-                .filter(|v| {
-                    v["speed_mps"].as_f64().unwrap_or(0.0) > 0.3 && v["mission"] == "waypoints"
-                })
-                .count();
-            (moving == 2).then_some(())
-        },
-    )
+    all_vessels(&api, 2, "both vessels under way", |v| {
+        v["speed_mps"].as_f64().unwrap_or(0.0) > 0.3 && v["mission"] == "waypoints"
+    })
     .await?;
 
     // The station dies mid-mission.
@@ -211,23 +218,11 @@ async fn a_station_restarted_mid_mission_leaves_vessels_killed_until_re_armed_th
     for id in ids {
         arm_when_possible(&api, id, Duration::from_secs(5)).await?;
     }
-    wait_for(
-        Duration::from_secs(20),
-        "both vessels under way again",
-        || async {
-            let fleet = api.fleet().await?;
-            let vs = fleet["vessels"].as_array()?;
-            let moving = vs
-                .iter()
-                .filter(|v| {
-                    v["armed"] == true
-                        && v["mission"] == "waypoints"
-                        && v["thrusters"][0]["force_n"].as_f64().unwrap_or(0.0).abs() > 1.0
-                })
-                .count();
-            (moving == 2).then_some(())
-        },
-    )
+    all_vessels(&api, 2, "both vessels under way again", |v| {
+        v["armed"] == true
+            && v["mission"] == "waypoints"
+            && v["thrusters"][0]["force_n"].as_f64().unwrap_or(0.0).abs() > 1.0
+    })
     .await?;
     observer.close().await.map_err(|e| anyhow::anyhow!("{e}"))?;
     let _ = std::fs::remove_dir_all(&dir);
