@@ -86,6 +86,10 @@ pub enum GsCommand {
         #[arg(long, default_value_t = 1)]
         seed: u64,
     },
+    /// Run only a Zenoh router on shore (listening on tcp/127.0.0.1:7447 unless told): the
+    /// relay that vessels and stations connect to as clients, so that a station can restart
+    /// without the vessels losing each other's bus. No dashboard, no heartbeats.
+    Router,
     /// Measure the recorder against plain file writes (see BENCHMARKS.md).
     Bench(crate::bench::BenchArgs),
     /// Rewrite the readable part of a recording whose writer died (killed, power lost) into a
@@ -141,7 +145,13 @@ pub async fn start(
         !operator_token.trim().is_empty(),
         "the operator token must not be empty"
     );
-    let session = shared::bus::open(zenoh.config(&[DEFAULT_LISTEN.into()])?).await?;
+    // A client listens on nothing: it reaches everyone through its router.
+    let default_listen: &[String] = if zenoh.mode.as_deref() == Some("client") {
+        &[]
+    } else {
+        &[DEFAULT_LISTEN.to_owned()]
+    };
+    let session = shared::bus::open(zenoh.config(default_listen)?).await?;
     let station = Station::start(session, config).await?;
     serve(station, http, operator_token).await
 }
@@ -230,6 +240,47 @@ async fn replay(cli: &Cli, file: &std::path::Path, play: bool, speed: f64) -> an
     Ok(())
 }
 
+/// The config of `ground-station router`: the flags' or the file's, in router mode.
+pub fn router_config(zenoh: &ZenohArgs) -> anyhow::Result<zenoh::Config> {
+    if let Some(mode) = zenoh.mode.as_deref() {
+        anyhow::ensure!(
+            mode == "router",
+            "`ground-station router` runs a router, not a {mode}: drop --zenoh-mode"
+        );
+    }
+    let mut config = zenoh.config(&[DEFAULT_LISTEN.into()])?;
+    config
+        .insert_json5("mode", "\"router\"")
+        .map_err(|e| anyhow!("zenoh config: mode: {e}"))?;
+    Ok(config)
+}
+
+/// `router`: a bare Zenoh router until Ctrl-C or SIGTERM.
+async fn router(zenoh: &ZenohArgs) -> anyhow::Result<()> {
+    let config = router_config(zenoh)?;
+    let endpoints = config
+        .get_json("listen/endpoints")
+        .unwrap_or_else(|_| "[]".into());
+    let session = shared::bus::open(config).await?;
+    println!("zenoh router {} listening on {endpoints}", session.zid());
+    shutdown_signal().await?;
+    session
+        .close()
+        .await
+        .map_err(|e| anyhow!("closing the router: {e}"))?;
+    Ok(())
+}
+
+/// Ctrl-C or SIGTERM, whichever comes first.
+async fn shutdown_signal() -> anyhow::Result<()> {
+    let mut term = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate())
+        .context("installing the SIGTERM handler")?;
+    tokio::select! {
+        r = tokio::signal::ctrl_c() => r.context("waiting for Ctrl-C"),
+        _ = term.recv() => Ok(()),
+    }
+}
+
 /// Run a parsed command line until Ctrl-C.
 pub async fn run(cli: Cli) -> anyhow::Result<()> {
     match &cli.command {
@@ -262,6 +313,7 @@ pub async fn run(cli: Cli) -> anyhow::Result<()> {
             );
             return Ok(());
         }
+        Some(GsCommand::Router) => return router(&cli.zenoh).await,
         Some(GsCommand::Bench(args)) => {
             let args = args.clone();
             return tokio::task::spawn_blocking(move || crate::bench::run(&args)).await?;

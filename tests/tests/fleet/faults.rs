@@ -1,6 +1,6 @@
 //! Faults with real processes: the ground station killed and restarted mid-mission, a vessel
-//! process killed and restarted, and link outages of 1, 5 and 30 s through the link
-//! emulator. For each: the vessels kill within 0.6 s of losing the shore, report zero thrust
+//! process killed and restarted, the shore's Zenoh router killed and restarted, and link
+//! outages of 1, 5 and 30 s through the link emulator. For each: the vessels kill within 0.6 s of losing the shore, report zero thrust
 //! for as long as they are killed (heard from an observer on the vessels' own endpoints, not
 //! over the faulty path), stay killed when the shore comes back, and run again only once the
 //! operator re-arms.
@@ -100,6 +100,47 @@ async fn all_vessels(
     .await
 }
 
+/// Nothing recorded is lost up to a fault: in the recording `file` (read back with CRCs, every
+/// message valid against its schema) each vessel's `state` and `health` sequence numbers run
+/// without a gap through every stretch of `up` (log times, ns), with at least as many messages
+/// as their rates promise (`state` at 10 Hz, `health` at 1 Hz and on change).
+fn recorded_without_gaps(
+    file: &std::path::Path,
+    ids: &[&str],
+    up: &[(i64, i64)],
+) -> anyhow::Result<()> {
+    use ground_station::recording::reader;
+    let messages = reader::read_all(&std::fs::read(file)?)?;
+    for m in &messages {
+        reader::check(m).map_err(|e| anyhow::anyhow!("{}: {e}", m.topic))?;
+    }
+    for id in ids {
+        for (kind, per_s) in [("state", 7.0), ("health", 1.0)] {
+            let topic = format!("fleet/{id}/{kind}");
+            for (i, (from, to)) in up.iter().enumerate() {
+                let seqs: Vec<u32> = messages
+                    .iter()
+                    .filter(|m| m.topic == topic && (*from..*to).contains(&m.log_ns))
+                    .map(|m| m.sequence)
+                    .collect();
+                let least = (per_s * (to - from) as f64 * 1e-9).floor() as usize;
+                anyhow::ensure!(
+                    seqs.len() >= least.max(1),
+                    "{topic}, stretch {i}: {} recorded, expected {least}: {seqs:?}",
+                    seqs.len()
+                );
+                let gaps = seqs.windows(2).filter(|w| w[1] != w[0] + 1).count();
+                eprintln!(
+                    "{topic}, stretch {i} of working bus: {} recorded, {gaps} gaps",
+                    seqs.len()
+                );
+                anyhow::ensure!(gaps == 0, "{topic}, stretch {i}: {seqs:?}");
+            }
+        }
+    }
+    Ok(())
+}
+
 async fn arm_when_possible(
     api: &fleet_tests::Api,
     id: &str,
@@ -130,9 +171,11 @@ async fn a_station_restarted_mid_mission_leaves_vessels_killed_until_re_armed_th
         "[safety]\nheartbeat_timeout_s = 0.5\nafter_kill = \"resume\"\n[rates]\nhealth_hz = 5.0\n",
     )?;
     let config_arg = config.to_string_lossy().into_owned();
+    let recordings = dir.join("recordings");
+    let recordings_arg = recordings.to_string_lossy().into_owned();
     let (_fleet, mut gs, api) = crate::fleet_and_station(
         &["--vessels", "2", "--seed", "4", "--config", &config_arg],
-        &[],
+        &["--record", &recordings_arg],
         vessel_base,
         gs_zenoh,
         http,
@@ -149,6 +192,7 @@ async fn a_station_restarted_mid_mission_leaves_vessels_killed_until_re_armed_th
         .await
         .map_err(|e| anyhow::anyhow!("{e}"))?;
     let ids = ["wamv-1", "wamv-2"];
+    let mut recorded_from = None;
     for id in ids {
         wait_for(
             Duration::from_secs(30),
@@ -159,6 +203,7 @@ async fn a_station_restarted_mid_mission_leaves_vessels_killed_until_re_armed_th
             },
         )
         .await?;
+        recorded_from.get_or_insert_with(shared::codec::wall_clock_ns);
         arm_when_possible(&api, id, Duration::from_secs(5)).await?;
         let v = api.vessel(id).await.expect("row");
         let (n, e) = (
@@ -177,7 +222,10 @@ async fn a_station_restarted_mid_mission_leaves_vessels_killed_until_re_armed_th
     .await?;
 
     // The station dies mid-mission.
+    // Long enough under way for the recording to hold a few chunks before the kill.
+    tokio::time::sleep(Duration::from_secs(4)).await;
     while health.try_recv().ok().flatten().is_some() {}
+    let died_ns = shared::codec::wall_clock_ns();
     gs.kill().await?;
     let died = Instant::now();
     let times = kills(&health, &ids, died, Duration::from_secs(3)).await?;
@@ -225,6 +273,17 @@ async fn a_station_restarted_mid_mission_leaves_vessels_killed_until_re_armed_th
     })
     .await?;
     observer.close().await.map_err(|e| anyhow::anyhow!("{e}"))?;
+
+    // The killed station's recording, recovered, holds everything up to its last flushed
+    // chunk: a SIGKILL costs the chunk still open, at most the last second.
+    let crashed = std::fs::read_dir(&recordings)?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .find(|p| p.extension().is_some_and(|x| x == "mcap"))
+        .expect("the first station's recording");
+    let recovered = dir.join("recovered.mcap");
+    ground_station::recording::recover(&crashed, &recovered)?;
+    let from = recorded_from.expect("set once the vessels estimate");
+    recorded_without_gaps(&recovered, &ids, &[(from, died_ns - 1_500_000_000)])?;
     let _ = std::fs::remove_dir_all(&dir);
     Ok(())
 }
@@ -237,15 +296,28 @@ async fn a_vessel_process_restarted_comes_back_disarmed_and_the_station_sees_it_
     let vessel_zenoh = free_ports(1)?;
     let http = free_ports(1)?;
     let sim_args = ["--vessels", "1", "--seed", "5"];
-    let (mut fleet, _gs, api) =
-        crate::fleet_and_station(&sim_args, &[], vessel_zenoh, gs_zenoh, http, TOKEN)?;
+    let recordings = std::env::temp_dir().join(format!("faults-vessel-{}", std::process::id()));
+    let recordings_arg = recordings.to_string_lossy().into_owned();
+    let (mut fleet, _gs, api) = crate::fleet_and_station(
+        &sim_args,
+        &["--recordings", &recordings_arg],
+        vessel_zenoh,
+        gs_zenoh,
+        http,
+        TOKEN,
+    )?;
     wait_for(Duration::from_secs(30), "wamv-1 reporting", || async {
         let v = api.vessel("wamv-1").await?;
         (v["health_age_s"].is_number() && v["state_age_s"].is_number()).then_some(())
     })
     .await?;
+    let (status, body) = api.post("/api/recording/start", None, true).await?;
+    assert_eq!(status, 200, "{body}");
+    let first_from = shared::codec::wall_clock_ns();
     arm_when_possible(&api, "wamv-1", Duration::from_secs(5)).await?;
+    tokio::time::sleep(Duration::from_secs(3)).await;
 
+    let first_to = shared::codec::wall_clock_ns();
     fleet.kill().await?;
     let t = wait_for(Duration::from_secs(15), "wamv-1 shown gone", || async {
         let v = api.vessel("wamv-1").await?;
@@ -271,6 +343,7 @@ async fn a_vessel_process_restarted_comes_back_disarmed_and_the_station_sees_it_
         (fresh && v["health_age_s"].as_f64().is_some_and(|a| a < 2.0)).then_some(v)
     })
     .await?;
+    let back_ns = shared::codec::wall_clock_ns();
     tokio::time::sleep(Duration::from_secs(1)).await;
     let v2 = api.vessel("wamv-1").await.expect("row");
     for row in [&v, &v2] {
@@ -281,7 +354,24 @@ async fn a_vessel_process_restarted_comes_back_disarmed_and_the_station_sees_it_
         assert_eq!(row["killed"], false, "{row}");
     }
     arm_when_possible(&api, "wamv-1", Duration::from_secs(5)).await?;
+    tokio::time::sleep(Duration::from_secs(3)).await;
+
+    // The recording holds both lives of the vessel whole: the restarted process numbers its
+    // messages afresh, and neither stretch has a gap.
+    let (status, body) = api.post("/api/recording/stop", None, true).await?;
+    assert_eq!(status, 200, "{body}");
+    let file = recordings.join(body["file"].as_str().expect("file name"));
+    let second_from = back_ns;
+    recorded_without_gaps(
+        &file,
+        &["wamv-1"],
+        &[
+            (first_from, first_to),
+            (second_from, shared::codec::wall_clock_ns()),
+        ],
+    )?;
     drop(fleet2);
+    let _ = std::fs::remove_dir_all(&recordings);
     Ok(())
 }
 
@@ -356,33 +446,164 @@ async fn link_outages_of_1_5_and_30_s_kill_within_600_ms_and_need_the_operator_t
     arm_when_possible(&api, "wamv-1", Duration::from_secs(30)).await?;
     observer.close().await.map_err(|e| anyhow::anyhow!("{e}"))?;
 
-    // Nothing recorded is lost up to each fault: in the recording (CRCs checked) the
-    // vessel's `state` and `health` sequence numbers run without a gap through every stretch
-    // of link that was up, and every message is valid against its schema.
+    // Nothing recorded is lost up to each fault.
     let (status, body) = api.post("/api/recording/stop", None, true).await?;
     assert_eq!(status, 200, "{body}");
     let file = recordings.join(body["file"].as_str().expect("file name"));
-    let messages = ground_station::recording::reader::read_all(&std::fs::read(&file)?)?;
-    // At least this many in each 3 s stretch: `state` at 10 Hz, `health` at 1 Hz and on change.
-    for (topic, least) in [("fleet/wamv-1/state", 20), ("fleet/wamv-1/health", 3)] {
-        for (i, (from, to)) in up_intervals.iter().enumerate() {
-            let seqs: Vec<u32> = messages
-                .iter()
-                .filter(|m| m.topic == topic && (*from..*to).contains(&m.log_ns))
-                .map(|m| m.sequence)
-                .collect();
-            assert!(seqs.len() >= least, "{topic}, stretch {i}: {seqs:?}");
-            let gaps = seqs.windows(2).filter(|w| w[1] != w[0] + 1).count();
-            eprintln!(
-                "{topic}, link-up stretch {i}: {} recorded, {gaps} gaps",
-                seqs.len()
-            );
-            assert_eq!(gaps, 0, "{topic}, stretch {i}: {seqs:?}");
+    recorded_without_gaps(&file, &["wamv-1"], &up_intervals)?;
+    let _ = std::fs::remove_dir_all(&recordings);
+    Ok(())
+}
+
+/// `ground-station router` on `port`.
+fn spawn_router(port: u16) -> anyhow::Result<fleet_tests::Child> {
+    fleet_tests::Child::spawn(
+        "zenoh router",
+        env!("CARGO_BIN_EXE_fleet-ground-station"),
+        &[
+            "router".into(),
+            "--listen".into(),
+            format!("tcp/127.0.0.1:{port}"),
+        ],
+        &[],
+    )
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn the_shore_router_restarted_mid_mission_kills_the_vessels_until_re_armed_and_loses_no_record()
+-> anyhow::Result<()> {
+    let _serial = crate::SERIAL.lock().await;
+    let router_port = free_ports(1)?;
+    let vessel_base = free_ports(2)?;
+    let http = free_ports(1)?;
+    let dir = std::env::temp_dir().join(format!("faults-router-{}", std::process::id()));
+    std::fs::create_dir_all(&dir)?;
+    let router_at = format!("tcp/127.0.0.1:{router_port}");
+    let mut router = spawn_router(router_port)?;
+    // The station is a client of the router: every heartbeat and every report goes through it.
+    let recordings = dir.to_string_lossy().into_owned();
+    let _station = fleet_tests::Child::spawn(
+        "ground-station",
+        env!("CARGO_BIN_EXE_fleet-ground-station"),
+        &[
+            "--zenoh-mode".into(),
+            "client".into(),
+            "--connect".into(),
+            router_at.clone(),
+            "--http".into(),
+            format!("127.0.0.1:{http}"),
+            "--recordings".into(),
+            recordings,
+        ],
+        &[("GS_OPERATOR_TOKEN", TOKEN)],
+    )?;
+    // The vessels reach the shore only through the router (a simulation's vessels connect to
+    // routers, not to other peers) and listen for the observer; the default after a kill:
+    // the mission is aborted.
+    let _fleet = crate::spawn_fleet(&["--vessels", "2", "--seed", "8"], vessel_base, &router_at)?;
+    let api = fleet_tests::Api::new(format!("http://127.0.0.1:{http}"), TOKEN.into());
+    let endpoints: Vec<String> = (0..2)
+        .map(|i| format!("tcp/127.0.0.1:{}", vessel_base + i))
+        .collect();
+    let observer = zenoh::open(observer_config(&endpoints)?)
+        .await
+        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    let health = observer
+        .declare_subscriber("fleet/*/health")
+        .await
+        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    let ids = ["wamv-1", "wamv-2"];
+    all_vessels(&api, 2, "both vessels heard through the router", |v| {
+        v["state_source"] == "estimate" && v["north_m"].is_number()
+    })
+    .await?;
+    let (status, body) = api.post("/api/recording/start", None, true).await?;
+    assert_eq!(status, 200, "{body}");
+    let recording_from = shared::codec::wall_clock_ns();
+    for id in ids {
+        arm_when_possible(&api, id, Duration::from_secs(5)).await?;
+        let v = api.vessel(id).await.expect("row");
+        let (n, e) = (
+            v["north_m"].as_f64().unwrap_or(0.0),
+            v["east_m"].as_f64().unwrap_or(0.0),
+        );
+        let go = json!({"type": "waypoints", "waypoints": [{"north_m": n + 30.0, "east_m": e}]});
+        let (status, body) = api
+            .post(&format!("/api/vessels/{id}/mission"), Some(go), true)
+            .await?;
+        assert_eq!(status, 200, "{id}: {body}");
+    }
+    all_vessels(&api, 2, "both vessels under way", |v| {
+        v["speed_mps"].as_f64().unwrap_or(0.0) > 0.3 && v["mission"] == "waypoints"
+    })
+    .await?;
+    tokio::time::sleep(Duration::from_secs(2)).await;
+
+    // The router dies mid-mission: no heartbeat reaches the vessels.
+    while health.try_recv().ok().flatten().is_some() {}
+    let fault_at = shared::codec::wall_clock_ns();
+    router.kill().await?;
+    let died = Instant::now();
+    let times = kills(&health, &ids, died, Duration::from_secs(3)).await?;
+    for (id, t) in ids.iter().zip(&times) {
+        eprintln!(
+            "{id}: killed {:.0} ms after the router died",
+            t.as_secs_f64() * 1e3
+        );
+        assert!(*t <= Duration::from_millis(600), "{id}: {t:?}");
+    }
+    let heard = stays_killed(&health, Duration::from_secs(3)).await?;
+    assert!(
+        heard >= 4,
+        "{heard} health reports while the router was down"
+    );
+    for id in ids {
+        let v = api.vessel(id).await.expect("row kept");
+        assert!(
+            v["health_age_s"].as_f64().unwrap_or(0.0) > 2.0,
+            "shown stale while the router is down: {v}"
+        );
+    }
+
+    // It comes back on the same port: every session reconnects, the station shows the
+    // vessels fresh and killed, and they stay killed with heartbeats flowing again.
+    let _router = spawn_router(router_port)?;
+    let back = Instant::now();
+    all_vessels(&api, 2, "both vessels back, shown killed", |v| {
+        v["health_age_s"].as_f64().is_some_and(|a| a < 1.5) && v["killed"] == true
+    })
+    .await?;
+    eprintln!(
+        "the station shows both vessels killed {:.1} s after the router returned",
+        back.elapsed().as_secs_f64()
+    );
+    stays_killed(&health, Duration::from_secs(2)).await?;
+    for id in ids {
+        let v = api.vessel(id).await.expect("row");
+        assert_eq!(v["armed"], false, "{v}");
+        assert!(v["mission_aborted"].is_string(), "aborted by the kill: {v}");
+    }
+
+    // The operator re-arms; the aborted missions stay ended, so nothing drives.
+    for id in ids {
+        arm_when_possible(&api, id, Duration::from_secs(5)).await?;
+    }
+    all_vessels(&api, 2, "both re-armed", |v| v["armed"] == true).await?;
+    tokio::time::sleep(Duration::from_secs(1)).await;
+    for id in ids {
+        let v = api.vessel(id).await.expect("row");
+        assert!(v["mission_aborted"].is_string(), "{v}");
+        for t in v["thrusters"].as_array().expect("thrusters") {
+            assert_eq!(t["force_n"].as_f64(), Some(0.0), "idle after abort: {v}");
         }
     }
-    for m in &messages {
-        ground_station::recording::reader::check(m).map_err(|e| anyhow::anyhow!("{e}"))?;
-    }
-    let _ = std::fs::remove_dir_all(&recordings);
+    observer.close().await.map_err(|e| anyhow::anyhow!("{e}"))?;
+
+    // Everything up to the fault is in the recording.
+    let (status, body) = api.post("/api/recording/stop", None, true).await?;
+    assert_eq!(status, 200, "{body}");
+    let file = dir.join(body["file"].as_str().expect("file name"));
+    recorded_without_gaps(&file, &ids, &[(recording_from, fault_at)])?;
+    let _ = std::fs::remove_dir_all(&dir);
     Ok(())
 }
