@@ -16,8 +16,13 @@ use vessel::services::{FleetOptions, run_fleet};
 use crate::station::{Station, StationConfig};
 use crate::web::{AppState, app};
 
-/// The default Zenoh listener of the station, which vessels connect to.
-pub const DEFAULT_LISTEN: &str = "tcp/127.0.0.1:7447";
+/// The default Zenoh listeners of the station, which vessels connect to: TCP for everything
+/// reliable, UDP on the same port for the best-effort heartbeats.
+pub const DEFAULT_LISTEN: [&str; 2] = ["tcp/127.0.0.1:7447", "udp/127.0.0.1:7447"];
+
+fn default_listen() -> Vec<String> {
+    DEFAULT_LISTEN.iter().map(|e| e.to_string()).collect()
+}
 
 /// The shore station of a RobotX fleet: Zenoh bus, e-stop heartbeats, dashboard and API.
 #[derive(Debug, Parser)]
@@ -69,14 +74,15 @@ pub enum GsCommand {
         #[arg(long, default_value_t = 1.0)]
         speed: f64,
     },
-    /// Relay TCP between a vessel's and the shore's Zenoh endpoints through an emulated radio
-    /// link (bandwidth, latency, jitter, loss bursts, outages): point a vessel's `--connect`
-    /// at LISTEN and relay to the station's listener.
+    /// Relay TCP and UDP between a vessel's and the shore's Zenoh endpoints through an
+    /// emulated radio link (bandwidth, latency, jitter, loss bursts, outages): point a
+    /// vessel's `--connect tcp/LISTEN` and `--connect udp/LISTEN` at it, relayed to the
+    /// station's listeners of the same port.
     LinkEmulator {
         /// Where vessels connect (loopback unless you mean otherwise).
         #[arg(long, default_value = "127.0.0.1:7500")]
         listen: SocketAddr,
-        /// The station's Zenoh TCP listener.
+        /// The station's Zenoh TCP and UDP listeners.
         #[arg(long, default_value = "127.0.0.1:7447")]
         to: SocketAddr,
         /// `802.11g-good`, `802.11g-edge` or a profile TOML file (see config/links/).
@@ -86,7 +92,7 @@ pub enum GsCommand {
         #[arg(long, default_value_t = 1)]
         seed: u64,
     },
-    /// Run only a Zenoh router on shore (listening on tcp/127.0.0.1:7447 unless told): the
+    /// Run only a Zenoh router on shore (on tcp and udp 127.0.0.1:7447 unless told): the
     /// relay that vessels and stations connect to as clients, so that a station can restart
     /// without the vessels losing each other's bus. No dashboard, no heartbeats.
     Router,
@@ -146,12 +152,12 @@ pub async fn start(
         "the operator token must not be empty"
     );
     // A client listens on nothing: it reaches everyone through its router.
-    let default_listen: &[String] = if zenoh.mode.as_deref() == Some("client") {
-        &[]
+    let default_listen = if zenoh.mode.as_deref() == Some("client") {
+        Vec::new()
     } else {
-        &[DEFAULT_LISTEN.to_owned()]
+        default_listen()
     };
-    let session = shared::bus::open(zenoh.config(default_listen)?).await?;
+    let session = shared::bus::open(zenoh.config(&default_listen)?).await?;
     let station = Station::start(session, config).await?;
     serve(station, http, operator_token).await
 }
@@ -248,7 +254,7 @@ pub fn router_config(zenoh: &ZenohArgs) -> anyhow::Result<zenoh::Config> {
             "`ground-station router` runs a router, not a {mode}: drop --zenoh-mode"
         );
     }
-    let mut config = zenoh.config(&[DEFAULT_LISTEN.into()])?;
+    let mut config = zenoh.config(&default_listen())?;
     config
         .insert_json5("mode", "\"router\"")
         .map_err(|e| anyhow!("zenoh config: mode: {e}"))?;
@@ -308,8 +314,13 @@ pub async fn run(cli: Cli) -> anyhow::Result<()> {
                 .context("waiting for Ctrl-C")?;
             let c = emulator.counters();
             println!(
-                "{} connections, {} bytes up, {} bytes down",
-                c.connections, c.up_bytes, c.down_bytes
+                "{} connections, {} bytes up, {} bytes down; datagrams {} up, {} down, {} lost",
+                c.connections,
+                c.up_bytes,
+                c.down_bytes,
+                c.up_datagrams,
+                c.down_datagrams,
+                c.lost_datagrams
             );
             return Ok(());
         }
@@ -377,7 +388,7 @@ pub async fn run(cli: Cli) -> anyhow::Result<()> {
 /// station's listeners.
 pub fn demo_fleet(demo: &FleetArgs, station_zenoh: &ZenohArgs) -> anyhow::Result<FleetOptions> {
     let connect = if station_zenoh.listen.is_empty() {
-        vec![DEFAULT_LISTEN.to_owned()]
+        default_listen()
     } else {
         station_zenoh.listen.clone()
     };

@@ -1,12 +1,14 @@
-//! A link emulator for tests and rehearsals: a TCP relay between a vessel's and the shore's
-//! Zenoh endpoints that gives the traffic the bandwidth, latency, jitter, loss bursts and
-//! outages of a radio link to shore (profiles in `config/links/`).
+//! A link emulator for tests and rehearsals: a TCP and UDP relay between a vessel's and the
+//! shore's Zenoh endpoints that gives the traffic the bandwidth, latency, jitter, loss bursts
+//! and outages of a radio link to shore (profiles in `config/links/`).
 //!
 //! TCP never loses bytes, so a lost segment shows up as what TCP makes of it: that segment
 //! arrives one retransmission timeout late, and everything behind it waits (head-of-line
-//! blocking); losses within one timeout are recovered together, as SACK does. Outages stop
-//! the link both ways; what was sent meanwhile waits (up to the queue) and arrives when the
-//! link returns, or the sender's Zenoh lease expires first.
+//! blocking); losses within one timeout are recovered together, as SACK does, and a lost
+//! retransmission doubles the timeout. A UDP datagram is simply lost, or arrives after its
+//! latency, waiting for nothing. Outages stop the link both ways; TCP bytes sent meanwhile
+//! wait (up to the queue) and arrive when the link returns, or the sender's Zenoh lease
+//! expires first; datagrams are lost.
 //!
 //! [`LinkModel`] is the pure part: segment sizes and times in, delivery times out.
 //! [`LinkEmulator`] is the relay.
@@ -15,6 +17,7 @@ use std::net::SocketAddr;
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
+use anyhow::Context;
 use rand::{Rng, SeedableRng};
 use serde::Deserialize;
 use tokio::io::{AsyncReadExt, AsyncWriteExt};
@@ -230,28 +233,24 @@ impl LinkModel {
         let start = self.up_at(now_s.max(self.wire_free_s));
         let sent = start + serialise_s;
         self.wire_free_s = sent;
-        let jitter_s = if p.jitter_ms > 0.0 {
-            let u: f64 = self.rng.random();
-            -(1.0 - u).ln() * p.jitter_ms / 1000.0
-        } else {
-            0.0
-        };
+        let jitter_s = self.jitter_s(&p);
         let mut arrive = sent + p.latency_ms / 1000.0 + jitter_s;
-        // Gilbert-Elliott: the state moves per segment; a loss in it costs a retransmission
-        // timeout, shared by every loss within the same timeout.
-        let switch = if self.in_burst {
-            p.burst_end
-        } else {
-            p.burst_start
-        };
-        if switch > 0.0 && self.rng.random::<f64>() < switch {
-            self.in_burst = !self.in_burst;
-        }
-        let lost = self.in_burst && self.rng.random::<f64>() < p.loss_in_burst;
-        if lost {
-            if sent >= self.recovering_until_s {
-                self.recovering_until_s = sent + p.retransmit_ms / 1000.0;
+        // A loss costs a retransmission timeout, shared by every loss within the same timeout;
+        // a lost retransmission doubles the timeout (RFC 6298 back-off), so a link that loses
+        // often can stall for 0.2 + 0.4 + ... s.
+        if self.segment_lost(&p) && sent >= self.recovering_until_s {
+            let mut timeout_s = p.retransmit_ms / 1000.0;
+            let mut until = sent + timeout_s;
+            for _ in 0..MAX_BACKOFFS {
+                if !self.segment_lost(&p) {
+                    break;
+                }
+                timeout_s *= 2.0;
+                until += timeout_s;
             }
+            self.recovering_until_s = until;
+        }
+        if sent < self.recovering_until_s {
             arrive = arrive.max(self.recovering_until_s + p.latency_ms / 1000.0);
         }
         // A retransmission after an outage goes out when the link is back.
@@ -260,7 +259,56 @@ impl LinkModel {
         self.last_delivery_s = arrive;
         arrive
     }
+
+    /// A datagram of `bytes` (UDP) handed to the link at `now_s`: when it arrives, or `None`
+    /// if it is lost (to the loss process, or to a cut). It shares the wire and the losses
+    /// with the stream but nothing waits for anything: no retransmission, no ordering.
+    pub fn datagram_at(&mut self, now_s: f64, bytes: usize) -> Option<f64> {
+        let p = LinkNumbers::of(&self.profile);
+        let serialise_s = bytes as f64 * 8.0 / (p.bandwidth_kbit_s * 1000.0);
+        if self.up_at(now_s) > now_s {
+            return None;
+        }
+        let start = now_s.max(self.wire_free_s);
+        if self.wire_free_s.is_infinite() || self.up_at(start) > start {
+            return None;
+        }
+        let sent = start + serialise_s;
+        self.wire_free_s = sent;
+        let jitter_s = self.jitter_s(&p);
+        if self.segment_lost(&p) {
+            return None;
+        }
+        Some(sent + p.latency_ms / 1000.0 + jitter_s)
+    }
+
+    fn jitter_s(&mut self, p: &LinkNumbers) -> f64 {
+        if p.jitter_ms > 0.0 {
+            let u: f64 = self.rng.random();
+            -(1.0 - u).ln() * p.jitter_ms / 1000.0
+        } else {
+            0.0
+        }
+    }
+
+    /// Gilbert-Elliott: the state moves per segment, and a segment in a burst is lost with
+    /// the burst's share.
+    fn segment_lost(&mut self, p: &LinkNumbers) -> bool {
+        let switch = if self.in_burst {
+            p.burst_end
+        } else {
+            p.burst_start
+        };
+        if switch > 0.0 && self.rng.random::<f64>() < switch {
+            self.in_burst = !self.in_burst;
+        }
+        self.in_burst && self.rng.random::<f64>() < p.loss_in_burst
+    }
 }
+
+/// Retransmissions of one segment lost in a row before the model stops doubling (Linux gives
+/// up on a connection after 15; by then Zenoh's lease has long closed the session).
+const MAX_BACKOFFS: usize = 8;
 
 /// The figures of a profile [`LinkModel::deliver_at`] reads per segment (a copy, without the
 /// name).
@@ -297,15 +345,21 @@ fn next_outage(p: &LinkProfile, rng: &mut rand_chacha::ChaCha8Rng, after_s: f64)
     after_s - (1.0 - u).ln() * p.outage_every_s
 }
 
-/// Bytes carried each way, for tests and the operator.
+/// Traffic carried each way, for tests and the operator.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct LinkCounters {
-    /// Client to server (towards `upstream`).
+    /// TCP bytes client to server (towards `upstream`).
     pub up_bytes: u64,
-    /// Server to client.
+    /// TCP bytes server to client.
     pub down_bytes: u64,
-    /// Connections accepted.
+    /// TCP connections accepted.
     pub connections: u64,
+    /// UDP datagrams delivered client to server.
+    pub up_datagrams: u64,
+    /// UDP datagrams delivered server to client.
+    pub down_datagrams: u64,
+    /// UDP datagrams lost (either way).
+    pub lost_datagrams: u64,
 }
 
 #[derive(Debug)]
@@ -314,28 +368,37 @@ struct Shared {
     down: Mutex<LinkModel>,
     counters: Mutex<LinkCounters>,
     epoch: tokio::time::Instant,
+    /// The link is cut both ways.
     cut: watch::Sender<bool>,
+    /// TCP is held (as a lost retransmission holds it) while datagrams pass.
+    stall: watch::Sender<bool>,
 }
 
 impl Shared {
     fn now_s(&self) -> f64 {
         self.epoch.elapsed().as_secs_f64()
     }
+
+    fn model(&self, upward: bool) -> std::sync::MutexGuard<'_, LinkModel> {
+        lock(if upward { &self.up } else { &self.down })
+    }
 }
 
-/// A running relay: connections to its `local_addr` are relayed to the upstream address
-/// through the link model, each direction with its own [`LinkModel`] shared by all
-/// connections (they share the radio).
+/// A running relay: TCP connections and UDP datagrams to its `local_addr` are relayed to the
+/// upstream address (TCP to TCP, UDP to UDP on the same port) through the link model, each
+/// direction with its own [`LinkModel`] shared by all traffic (it shares the radio).
 #[derive(Debug)]
 pub struct LinkEmulator {
     local_addr: SocketAddr,
     shared: Arc<Shared>,
-    task: tokio::task::JoinHandle<()>,
+    tasks: [tokio::task::JoinHandle<()>; 2],
 }
 
 impl Drop for LinkEmulator {
     fn drop(&mut self) {
-        self.task.abort();
+        for t in &self.tasks {
+            t.abort();
+        }
     }
 }
 
@@ -353,15 +416,24 @@ impl LinkEmulator {
     ) -> anyhow::Result<Self> {
         let listener = tokio::net::TcpListener::bind(listen).await?;
         let local_addr = listener.local_addr()?;
+        let datagrams = tokio::net::UdpSocket::bind(local_addr)
+            .await
+            .with_context(|| format!("binding UDP on {local_addr} beside TCP"))?;
         let shared = Arc::new(Shared {
             up: Mutex::new(LinkModel::new(profile.clone(), seed)),
             down: Mutex::new(LinkModel::new(profile, seed ^ 0x5eed)),
             counters: Mutex::new(LinkCounters::default()),
             epoch: tokio::time::Instant::now(),
             cut: watch::channel(false).0,
+            stall: watch::channel(false).0,
         });
+        let udp = tokio::spawn(relay_datagrams(
+            Arc::new(datagrams),
+            upstream,
+            shared.clone(),
+        ));
         let s = shared.clone();
-        let task = tokio::spawn(async move {
+        let tcp = tokio::spawn(async move {
             loop {
                 let Ok((client, _)) = listener.accept().await else {
                     continue;
@@ -377,11 +449,11 @@ impl LinkEmulator {
         Ok(Self {
             local_addr,
             shared,
-            task,
+            tasks: [tcp, udp],
         })
     }
 
-    /// Where to connect.
+    /// Where to connect, over TCP and UDP.
     pub fn local_addr(&self) -> SocketAddr {
         self.local_addr
     }
@@ -398,6 +470,12 @@ impl LinkEmulator {
             }
         }
         self.shared.cut.send_replace(cut);
+    }
+
+    /// Hold every TCP byte (`true`) until released (`false`) while datagrams still pass:
+    /// what a lost retransmission does to a TCP stream, on demand.
+    pub fn set_stream_stall(&self, stall: bool) {
+        self.shared.stall.send_replace(stall);
     }
 
     /// Bytes carried so far.
@@ -435,7 +513,7 @@ async fn pump(
     upward: bool,
 ) -> anyhow::Result<()> {
     let queue_segments = {
-        let m = lock(if upward { &shared.up } else { &shared.down });
+        let m = shared.model(upward);
         ((m.profile().queue_kbytes * 1000.0) as usize / SEGMENT_BYTES).max(1)
     };
     // The bounded queue is the link's buffer: when it is full the reader stops reading and
@@ -444,15 +522,24 @@ async fn pump(
     let writer_shared = shared.clone();
     let writer = tokio::spawn(async move {
         let mut cut = writer_shared.cut.subscribe();
+        let mut stall = writer_shared.stall.subscribe();
         while let Some((at_s, bytes)) = rx.recv().await {
             // An infinite time is a segment sent during a cut: it goes when the link returns.
             let wait = at_s - writer_shared.now_s();
             if wait > 0.0 && wait.is_finite() {
                 tokio::time::sleep(Duration::from_secs_f64(wait)).await;
             }
-            // A cut holds what is in flight until the link returns.
-            while *cut.borrow() {
-                if cut.changed().await.is_err() {
+            // A cut or a stall holds what is in flight until it ends.
+            loop {
+                let held = *cut.borrow_and_update() || *stall.borrow_and_update();
+                if !held {
+                    break;
+                }
+                let ended = tokio::select! {
+                    r = cut.changed() => r,
+                    r = stall.changed() => r,
+                };
+                if ended.is_err() {
                     return anyhow::Ok(());
                 }
             }
@@ -474,7 +561,7 @@ async fn pump(
         }
         let at = {
             let now = shared.now_s();
-            lock(if upward { &shared.up } else { &shared.down }).deliver_at(now, n)
+            shared.model(upward).deliver_at(now, n)
         };
         if tx.send((at, buf[..n].to_vec())).await.is_err() {
             break;
@@ -483,6 +570,103 @@ async fn pump(
     drop(tx);
     writer.await??;
     Ok(())
+}
+
+/// The UDP side. Each client address gets a socket of its own towards `upstream` (so the
+/// server sees one peer per client, as it would without the emulator); replies go back from
+/// the listening socket. Every datagram goes through the model: lost, or sent at its time.
+async fn relay_datagrams(
+    socket: Arc<tokio::net::UdpSocket>,
+    upstream: SocketAddr,
+    shared: Arc<Shared>,
+) {
+    let mut clients: std::collections::HashMap<SocketAddr, Arc<tokio::net::UdpSocket>> =
+        std::collections::HashMap::new();
+    // The per-client return paths end with the relay.
+    let mut returns = tokio::task::JoinSet::new();
+    let mut buf = vec![0u8; 65_536];
+    loop {
+        let Ok((n, from)) = socket.recv_from(&mut buf).await else {
+            continue;
+        };
+        let towards = match clients.get(&from) {
+            Some(s) => s.clone(),
+            None => {
+                let Ok(s) = bind_towards(socket.local_addr(), upstream).await else {
+                    tracing::debug!("link emulator: no UDP socket towards {upstream}");
+                    continue;
+                };
+                let s = Arc::new(s);
+                returns.spawn(return_datagrams(
+                    s.clone(),
+                    socket.clone(),
+                    from,
+                    shared.clone(),
+                ));
+                clients.insert(from, s.clone());
+                s
+            }
+        };
+        send_datagram(&shared, true, buf[..n].to_vec(), move |bytes| async move {
+            towards.send(&bytes).await
+        });
+    }
+}
+
+async fn bind_towards(
+    local: std::io::Result<SocketAddr>,
+    upstream: SocketAddr,
+) -> std::io::Result<tokio::net::UdpSocket> {
+    let mut addr = local?;
+    addr.set_port(0);
+    let s = tokio::net::UdpSocket::bind(addr).await?;
+    s.connect(upstream).await?;
+    Ok(s)
+}
+
+/// Server to client: what `towards` hears from upstream, back to `client` from `socket`.
+async fn return_datagrams(
+    towards: Arc<tokio::net::UdpSocket>,
+    socket: Arc<tokio::net::UdpSocket>,
+    client: SocketAddr,
+    shared: Arc<Shared>,
+) {
+    let mut buf = vec![0u8; 65_536];
+    while let Ok(n) = towards.recv(&mut buf).await {
+        let socket = socket.clone();
+        send_datagram(&shared, false, buf[..n].to_vec(), move |bytes| async move {
+            socket.send_to(&bytes, client).await
+        });
+    }
+}
+
+/// Put `bytes` through the model one way and, unless lost (or the link is cut when it would
+/// arrive), `send` it at its time.
+fn send_datagram<F, Fut>(shared: &Arc<Shared>, upward: bool, bytes: Vec<u8>, send: F)
+where
+    F: FnOnce(Vec<u8>) -> Fut + Send + 'static,
+    Fut: Future<Output = std::io::Result<usize>> + Send,
+{
+    let now = shared.now_s();
+    let at = shared.model(upward).datagram_at(now, bytes.len());
+    let Some(at) = at else {
+        lock(&shared.counters).lost_datagrams += 1;
+        return;
+    };
+    let shared = shared.clone();
+    tokio::spawn(async move {
+        let wait = at - shared.now_s();
+        if wait > 0.0 {
+            tokio::time::sleep(Duration::from_secs_f64(wait)).await;
+        }
+        let delivered = !*shared.cut.borrow() && send(bytes).await.is_ok();
+        let mut c = lock(&shared.counters);
+        match (delivered, upward) {
+            (false, _) => c.lost_datagrams += 1,
+            (true, true) => c.up_datagrams += 1,
+            (true, false) => c.down_datagrams += 1,
+        }
+    });
 }
 
 #[cfg(test)]
@@ -537,27 +721,72 @@ mod tests {
     }
 
     #[test]
-    fn deliveries_keep_their_order_and_losses_stall_by_one_timeout() {
+    fn deliveries_keep_their_order_and_a_lost_retransmission_doubles_the_stall() {
         let p = profile("802.11g-edge");
+        let rto = p.retransmit_ms / 1000.0;
         let mut m = LinkModel::new(p.clone(), 7);
         let mut prev = 0.0;
-        let mut worst_gap: f64 = 0.0;
+        let mut delays = Vec::new();
         // 20 kB/s offered (a vessel's telemetry), one 200-byte message every 10 ms, 10 min.
         for k in 0..60_000 {
             let now = k as f64 * 0.01;
             let t = m.deliver_at(now, 200);
             assert!(t >= prev, "out of order at {k}");
             assert!(t >= now + p.latency_ms / 1000.0, "early at {k}");
-            worst_gap = worst_gap.max(t - now);
+            delays.push(t - now);
             prev = t;
         }
-        // The worst delay is one retransmission timeout plus latency and jitter, never an
-        // accumulation of losses: below the vessels' 0.5 s heartbeat timeout.
+        // Losses stall by one timeout; a lost retransmission by one more of twice the length,
+        // and so on: at the edge profile's bursts (half the segments lost) both happen.
+        let worst = delays.iter().copied().fold(0.0, f64::max);
+        let one = delays.iter().filter(|d| **d > rto).count();
+        let two = delays.iter().filter(|d| **d > 3.0 * rto).count();
         assert!(
-            worst_gap > p.retransmit_ms / 1000.0,
-            "losses happened: {worst_gap}"
+            one > 0 && two > 0,
+            "{one} stalls, {two} after a lost retransmission"
         );
-        assert!(worst_gap < 0.45, "worst delay {worst_gap} s");
+        assert!(two < one, "{two} of {one}");
+        let bound: f64 = (0..=MAX_BACKOFFS).map(|i| rto * 2f64.powi(i as i32)).sum();
+        assert!(worst < bound + 0.5, "worst delay {worst} s");
+    }
+
+    #[test]
+    fn datagrams_are_lost_alone_and_wait_for_nothing() {
+        let mut p = profile("802.11g-edge");
+        // 5% of segments lost independently.
+        p.burst_start = 1.0;
+        p.burst_end = 0.0;
+        p.loss_in_burst = 0.05;
+        let mut m = LinkModel::new(p.clone(), 11);
+        let n = 100_000;
+        let mut lost = 0;
+        let mut worst: f64 = 0.0;
+        for k in 0..n {
+            let now = k as f64 * 0.01;
+            match m.datagram_at(now, 180) {
+                None => lost += 1,
+                Some(t) => {
+                    assert!(t >= now + p.latency_ms / 1000.0, "early at {k}");
+                    worst = worst.max(t - now);
+                }
+            }
+        }
+        let share = lost as f64 / n as f64;
+        assert!((share - 0.05).abs() < 0.005, "lost {share}");
+        // Latency and jitter only: no timeout, no queue behind a loss.
+        assert!(worst < 0.025 + 15.0 * 0.015, "worst delay {worst}");
+        // The same link as a stream stalls on the same losses.
+        let mut m = LinkModel::new(p.clone(), 11);
+        let stream_worst = (0..n)
+            .map(|k| {
+                let now = k as f64 * 0.01;
+                m.deliver_at(now, 180) - now
+            })
+            .fold(0.0, f64::max);
+        assert!(stream_worst > p.retransmit_ms / 1000.0, "{stream_worst}");
+        // A cut loses datagrams.
+        m.cut(2000.0, 1.0);
+        assert_eq!(m.datagram_at(2000.5, 180), None);
     }
 
     #[test]

@@ -13,6 +13,7 @@ use shared::geodesy::Geodetic;
 use shared::keys::{self, ParsedKey, VesselId};
 use shared::messages::{Command, CommandReply, Heartbeat};
 use tokio::sync::watch;
+use zenoh::qos::Reliability;
 use zenoh::sample::SampleKind;
 
 use crate::recording::{Observation, Recorder, SessionMeta};
@@ -21,6 +22,12 @@ use crate::replay::{PlayClock, ReplayError, ReplayStatus, Timeline};
 
 /// Heartbeat period: 10 Hz (ARCHITECTURE.md).
 pub const HEARTBEAT_PERIOD: Duration = Duration::from_millis(100);
+
+/// Every heartbeat goes twice: best effort, which Zenoh puts on the session's UDP link where
+/// there is one (never held behind a TCP retransmission), and reliable, on its TCP link (never
+/// lost). The vessel counts whichever copy arrives first (`vessel::safety::HeartbeatCopies`).
+/// On a session with TCP alone both copies share it.
+pub const HEARTBEAT_COPIES: [Reliability; 2] = [Reliability::BestEffort, Reliability::Reliable];
 
 /// Ground station settings.
 #[derive(Debug, Clone)]
@@ -333,24 +340,28 @@ impl Station {
     /// Send `id` one heartbeat now, from a thread outside the async runtime.
     fn send_heartbeat_blocking(&self, id: &VesselId, kill: bool) -> anyhow::Result<()> {
         use zenoh::Wait;
-        self.heartbeat_put(id, kill)?
-            .wait()
-            .map_err(|e| anyhow!("{e}"))
+        let payload = self.heartbeat_payload(id, kill)?;
+        for copy in HEARTBEAT_COPIES {
+            self.heartbeat_put(id, payload.clone(), copy)?
+                .wait()
+                .map_err(|e| anyhow!("{e}"))?;
+        }
+        Ok(())
     }
 
     /// Send `id` one heartbeat now.
     pub async fn send_heartbeat(&self, id: &VesselId, kill: bool) -> anyhow::Result<()> {
-        self.heartbeat_put(id, kill)?
-            .await
-            .map_err(|e| anyhow!("{e}"))
+        let payload = self.heartbeat_payload(id, kill)?;
+        for copy in HEARTBEAT_COPIES {
+            self.heartbeat_put(id, payload.clone(), copy)?
+                .await
+                .map_err(|e| anyhow!("{e}"))?;
+        }
+        Ok(())
     }
 
-    /// The next heartbeat for `id`, recorded, ready to put with the heartbeat's QoS.
-    fn heartbeat_put(
-        &self,
-        id: &VesselId,
-        kill: bool,
-    ) -> anyhow::Result<zenoh::session::SessionPutBuilder<'_, 'static>> {
+    /// The next heartbeat for `id`, encoded and recorded (once, whatever its copies).
+    fn heartbeat_payload(&self, id: &VesselId, kill: bool) -> anyhow::Result<Vec<u8>> {
         let seq = self
             .heartbeat_seq
             .lock()
@@ -370,14 +381,25 @@ impl Station {
             id: id.clone(),
             payload: bytes.clone(),
         });
+        Ok(bytes)
+    }
+
+    /// One copy of a heartbeat, ready to put with the heartbeat's QoS and `reliability`.
+    fn heartbeat_put(
+        &self,
+        id: &VesselId,
+        payload: Vec<u8>,
+        reliability: Reliability,
+    ) -> anyhow::Result<zenoh::session::SessionPutBuilder<'_, 'static>> {
         let q = Qos::HEARTBEAT;
         Ok(self
             .session()?
-            .put(keys::heartbeat(id), bytes)
+            .put(keys::heartbeat(id), payload)
             .encoding(encoding::<Heartbeat>())
             .priority(q.priority)
             .congestion_control(q.congestion)
-            .express(q.express))
+            .express(q.express)
+            .reliability(reliability))
     }
 
     /// Send `command` to `id` and wait for its answer.

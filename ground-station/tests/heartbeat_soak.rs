@@ -1,15 +1,21 @@
 //! An hour of e-stop heartbeats over a lossy shore link, in virtual time: the station's 10 Hz
-//! heartbeats through the link model (Zenoh runs over TCP, so a lost segment is a
-//! retransmission later, never a lost heartbeat) into the vessel's heartbeat monitor, ticked
-//! every 10 ms as the vessel's loop does. 5% of segments lost at random must not kill once;
-//! the same run with a real outage must kill, or the soak proves nothing.
+//! heartbeats through the link model into the vessel's heartbeat monitor, ticked every 10 ms
+//! as the vessel's loop does, the operator re-arming after any kill.
+//!
+//! The station sends every heartbeat twice, and the vessel counts the first copy: best effort,
+//! which Zenoh puts on the session's UDP link (lost, or on time), and reliable, on its TCP
+//! link (never lost, but a lost segment is retransmitted after a timeout, a lost
+//! retransmission after twice that, and every heartbeat behind it waits). At 5% loss TCP alone
+//! passes the 0.5 s timeout dozens of times an hour, UDP alone about once in ten hours (four
+//! heartbeats lost in a row); both together must not kill once. A real outage must kill on
+//! every path, or the soak proves nothing.
 
 use ground_station::link::{LinkModel, LinkProfile};
 use vessel::safety::{HeartbeatMonitor, SafetyConfig, SafetyState};
 
 const HEARTBEAT_PERIOD_S: f64 = 0.1;
 const TICK_S: f64 = 0.01;
-/// A heartbeat envelope plus Zenoh and TCP/IP framing.
+/// A heartbeat envelope plus Zenoh and UDP/IP (or TCP/IP) framing.
 const HEARTBEAT_BYTES: usize = 180;
 
 /// The edge-of-range 802.11g profile with 5% of segments lost independently.
@@ -21,64 +27,173 @@ fn lossy_edge() -> LinkProfile {
     p
 }
 
-/// Run `duration_s` of heartbeats through `link` (cut for `cut` if given), arming once the
-/// first arrives: the monitor's final state and the longest gap between arrivals.
-fn soak(mut link: LinkModel, duration_s: f64, cut: Option<(f64, f64)>) -> (SafetyState, f64) {
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Path {
+    /// Zenoh's UDP link: best effort.
+    Datagram,
+    /// Zenoh's TCP link alone.
+    Stream,
+    /// Each heartbeat on both, the first copy counting: what the station does.
+    Both,
+}
+
+#[derive(Debug)]
+struct Soak {
+    /// Kills for heartbeat loss (each followed by the operator's re-arm).
+    kills: usize,
+    /// Longest time between heartbeat arrivals, s.
+    worst_gap_s: f64,
+    /// Heartbeats (or their datagram copies) lost.
+    lost: usize,
+}
+
+/// Run `duration_s` of heartbeats through `link` on `path` (cut for `cut` if given).
+fn soak(mut link: LinkModel, path: Path, duration_s: f64, cut: Option<(f64, f64)>) -> Soak {
     if let Some((from, len)) = cut {
         link.cut(from, len);
     }
     let mut arrivals = Vec::new();
+    let mut lost = 0;
     let mut k = 0u64;
     loop {
         let sent = k as f64 * HEARTBEAT_PERIOD_S;
         if sent > duration_s {
             break;
         }
-        arrivals.push(link.deliver_at(sent, HEARTBEAT_BYTES));
+        match path {
+            Path::Stream => arrivals.push(link.deliver_at(sent, HEARTBEAT_BYTES)),
+            Path::Datagram => match link.datagram_at(sent, HEARTBEAT_BYTES) {
+                Some(t) => arrivals.push(t),
+                None => lost += 1,
+            },
+            Path::Both => {
+                let d = link.datagram_at(sent, HEARTBEAT_BYTES);
+                let s = link.deliver_at(sent, HEARTBEAT_BYTES);
+                lost += usize::from(d.is_none());
+                arrivals.push(d.map_or(s, |d| d.min(s)));
+            }
+        }
         k += 1;
     }
+    // Datagrams may overtake each other; the monitor hears them in arrival order.
+    arrivals.sort_by(f64::total_cmp);
     let mut monitor = HeartbeatMonitor::new(SafetyConfig::default());
     let mut next = 0;
-    let mut worst_gap: f64 = 0.0;
+    let mut worst_gap_s: f64 = 0.0;
     let mut last_arrival: Option<f64> = None;
+    let mut kills = 0;
     let ticks = (duration_s / TICK_S) as u64;
     for tick in 0..=ticks {
         let now = tick as f64 * TICK_S;
         while next < arrivals.len() && arrivals[next] <= now {
             if let Some(prev) = last_arrival {
-                worst_gap = worst_gap.max(arrivals[next] - prev);
+                worst_gap_s = worst_gap_s.max(arrivals[next] - prev);
             }
             last_arrival = Some(arrivals[next]);
             monitor.on_heartbeat(arrivals[next], false);
             next += 1;
         }
-        if monitor.state() == SafetyState::Disarmed && last_arrival.is_some() {
+        if matches!(
+            monitor.state(),
+            SafetyState::Killed(_) | SafetyState::Disarmed
+        ) && last_arrival.is_some_and(|t| now - t < 0.1)
+        {
             monitor.on_arm(now).expect("arms on a fresh heartbeat");
         }
+        let was_killed = matches!(monitor.state(), SafetyState::Killed(_));
         monitor.tick(now);
-        if matches!(monitor.state(), SafetyState::Killed(_)) {
-            break;
+        if !was_killed && matches!(monitor.state(), SafetyState::Killed(_)) {
+            kills += 1;
         }
     }
-    (monitor.state(), worst_gap)
-}
-
-#[test]
-fn an_hour_at_five_percent_loss_gives_no_false_kill() {
-    for seed in 0..3 {
-        let (state, worst_gap) = soak(LinkModel::new(lossy_edge(), seed), 3600.0, None);
-        eprintln!("seed {seed}: 1 h at 5% loss, longest heartbeat gap {worst_gap:.3} s, {state:?}");
-        assert_eq!(state, SafetyState::Armed, "seed {seed}: false kill");
-        // Losses did stall the link (one retransmission timeout), so the soak was lossy.
-        assert!(worst_gap > 0.25, "seed {seed}: worst gap {worst_gap}");
+    Soak {
+        kills,
+        worst_gap_s,
+        lost,
     }
 }
 
 #[test]
-fn the_same_link_cut_for_longer_than_the_timeout_kills() {
-    let (state, _) = soak(LinkModel::new(lossy_edge(), 0), 3600.0, Some((1800.0, 0.6)));
-    assert_eq!(
-        state,
-        SafetyState::Killed(shared::messages::KillReason::HeartbeatLost)
+fn ten_hours_at_five_percent_loss_give_no_false_kill() {
+    for seed in 0..10 {
+        let s = soak(LinkModel::new(lossy_edge(), seed), Path::Both, 3600.0, None);
+        eprintln!(
+            "seed {seed}: 1 h at 5% loss, each heartbeat over UDP and TCP: {} datagram copies \
+             lost, longest gap {:.3} s, {} kills",
+            s.lost, s.worst_gap_s, s.kills
+        );
+        assert_eq!(s.kills, 0, "seed {seed}: false kill");
+        // The soak was lossy (about 5% of 36,000 datagrams lost) and the stalls showed.
+        assert!(
+            (1400..2200).contains(&s.lost),
+            "seed {seed}: {} lost",
+            s.lost
+        );
+        assert!(
+            s.worst_gap_s > 0.2,
+            "seed {seed}: worst gap {}",
+            s.worst_gap_s
+        );
+        assert!(
+            s.worst_gap_s < 0.4,
+            "seed {seed}: worst gap {}",
+            s.worst_gap_s
+        );
+    }
+}
+
+#[test]
+fn either_link_alone_would_false_kill_at_five_percent_loss() {
+    let (mut tcp_kills, mut udp_kills, mut udp_worst) = (0, 0, 0.0f64);
+    for seed in 0..10 {
+        let tcp = soak(
+            LinkModel::new(lossy_edge(), seed),
+            Path::Stream,
+            3600.0,
+            None,
+        );
+        let udp = soak(
+            LinkModel::new(lossy_edge(), seed),
+            Path::Datagram,
+            3600.0,
+            None,
+        );
+        eprintln!(
+            "seed {seed}: 1 h at 5% loss: TCP alone {} false kills (longest gap {:.3} s), \
+             UDP alone {} (longest gap {:.3} s)",
+            tcp.kills, tcp.worst_gap_s, udp.kills, udp.worst_gap_s
+        );
+        // A lost retransmission stalls 0.2 + 0.4 s: past the timeout.
+        assert!(tcp.worst_gap_s > 0.5, "seed {seed}: {}", tcp.worst_gap_s);
+        tcp_kills += tcp.kills;
+        udp_kills += udp.kills;
+        udp_worst = udp_worst.max(udp.worst_gap_s);
+    }
+    eprintln!("in 10 h: TCP alone {tcp_kills} false kills, UDP alone {udp_kills}");
+    assert!(
+        tcp_kills > 100,
+        "TCP alone: {tcp_kills} false kills in 10 h"
     );
+    // Four datagrams lost in a row come within a few milliseconds of the timeout.
+    assert!(udp_worst > 0.45, "UDP alone: longest gap {udp_worst} s");
+}
+
+#[test]
+fn the_same_link_cut_for_longer_than_the_timeout_kills_on_every_path() {
+    for path in [Path::Both, Path::Datagram, Path::Stream] {
+        let s = soak(
+            LinkModel::new(lossy_edge(), 0),
+            path,
+            600.0,
+            Some((300.0, 0.6)),
+        );
+        assert!(s.kills >= 1, "{path:?}: {s:?}");
+    }
+    let s = soak(
+        LinkModel::new(lossy_edge(), 0),
+        Path::Both,
+        600.0,
+        Some((300.0, 0.6)),
+    );
+    assert_eq!(s.kills, 1, "the cut alone: {s:?}");
 }

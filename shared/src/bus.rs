@@ -5,7 +5,7 @@
 use std::path::PathBuf;
 
 use zenoh::bytes::Encoding;
-use zenoh::qos::{CongestionControl, Priority};
+use zenoh::qos::{CongestionControl, Priority, Reliability};
 
 use crate::codec::{Envelope, Message, Sequencer, encode, encoding_schema, wall_clock_ns};
 
@@ -71,6 +71,9 @@ impl ZenohArgs {
                 let mut c = zenoh::Config::default();
                 set(&mut c, "mode", "\"peer\"")?;
                 set(&mut c, "scouting/multicast/enabled", "false")?;
+                // Two links per peer: the reliable one (TCP) and a datagram one (UDP) for
+                // best-effort traffic such as heartbeats, where both sides have one.
+                set(&mut c, "transport/unicast/max_links", "2")?;
                 if !default_listen.is_empty() && self.listen.is_empty() {
                     set(&mut c, "listen/endpoints", &json_list(default_listen))?;
                 }
@@ -111,6 +114,9 @@ pub struct Qos {
     pub congestion: CongestionControl,
     /// Send at once instead of batching.
     pub express: bool,
+    /// `Reliable` rides the session's reliable (TCP) link; `BestEffort` its datagram (UDP)
+    /// link when it has one, out of the way of a stalled TCP stream, else the reliable link.
+    pub reliability: Reliability,
 }
 
 impl Qos {
@@ -119,36 +125,44 @@ impl Qos {
         priority: Priority::Data,
         congestion: CongestionControl::Drop,
         express: false,
+        reliability: Reliability::Reliable,
     };
     /// Bulk telemetry (maps): `DataLow`, dropped.
     pub const BULK: Qos = Qos {
         priority: Priority::DataLow,
         congestion: CongestionControl::Drop,
         express: false,
+        reliability: Reliability::Reliable,
     };
     /// Camera thumbnails: `Background`, dropped.
     pub const BACKGROUND: Qos = Qos {
         priority: Priority::Background,
         congestion: CongestionControl::Drop,
         express: false,
+        reliability: Reliability::Reliable,
     };
     /// Health: `Data`, but blocking, so that a kill is never dropped on the way to shore.
     pub const HEALTH: Qos = Qos {
         priority: Priority::Data,
         congestion: CongestionControl::Block,
         express: true,
+        reliability: Reliability::Reliable,
     };
-    /// Heartbeats: `RealTime`, express.
+    /// Heartbeats: `RealTime`, express, best effort: a heartbeat a TCP retransmission would
+    /// deliver late is worth less than the next one 100 ms later, so they take the datagram
+    /// link where there is one (see `docs/reliability.md`).
     pub const HEARTBEAT: Qos = Qos {
         priority: Priority::RealTime,
         congestion: CongestionControl::Drop,
         express: true,
+        reliability: Reliability::BestEffort,
     };
     /// Commands and their replies: `InteractiveHigh`, blocking.
     pub const COMMAND: Qos = Qos {
         priority: Priority::InteractiveHigh,
         congestion: CongestionControl::Block,
         express: true,
+        reliability: Reliability::Reliable,
     };
 }
 
@@ -194,6 +208,7 @@ impl<T: Message> TypedPublisher<T> {
             .priority(qos.priority)
             .congestion_control(qos.congestion)
             .express(qos.express)
+            .reliability(qos.reliability)
             .encoding(encoding::<T>())
             .await
             .map_err(|e| PublishError::Zenoh {

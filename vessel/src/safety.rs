@@ -171,6 +171,37 @@ impl HeartbeatMonitor {
     }
 }
 
+/// The shore sends every heartbeat twice, on Zenoh's UDP link (never held behind a TCP
+/// retransmission) and on its TCP link (never lost): the first copy to arrive counts, the
+/// second is recognised by its sender, sequence number and stamp and ignored, so a copy that a
+/// stalled TCP stream delivers late cannot stretch the time to a kill.
+#[derive(Debug, Default, Clone)]
+pub struct HeartbeatCopies {
+    recent: std::collections::VecDeque<(String, u64, i64)>,
+}
+
+/// Heartbeats remembered: the copies of one heartbeat arrive within one TCP stall, a few
+/// periods at most, from each of a few stations.
+const COPIES_REMEMBERED: usize = 64;
+
+impl HeartbeatCopies {
+    /// Whether the heartbeat `seq` stamped `stamp_ns` from `station` is heard here for the
+    /// first time (and so counts).
+    pub fn first_copy(&mut self, station: &str, seq: u64, stamp_ns: i64) -> bool {
+        let seen = self
+            .recent
+            .iter()
+            .any(|(s, q, t)| *q == seq && *t == stamp_ns && s == station);
+        if !seen {
+            if self.recent.len() == COPIES_REMEMBERED {
+                self.recent.pop_front();
+            }
+            self.recent.push_back((station.to_owned(), seq, stamp_ns));
+        }
+        !seen
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -267,5 +298,26 @@ mod tests {
             m.on_arm(10.0),
             Err(ArmRefusal::HeartbeatStale { .. })
         ));
+    }
+
+    #[test]
+    fn the_second_copy_of_a_heartbeat_is_ignored_and_a_restarted_station_counts() {
+        let mut c = HeartbeatCopies::default();
+        assert!(c.first_copy("shore", 1, 100));
+        assert!(!c.first_copy("shore", 1, 100), "the twin");
+        assert!(c.first_copy("shore", 2, 200));
+        // Another station with the same numbers, and a restarted one counting from 1 again.
+        assert!(c.first_copy("backup", 2, 200));
+        assert!(c.first_copy("shore", 1, 900));
+        // A late copy behind many newer heartbeats is still known.
+        for k in 3..40 {
+            assert!(c.first_copy("shore", k, k as i64 * 100));
+        }
+        assert!(!c.first_copy("shore", 3, 300));
+        // Memory stays bounded.
+        for k in 0..10_000 {
+            c.first_copy("shore", k, -(k as i64));
+        }
+        assert_eq!(c.recent.len(), COPIES_REMEMBERED);
     }
 }

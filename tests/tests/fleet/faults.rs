@@ -319,7 +319,8 @@ async fn a_vessel_process_restarted_comes_back_disarmed_and_the_station_sees_it_
 
     let first_to = shared::codec::wall_clock_ns();
     fleet.kill().await?;
-    let t = wait_for(Duration::from_secs(15), "wamv-1 shown gone", || async {
+    // Gone when its Zenoh lease (10 s) expires: its UDP link has no connection to close.
+    let t = wait_for(Duration::from_secs(25), "wamv-1 shown gone", || async {
         let v = api.vessel("wamv-1").await?;
         (v["alive"] == false).then_some(v)
     })
@@ -455,18 +456,29 @@ async fn link_outages_of_1_5_and_30_s_kill_within_600_ms_and_need_the_operator_t
     Ok(())
 }
 
-/// `ground-station router` on `port`.
-fn spawn_router(port: u16) -> anyhow::Result<fleet_tests::Child> {
-    fleet_tests::Child::spawn(
+/// `ground-station router` on `port`, once it accepts connections (a client station started
+/// before its router exits: Zenoh's clients give up when no router answers).
+async fn spawn_router(port: u16) -> anyhow::Result<fleet_tests::Child> {
+    let router = fleet_tests::Child::spawn(
         "zenoh router",
         env!("CARGO_BIN_EXE_fleet-ground-station"),
         &[
             "router".into(),
             "--listen".into(),
             format!("tcp/127.0.0.1:{port}"),
+            "--listen".into(),
+            format!("udp/127.0.0.1:{port}"),
         ],
         &[],
-    )
+    )?;
+    wait_for(Duration::from_secs(20), "the router listening", || async {
+        tokio::net::TcpStream::connect(("127.0.0.1", port))
+            .await
+            .ok()
+            .map(drop)
+    })
+    .await?;
+    Ok(router)
 }
 
 #[tokio::test(flavor = "multi_thread")]
@@ -479,7 +491,7 @@ async fn the_shore_router_restarted_mid_mission_kills_the_vessels_until_re_armed
     let dir = std::env::temp_dir().join(format!("faults-router-{}", std::process::id()));
     std::fs::create_dir_all(&dir)?;
     let router_at = format!("tcp/127.0.0.1:{router_port}");
-    let mut router = spawn_router(router_port)?;
+    let mut router = spawn_router(router_port).await?;
     // The station is a client of the router: every heartbeat and every report goes through it.
     let recordings = dir.to_string_lossy().into_owned();
     let _station = fleet_tests::Child::spawn(
@@ -490,6 +502,8 @@ async fn the_shore_router_restarted_mid_mission_kills_the_vessels_until_re_armed
             "client".into(),
             "--connect".into(),
             router_at.clone(),
+            "--connect".into(),
+            format!("udp/127.0.0.1:{router_port}"),
             "--http".into(),
             format!("127.0.0.1:{http}"),
             "--recordings".into(),
@@ -567,7 +581,7 @@ async fn the_shore_router_restarted_mid_mission_kills_the_vessels_until_re_armed
 
     // It comes back on the same port: every session reconnects, the station shows the
     // vessels fresh and killed, and they stay killed with heartbeats flowing again.
-    let _router = spawn_router(router_port)?;
+    let _router = spawn_router(router_port).await?;
     let back = Instant::now();
     all_vessels(&api, 2, "both vessels back, shown killed", |v| {
         v["health_age_s"].as_f64().is_some_and(|a| a < 1.5) && v["killed"] == true

@@ -1,7 +1,9 @@
 //! A vessel and the station over the emulated `802.11g-edge` link (1 Mbit/s, 25 ms, jitter,
 //! loss bursts): heartbeats keep it armed with no false kill, commands are acked, and the
-//! station measures the link's latency; when the link is cut the vessel kills itself within
-//! 0.6 s, and the station shows it killed as soon as the link returns.
+//! station measures the link's latency; a TCP stream held for 2 s (what a lost
+//! retransmission does) does not kill, because the heartbeats' UDP copies still arrive; when
+//! the link is cut the vessel kills itself within 0.6 s, and the station shows it killed as
+//! soon as the link returns.
 
 use std::time::{Duration, Instant};
 
@@ -45,6 +47,37 @@ async fn over_an_edge_link_heartbeats_hold_and_a_cut_kills_within_600_ms() -> an
     assert!(latency >= 25.0, "the station sees the link's latency: {v}");
     let c = emulator.counters();
     assert!(c.up_bytes > 10_000 && c.down_bytes > 1_000, "{c:?}");
+    // The heartbeats' best-effort copies came over the UDP link: 10 Hz for 15 s, less losses.
+    assert!(c.down_datagrams >= 100, "{c:?}");
+
+    // Hold the TCP stream for 2 s, four times the heartbeat timeout: still armed.
+    emulator.set_stream_stall(true);
+    let stalled = Instant::now();
+    let before = emulator.counters();
+    let mut reports = 0;
+    while stalled.elapsed() < Duration::from_secs(2) {
+        let Ok(Ok(sample)) =
+            tokio::time::timeout(Duration::from_secs(3), health.recv_async()).await
+        else {
+            panic!("no health from the vessel for 3 s");
+        };
+        let h = decode::<Health>(&sample.payload().to_bytes())?.body;
+        assert!(!h.killed, "killed while only TCP stalled: {h:?}");
+        reports += 1;
+    }
+    emulator.set_stream_stall(false);
+    let during = emulator.counters();
+    eprintln!(
+        "TCP held 2 s: {reports} health reports, never killed; {} heartbeat datagrams arrived meanwhile",
+        during.down_datagrams - before.down_datagrams
+    );
+    assert!(
+        during.down_datagrams - before.down_datagrams >= 10,
+        "{during:?}"
+    );
+    tokio::time::sleep(Duration::from_millis(500)).await;
+    let v = api.vessel("wamv-1").await.expect("row");
+    assert_eq!(v["armed"], true, "{v}");
 
     // Cut the link: the vessel's heartbeat stops arriving and it kills itself.
     while health.try_recv().ok().flatten().is_some() {}

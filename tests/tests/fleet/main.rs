@@ -48,6 +48,8 @@ pub fn spawn_station(
     let mut args = vec![
         "--listen".into(),
         format!("tcp/127.0.0.1:{gs_zenoh}"),
+        "--listen".into(),
+        format!("udp/127.0.0.1:{gs_zenoh}"),
         "--http".into(),
         format!("127.0.0.1:{http}"),
     ];
@@ -61,7 +63,8 @@ pub fn spawn_station(
 }
 
 /// `vessel sim` with `sim_args`, listening from `vessel_zenoh` (vessel i on `vessel_zenoh + i`)
-/// and connecting to `connect`.
+/// and connecting to `connect` (a `tcp/` endpoint) and to its `udp/` twin on the same port,
+/// for the shore's best-effort heartbeats.
 pub fn spawn_fleet(
     sim_args: &[&str],
     vessel_zenoh: u16,
@@ -75,6 +78,9 @@ pub fn spawn_fleet(
         "--connect".into(),
         connect.into(),
     ]);
+    if let Some(address) = connect.strip_prefix("tcp/") {
+        args.extend(["--connect".into(), format!("udp/{address}")]);
+    }
     fleet_tests::Child::spawn("vessel sim", env!("CARGO_BIN_EXE_fleet-vessel"), &args, &[])
 }
 

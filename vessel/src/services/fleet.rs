@@ -123,8 +123,9 @@ pub struct FleetReport {
     pub bytes: u64,
 }
 
-/// The default endpoint vessels connect to: the ground station's default listener.
-pub const DEFAULT_CONNECT: &str = "tcp/127.0.0.1:7447";
+/// The default endpoints vessels connect to: the ground station's default listeners (TCP,
+/// and UDP for the heartbeats).
+pub const DEFAULT_CONNECT: [&str; 2] = ["tcp/127.0.0.1:7447", "udp/127.0.0.1:7447"];
 
 /// The Zenoh config of the `index`-th vessel.
 pub fn vessel_zenoh_config(args: &ZenohArgs, index: usize) -> anyhow::Result<zenoh::Config> {
@@ -135,7 +136,7 @@ pub fn vessel_zenoh_config(args: &ZenohArgs, index: usize) -> anyhow::Result<zen
         .map(|e| endpoint_for_vessel(e, index))
         .collect::<anyhow::Result<_>>()?;
     if args.connect.is_empty() && args.config_file.is_none() {
-        args.connect = vec![DEFAULT_CONNECT.into()];
+        args.connect = DEFAULT_CONNECT.iter().map(|e| e.to_string()).collect();
     }
     let mut config = args.config(&["tcp/127.0.0.1:0".into()])?;
     if args.config_file.is_none() {

@@ -6,6 +6,7 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::{Duration, Instant};
 
+use crate::safety::HeartbeatCopies;
 use anyhow::{Context, anyhow};
 use shared::bus::{Qos, TypedPublisher, encoding};
 use shared::codec::{Envelope, Sequencer, decode, encode, wall_clock_ns};
@@ -111,27 +112,14 @@ impl VesselNode {
         let errors = Arc::new(InboundErrors::default());
 
         let hb_tx = tx.clone();
-        let last_heartbeat = std::sync::Mutex::new(None);
+        let last_heartbeat = std::sync::Mutex::new((None, HeartbeatCopies::default()));
         let hb_errors = errors.clone();
         let heartbeats = session
             .declare_subscriber(keys::heartbeat(&id))
             .callback(move |sample| {
                 let at = Instant::now();
-                let mut last = last_heartbeat.lock().unwrap_or_else(|p| p.into_inner());
-                if let Some(gap) = last.map(|l: Instant| at.duration_since(l))
-                    && gap > HEARTBEAT_GAP_WARNING
-                {
-                    tracing::warn!("{}: {gap:?} since the last heartbeat", sample.key_expr());
-                }
-                *last = Some(at);
-                drop(last);
-                match decode::<Heartbeat>(&sample.payload().to_bytes()) {
-                    Ok(env) => {
-                        let _ = hb_tx.send(Inbound::Heartbeat {
-                            at,
-                            heartbeat: env.body,
-                        });
-                    }
+                let env = match decode::<Heartbeat>(&sample.payload().to_bytes()) {
+                    Ok(env) => env,
                     Err(e) => {
                         if hb_errors.bad_heartbeats.fetch_add(1, Ordering::Relaxed) == 0 {
                             tracing::warn!(
@@ -139,8 +127,25 @@ impl VesselNode {
                                 sample.key_expr()
                             );
                         }
+                        return;
                     }
+                };
+                let mut guard = last_heartbeat.lock().unwrap_or_else(|p| p.into_inner());
+                let (last, copies) = &mut *guard;
+                if !copies.first_copy(&env.body.station, env.seq, env.stamp_ns) {
+                    return;
                 }
+                if let Some(gap) = last.map(|l: Instant| at.duration_since(l))
+                    && gap > HEARTBEAT_GAP_WARNING
+                {
+                    tracing::warn!("{}: {gap:?} since the last heartbeat", sample.key_expr());
+                }
+                *last = Some(at);
+                drop(guard);
+                let _ = hb_tx.send(Inbound::Heartbeat {
+                    at,
+                    heartbeat: env.body,
+                });
             })
             .await
             .map_err(|e| anyhow!("declaring heartbeat subscriber: {e}"))?;
