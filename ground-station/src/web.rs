@@ -267,8 +267,18 @@ fn authorize(state: &AppState, headers: &HeaderMap) -> Result<(), ApiError> {
     }
 }
 
-fn constant_time_eq(a: &[u8], b: &[u8]) -> bool {
-    a.len() == b.len() && a.iter().zip(b).fold(0u8, |acc, (x, y)| acc | (x ^ y)) == 0
+/// Whether `given` is `expected`, in a time that tells nothing of either: both are hashed
+/// (SHA-256, whatever their lengths) and every byte of the two digests is compared, so neither
+/// where a guess first differs nor the token's length shows in the timing.
+fn constant_time_eq(given: &[u8], expected: &[u8]) -> bool {
+    use ring::digest::{SHA256, digest};
+    let (a, b) = (digest(&SHA256, given), digest(&SHA256, expected));
+    let diff = a
+        .as_ref()
+        .iter()
+        .zip(b.as_ref())
+        .fold(0u8, |acc, (x, y)| acc | std::hint::black_box(x ^ y));
+    diff == 0
 }
 
 /// Refuse commands while replaying: the vessels on screen are a recording.
@@ -740,5 +750,9 @@ mod tests {
         assert!(!constant_time_eq(b"abc", b"abd"));
         assert!(!constant_time_eq(b"abc", b"abcd"));
         assert!(!constant_time_eq(b"", b"a"));
+        assert!(constant_time_eq(b"", b""));
+        let token = "0123456789abcdef0123456789abcdef";
+        assert!(constant_time_eq(token.as_bytes(), token.as_bytes()));
+        assert!(!constant_time_eq(&token.as_bytes()[..31], token.as_bytes()));
     }
 }
