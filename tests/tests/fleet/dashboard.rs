@@ -2,7 +2,9 @@
 //! served by a running station with a simulated fleet, sees the vessels appear, plans a
 //! mission by clicking the map (refused while disarmed, with the vessel's reason shown; sent
 //! once armed), and presses e-stop, one vessel's button and then Space for all. On the way
-//! it checks that the vessels' camera thumbnails and detections reach the panel.
+//! it checks that the vessels' camera thumbnails and detections reach the panel. A second
+//! test opens two browsers at once: the one with the operator token commands, the other sees
+//! everything and can e-stop, and cannot command.
 
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -457,5 +459,141 @@ async fn dashboard_shows_the_fleet_and_its_estop_buttons_work() -> anyhow::Resul
     sim.await??;
     running.station.close().await;
     let _ = std::fs::remove_dir_all(&recordings);
+    result
+}
+
+/// Wait until `browser`'s toast shows an error and return its text.
+async fn error_toast(browser: &fantoccini::Client) -> anyhow::Result<String> {
+    let toast = browser
+        .wait()
+        .at_most(Duration::from_secs(10))
+        .for_element(Locator::Css("#toast.show.error"))
+        .await?;
+    Ok(toast.text().await?)
+}
+
+/// Wait until `browser` shows `id`'s panel with `attr` = `value`.
+async fn panel_shows(
+    browser: &fantoccini::Client,
+    id: &str,
+    attr: &str,
+    value: &str,
+) -> anyhow::Result<()> {
+    browser
+        .wait()
+        .at_most(Duration::from_secs(15))
+        .for_element(Locator::Css(&format!(
+            "[data-vessel=\"{id}\"][data-{attr}=\"{value}\"]"
+        )))
+        .await?;
+    Ok(())
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn several_browsers_see_one_fleet_and_only_the_token_holder_commands() -> anyhow::Result<()> {
+    let _serial = crate::SERIAL.lock().await;
+    let Some(operator_handle) = Browser::start("operator").await? else {
+        return Ok(());
+    };
+    let Some(viewer_handle) = Browser::start("viewer").await? else {
+        return Ok(());
+    };
+    let zenoh_port = free_ports(1)?;
+    let endpoint = format!("tcp/127.0.0.1:{zenoh_port}");
+    let running = start(
+        &ZenohArgs::loopback(vec![endpoint.clone()], vec![]),
+        "127.0.0.1:0".parse()?,
+        "many-token".into(),
+        StationConfig::default(),
+    )
+    .await?;
+    let mut fleet = FleetOptions::new(2);
+    fleet.warp = Warp::Factor(1.0);
+    fleet.zenoh = ZenohArgs::loopback(vec!["tcp/127.0.0.1:0".into()], vec![endpoint]);
+    let stop = Arc::new(AtomicBool::new(false));
+    let sim = tokio::spawn(run_fleet(fleet, stop.clone()));
+    let api = Api::new(format!("http://{}", running.http), "many-token".into());
+    let (operator, viewer) = (&operator_handle.client, &viewer_handle.client);
+    let button =
+        |action: &str, id: &str| format!("button[data-action=\"{action}\"][data-vessel=\"{id}\"]");
+
+    let result = async {
+        for browser in [operator, viewer] {
+            browser.goto(&format!("http://{}/", running.http)).await?;
+            for id in ["wamv-1", "wamv-2"] {
+                panel_shows(browser, id, "alive", "true").await?;
+            }
+        }
+
+        // The operator, holding the token, arms wamv-1; the viewer's page shows it armed.
+        operator
+            .find(Locator::Id("token"))
+            .await?
+            .send_keys("many-token")
+            .await?;
+        operator
+            .find(Locator::Css(&button("arm", "wamv-1")))
+            .await?
+            .click()
+            .await?;
+        panel_shows(viewer, "wamv-1", "armed", "true").await?;
+
+        // The viewer cannot command: without a token the page says so and sends nothing; with
+        // a wrong one the station refuses and the page shows its reason.
+        viewer
+            .find(Locator::Css(&button("arm", "wamv-2")))
+            .await?
+            .click()
+            .await?;
+        let text = error_toast(viewer).await?;
+        assert!(text.contains("operator token"), "toast: {text}");
+        viewer
+            .find(Locator::Id("token"))
+            .await?
+            .send_keys("not-the-token")
+            .await?;
+        // The first toast fades before the station's answer is read.
+        tokio::time::sleep(Duration::from_millis(4500)).await;
+        viewer
+            .find(Locator::Css(&button("arm", "wamv-2")))
+            .await?
+            .click()
+            .await?;
+        let text = error_toast(viewer).await?;
+        assert!(text.contains("needs the operator token"), "toast: {text}");
+        tokio::time::sleep(Duration::from_millis(1000)).await;
+        let v = api.vessel("wamv-2").await.expect("wamv-2 row");
+        assert_eq!(v["armed"], false, "a viewer armed a vessel: {v}");
+
+        // But any viewer can e-stop, and every page shows the kill.
+        viewer
+            .find(Locator::Css(&button("estop", "wamv-1")))
+            .await?
+            .click()
+            .await?;
+        for browser in [viewer, operator] {
+            panel_shows(browser, "wamv-1", "killed", "true").await?;
+        }
+        let v = api.vessel("wamv-1").await.expect("wamv-1 row");
+        assert_eq!(v["estop_requested"], true, "{v}");
+
+        // Only the operator re-arms; both pages follow.
+        operator
+            .find(Locator::Css(&button("arm", "wamv-1")))
+            .await?
+            .click()
+            .await?;
+        for browser in [operator, viewer] {
+            panel_shows(browser, "wamv-1", "armed", "true").await?;
+            panel_shows(browser, "wamv-1", "killed", "false").await?;
+        }
+        anyhow::Ok(())
+    }
+    .await;
+    operator_handle.close().await;
+    viewer_handle.close().await;
+    stop.store(true, Ordering::Relaxed);
+    sim.await??;
+    running.station.close().await;
     result
 }
