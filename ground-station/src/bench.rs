@@ -1,6 +1,9 @@
 //! `ground-station bench`: the recorder's throughput, each row beside a plain buffered write
 //! of the same payload bytes to a file in the same directory, in the same run (`ratio` =
-//! baseline time / ours, as in `vessel bench`).
+//! baseline time / ours, as in `vessel bench`); and the fleet on the link to shore
+//! ([`fleet`]: downlink per vessel, the station under 50 vessels, WebSocket fan-out).
+
+pub mod fleet;
 
 use std::io::Write;
 use std::path::Path;
@@ -26,6 +29,12 @@ pub struct BenchArgs {
     /// by default.
     #[arg(long)]
     pub dir: Option<std::path::PathBuf>,
+    /// The vessel binary for the fleet rows; by default the one beside this binary.
+    #[arg(long)]
+    pub vessel: Option<std::path::PathBuf>,
+    /// Seconds each fleet measurement runs.
+    #[arg(long, default_value_t = 20.0)]
+    pub seconds: f64,
 }
 
 /// Record `payloads` (each `observation(k)`) through a [`Recorder`] into `dir`, from the first
@@ -178,6 +187,22 @@ pub fn run(args: &BenchArgs) -> anyhow::Result<()> {
         }
         if wanted("recorder_100kb") {
             print_row(&large_payloads_row(&dir, 2_000)?, args.json);
+        }
+        // The fleet rows run on this (blocking) thread in the caller's runtime.
+        let runtime = tokio::runtime::Handle::current();
+        if wanted("downlink_per_vessel") {
+            let row = runtime.block_on(fleet::downlink_row(args.seconds.max(10.0)))?;
+            print_row(&row, args.json);
+        }
+        if wanted("station_50_vessels") || wanted("ws_fanout") {
+            let vessel = match &args.vessel {
+                Some(p) => p.clone(),
+                None => std::env::current_exe()?.with_file_name("vessel"),
+            };
+            let (load, fanout) =
+                runtime.block_on(fleet::station_rows(&vessel, 50, 20, args.seconds))?;
+            print_row(&load, args.json);
+            print_row(&fanout, args.json);
         }
         anyhow::Ok(())
     })();

@@ -360,6 +360,10 @@ pub struct LinkCounters {
     pub down_datagrams: u64,
     /// UDP datagrams lost (either way).
     pub lost_datagrams: u64,
+    /// Bytes of the UDP datagrams delivered client to server.
+    pub up_datagram_bytes: u64,
+    /// Bytes of the UDP datagrams delivered server to client.
+    pub down_datagram_bytes: u64,
 }
 
 #[derive(Debug)]
@@ -659,12 +663,19 @@ where
         if wait > 0.0 {
             tokio::time::sleep(Duration::from_secs_f64(wait)).await;
         }
+        let n = bytes.len() as u64;
         let delivered = !*shared.cut.borrow() && send(bytes).await.is_ok();
         let mut c = lock(&shared.counters);
         match (delivered, upward) {
             (false, _) => c.lost_datagrams += 1,
-            (true, true) => c.up_datagrams += 1,
-            (true, false) => c.down_datagrams += 1,
+            (true, true) => {
+                c.up_datagrams += 1;
+                c.up_datagram_bytes += n;
+            }
+            (true, false) => {
+                c.down_datagrams += 1;
+                c.down_datagram_bytes += n;
+            }
         }
     });
 }
