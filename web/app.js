@@ -549,8 +549,13 @@ function renderVesselPanels() {
     // fit in half of a real 802.11g link).
     const kbit = s.link.bytes_per_s * 8 / 1000;
     const link = el.querySelector('.link');
-    link.textContent = `${s.link.rate_hz.toFixed(1)} msg/s · ${kbit.toFixed(1)} / ${LINK_BUDGET_KBIT_S} kbit/s`;
-    link.classList.toggle('over-budget', kbit > LINK_BUDGET_KBIT_S);
+    // When the station sees the downlink congested it tells the vessel to stretch its map
+    // and thumbnail periods by 2^level; the panel says so, and whether the vessel follows.
+    const backoff = s.bulk_backoff > 0
+      ? ` · bulk ÷${2 ** s.bulk_backoff}${s.bulk_backoff_applied === s.bulk_backoff ? '' : ' (asked)'}`
+      : '';
+    link.textContent = `${s.link.rate_hz.toFixed(1)} msg/s · ${kbit.toFixed(1)} / ${LINK_BUDGET_KBIT_S} kbit/s${backoff}`;
+    link.classList.toggle('over-budget', kbit > LINK_BUDGET_KBIT_S || s.bulk_backoff > 0);
     el.querySelector('.latency').textContent = `${fmt(s.link.latency_p50_ms, 1)} / ${fmt(s.link.latency_p99_ms, 1)} ms`;
     el.querySelector('.loss').textContent = `${(100 * s.link.loss).toFixed(1)} %`;
     el.querySelector('.source').innerHTML = stale

@@ -92,6 +92,7 @@ fn heartbeat_payload(k: usize) -> anyhow::Result<Vec<u8>> {
             Heartbeat {
                 station,
                 kill: false,
+                bulk_backoff: 0,
             },
         )
     };

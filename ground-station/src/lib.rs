@@ -4,6 +4,7 @@
 
 pub mod bench;
 pub mod cli;
+pub mod congestion;
 pub mod link;
 pub mod recording;
 pub mod registry;

@@ -175,6 +175,11 @@ impl LinkModel {
         &self.profile
     }
 
+    /// Throttle (or free) the link to `kbit_s` from now on (at least 1).
+    pub fn set_bandwidth(&mut self, kbit_s: f64) {
+        self.profile.bandwidth_kbit_s = kbit_s.max(1.0);
+    }
+
     /// Cut the link from `from_s` for `for_s` seconds (`f64::INFINITY`: until [`restore`]).
     ///
     /// [`restore`]: Self::restore
@@ -474,6 +479,14 @@ impl LinkEmulator {
             }
         }
         self.shared.cut.send_replace(cut);
+    }
+
+    /// Throttle the link both ways to `kbit_s` (at least 1) from now on, as a radio at the
+    /// edge of its range does; the profile's other figures stay.
+    pub fn set_bandwidth(&self, kbit_s: f64) {
+        for m in [&self.shared.up, &self.shared.down] {
+            lock(m).set_bandwidth(kbit_s);
+        }
     }
 
     /// Hold every TCP byte (`true`) until released (`false`) while datagrams still pass:

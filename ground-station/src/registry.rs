@@ -50,11 +50,32 @@ impl SeqTracker {
 /// Link statistics of one vessel.
 #[derive(Debug, Default, Clone)]
 pub struct LinkStats {
-    arrivals: VecDeque<(i64, usize, u64)>,
+    /// (arrival ns, bytes, messages missed before it, latency ms).
+    arrivals: VecDeque<(i64, usize, u64, f64)>,
     latencies_ms: VecDeque<f64>,
+    /// The least latency of each of the last [`BASE_BUCKETS`] spans of [`BASE_BUCKET_NS`]:
+    /// the link's latency with empty queues (and any offset between the clocks).
+    base_latency: VecDeque<(i64, f64)>,
     seqs: BTreeMap<String, SeqTracker>,
     received_total: u64,
     lost_total: u64,
+}
+
+/// Span of each base-latency bucket, ns.
+const BASE_BUCKET_NS: i64 = 10_000_000_000;
+/// Base-latency buckets kept: a minute.
+const BASE_BUCKETS: usize = 6;
+
+/// What the last second of a vessel's link says about congestion.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RecentLink {
+    /// Messages received.
+    pub received: u64,
+    /// Messages lost (sequence gaps).
+    pub lost: u64,
+    /// Median latency above the link's base latency of the last minute, ms: time spent in
+    /// queues (a constant offset between the clocks cancels).
+    pub queueing_ms: f64,
 }
 
 /// A summary of [`LinkStats`] for the API.
@@ -81,8 +102,19 @@ impl LinkStats {
         let lost = self.seqs.entry(key.to_owned()).or_default().gap(seq);
         self.received_total += 1;
         self.lost_total += lost;
-        self.arrivals.push_back((now_ns, bytes, lost));
-        self.latencies_ms.push_back((now_ns - sent_ns) as f64 / 1e6);
+        let latency_ms = (now_ns - sent_ns) as f64 / 1e6;
+        self.arrivals.push_back((now_ns, bytes, lost, latency_ms));
+        self.latencies_ms.push_back(latency_ms);
+        let bucket = now_ns.div_euclid(BASE_BUCKET_NS);
+        match self.base_latency.back_mut() {
+            Some((b, least)) if *b == bucket => *least = least.min(latency_ms),
+            _ => {
+                self.base_latency.push_back((bucket, latency_ms));
+                if self.base_latency.len() > BASE_BUCKETS {
+                    self.base_latency.pop_front();
+                }
+            }
+        }
         if self.latencies_ms.len() > LATENCY_SAMPLES {
             self.latencies_ms.pop_front();
         }
@@ -93,9 +125,36 @@ impl LinkStats {
         while self
             .arrivals
             .front()
-            .is_some_and(|(t, _, _)| now_ns - t > LINK_WINDOW_NS)
+            .is_some_and(|(t, _, _, _)| now_ns - t > LINK_WINDOW_NS)
         {
             self.arrivals.pop_front();
+        }
+    }
+
+    /// The messages that arrived after `since_ns`: how many, how many were lost before
+    /// them, and how long they queued.
+    pub fn recent(&self, since_ns: i64) -> RecentLink {
+        let recent: Vec<_> = self
+            .arrivals
+            .iter()
+            .rev()
+            .take_while(|(t, _, _, _)| *t > since_ns)
+            .collect();
+        let mut latency: Vec<f64> = recent.iter().map(|(_, _, _, l)| *l).collect();
+        latency.sort_by(f64::total_cmp);
+        let base = self
+            .base_latency
+            .iter()
+            .map(|(_, l)| *l)
+            .fold(f64::INFINITY, f64::min);
+        let queueing_ms = match latency.get(latency.len() / 2) {
+            Some(median) if base.is_finite() => (median - base).max(0.0),
+            _ => 0.0,
+        };
+        RecentLink {
+            received: recent.len() as u64,
+            lost: recent.iter().map(|(_, _, l, _)| l).sum(),
+            queueing_ms,
         }
     }
 
@@ -104,11 +163,11 @@ impl LinkStats {
         let live: Vec<_> = self
             .arrivals
             .iter()
-            .filter(|(t, _, _)| now_ns - t <= LINK_WINDOW_NS)
+            .filter(|(t, _, _, _)| now_ns - t <= LINK_WINDOW_NS)
             .collect();
         let window_s = LINK_WINDOW_NS as f64 / 1e9;
         let received = live.len() as f64;
-        let lost: u64 = live.iter().map(|(_, _, l)| l).sum();
+        let lost: u64 = live.iter().map(|(_, _, l, _)| l).sum();
         let mut lat: Vec<f64> = self.latencies_ms.iter().copied().collect();
         lat.sort_by(f64::total_cmp);
         let pct = |p: f64| -> Option<f64> {
@@ -116,7 +175,7 @@ impl LinkStats {
         };
         LinkSummary {
             rate_hz: received / window_s,
-            bytes_per_s: live.iter().map(|(_, b, _)| *b as f64).sum::<f64>() / window_s,
+            bytes_per_s: live.iter().map(|(_, b, _, _)| *b as f64).sum::<f64>() / window_s,
             latency_p50_ms: pct(0.5),
             latency_p99_ms: pct(0.99),
             loss: if received + lost as f64 > 0.0 {
@@ -157,6 +216,8 @@ pub struct VesselRecord {
     pub last_decode_error: Option<String>,
     /// The vessel's occupancy grid as rebuilt from its `map` updates.
     pub map: Option<shared::map::MapMirror>,
+    /// How far it is told to hold back its bulk telemetry (see [`crate::congestion`]).
+    pub backoff: crate::congestion::BulkBackoff,
 }
 
 /// One row of `GET /api/fleet`.
@@ -220,6 +281,10 @@ pub struct VesselSummary {
     pub mission_waypoints: Option<usize>,
     /// Why the last mission was aborted.
     pub mission_aborted: Option<String>,
+    /// The bulk-telemetry back-off the station advises (0: full rates).
+    pub bulk_backoff: u8,
+    /// The back-off the vessel reports applying.
+    pub bulk_backoff_applied: u8,
 }
 
 /// The whole fleet.
@@ -311,6 +376,20 @@ impl FleetRegistry {
             .filter(|(_, r)| r.alive)
             .map(|(id, _)| id.clone())
             .collect()
+    }
+
+    /// Update every live vessel's bulk-telemetry back-off from its last second of link at
+    /// `now_ns` (once per heartbeat round).
+    pub fn update_backoffs(&mut self, now_ns: i64) {
+        let mut changed = false;
+        for r in self.vessels.values_mut().filter(|r| r.alive) {
+            let recent = r.link.recent(now_ns - 1_000_000_000);
+            let before = r.backoff.level();
+            changed |= r.backoff.update(now_ns, &recent) != before;
+        }
+        if changed {
+            self.version += 1;
+        }
     }
 
     /// One vessel's record.
@@ -508,6 +587,8 @@ impl FleetRegistry {
                 .map(|c| (c[0] + c[2]).max(0.0).sqrt()),
             steering_by: health.and_then(|h| h.steering_by),
             mission_aborted: r.mission.as_ref().and_then(|m| m.body.aborted.clone()),
+            bulk_backoff: r.backoff.level(),
+            bulk_backoff_applied: health.and_then(|h| h.bulk_backoff).unwrap_or(0),
         }
     }
 
@@ -529,6 +610,32 @@ impl FleetRegistry {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_last_second_tells_queueing_from_a_clock_offset_and_counts_gaps() {
+        const MS: i64 = 1_000_000;
+        // The vessel's clock runs 3 s ahead: every latency reads 3 s too low, alike.
+        let offset = -3_000 * MS;
+        let mut link = LinkStats::default();
+        // 20 s at 10 Hz through an idle link: 10 ms.
+        for k in 0..200u64 {
+            let now = 1_000_000 * MS + k as i64 * 100 * MS;
+            link.record(now, "state", k, now - 10 * MS - offset, 100);
+        }
+        let now = 1_000_000 * MS + 200 * 100 * MS;
+        let idle = link.recent(now - 1_050 * MS);
+        assert_eq!((idle.received, idle.lost), (10, 0));
+        assert!(idle.queueing_ms.abs() < 1e-9, "{idle:?}");
+        // Then a second of 400 ms in queues, and two messages missing.
+        for k in 0..10u64 {
+            let t = now + k as i64 * 100 * MS;
+            let seq = 200 + k + u64::from(k >= 5) * 2;
+            link.record(t, "state", seq, t - 410 * MS - offset, 100);
+        }
+        let busy = link.recent(now + 950 * MS - 1_000 * MS);
+        assert_eq!((busy.received, busy.lost), (10, 2));
+        assert!((busy.queueing_ms - 400.0).abs() < 1e-6, "{busy:?}");
+    }
     use shared::codec::{Envelope, encode};
     use shared::messages::{DriveMode, GeodeticPosition, StateSource};
 
@@ -594,6 +701,7 @@ mod tests {
                 steering_by: None,
                 estimator: None,
                 rejected: None,
+                bulk_backoff: None,
             },
         ))
         .expect("encodes")

@@ -368,6 +368,7 @@ impl Station {
             .unwrap_or_else(|p| p.into_inner())
             .next_seq();
         let now = wall_clock_ns();
+        let bulk_backoff = self.registry().get(id).map_or(0, |r| r.backoff.level());
         let bytes = encode(&Envelope::new(
             seq,
             now,
@@ -375,6 +376,7 @@ impl Station {
             Heartbeat {
                 station: self.config.name.clone(),
                 kill,
+                bulk_backoff,
             },
         ))?;
         self.recorder.observe(now, || Observation::Heartbeat {
@@ -501,7 +503,8 @@ fn heartbeat_loop(station: std::sync::Weak<Station>) {
             return;
         }
         let targets: Vec<(VesselId, bool)> = {
-            let reg = s.registry();
+            let mut reg = s.registry();
+            reg.update_backoffs(wall_clock_ns());
             reg.alive_ids()
                 .into_iter()
                 .map(|id| {

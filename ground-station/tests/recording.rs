@@ -464,6 +464,7 @@ fn a_writer_that_dies_leaves_every_flushed_chunk_recoverable() {
             Heartbeat {
                 station: "shore".into(),
                 kill: false,
+                bulk_backoff: 0,
             },
         ))
         .expect("encodes");

@@ -163,6 +163,7 @@ async fn only_the_shore_may_command_and_strangers_cannot_connect() {
         let kill = Heartbeat {
             station: "intruder".into(),
             kill: true,
+            bulk_backoff: 0,
         };
         let bytes = encode(&Envelope::new(seq, now, now, kill)).expect("encodes");
         observer

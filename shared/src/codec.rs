@@ -399,6 +399,7 @@ mod tests {
                 heartbeats: 2,
                 commands: 1,
             }),
+            bulk_backoff: Some(2),
         });
         round_trip(CameraFrame {
             camera: 0,
@@ -429,6 +430,7 @@ mod tests {
         round_trip(Heartbeat {
             station: "shore".into(),
             kill: false,
+            bulk_backoff: 0,
         });
         round_trip(Command::Arm);
         round_trip(Command::Remote {

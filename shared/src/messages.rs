@@ -461,6 +461,10 @@ pub struct Health {
     /// Inbound samples the vessel could not decode and dropped, since it started.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub rejected: Option<InboundRejects>,
+    /// The bulk-telemetry back-off the vessel applies (the station's advice, see
+    /// [`Heartbeat::bulk_backoff`]), when not 0.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub bulk_backoff: Option<u8>,
 }
 
 /// Counts of undecodable samples a vessel received and dropped.
@@ -608,6 +612,18 @@ pub struct Heartbeat {
     pub station: String,
     /// True when the operator has pressed e-stop for this vessel.
     pub kill: bool,
+    /// How far the vessel should hold back its bulk telemetry because the station sees its
+    /// downlink congested: the periods of map updates and camera thumbnails times 2^level,
+    /// from 0 (full rates; left out of the message) to [`MAX_BULK_BACKOFF`].
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub bulk_backoff: u8,
+}
+
+/// The highest [`Heartbeat::bulk_backoff`]: bulk telemetry at a sixteenth of its rates.
+pub const MAX_BULK_BACKOFF: u8 = 4;
+
+fn is_zero(level: &u8) -> bool {
+    *level == 0
 }
 
 impl Message for Heartbeat {

@@ -174,6 +174,8 @@ pub struct VesselStack {
     lamp: Option<(f64, Option<shared::messages::Colour>)>,
     /// Task reports for the Technical Director, oldest first, until taken.
     robotx_reports: Vec<crate::robotx::Report>,
+    /// The shore's last bulk-telemetry back-off (`Heartbeat::bulk_backoff`, clamped).
+    bulk_backoff: u8,
 }
 
 fn state_name(s: SafetyState) -> &'static str {
@@ -249,6 +251,7 @@ impl VesselStack {
             reported: Vec::new(),
             lamp: None,
             robotx_reports: Vec::new(),
+            bulk_backoff: 0,
         })
     }
 
@@ -744,7 +747,16 @@ impl VesselStack {
     /// A heartbeat arrived at link time `link_s`.
     pub fn on_heartbeat(&mut self, link_s: f64, heartbeat: &Heartbeat) {
         self.safety.on_heartbeat(link_s, heartbeat.kill);
+        self.bulk_backoff = heartbeat
+            .bulk_backoff
+            .min(shared::messages::MAX_BULK_BACKOFF);
         self.apply_safety();
+    }
+
+    /// How far to hold back bulk telemetry (map updates, camera thumbnails): their periods
+    /// times 2^this, as the shore last asked.
+    pub fn bulk_backoff(&self) -> u8 {
+        self.bulk_backoff
     }
 
     /// Advance the e-stop monitor to `link_s` (every physics step, so a loss of signal cuts
@@ -1178,6 +1190,7 @@ impl VesselStack {
             }),
             // The node's decoders count these; the shell fills them in.
             rejected: None,
+            bulk_backoff: (self.bulk_backoff > 0).then_some(self.bulk_backoff),
         }
     }
 }
@@ -1221,6 +1234,7 @@ mod tests {
         Heartbeat {
             station: "test".into(),
             kill,
+            bulk_backoff: 0,
         }
     }
 

@@ -153,6 +153,7 @@ impl PocketEstop {
                 let hb = Heartbeat {
                     station: "pocket-estop".into(),
                     kill: false,
+                    bulk_backoff: 0,
                 };
                 let Ok(bytes) = encode(&Envelope::new(seq, now, now, hb)) else {
                     return;

@@ -389,7 +389,7 @@ async fn link_outages_of_1_5_and_30_s_kill_within_600_ms_and_need_the_operator_t
         api,
         station: _station,
         fleet: _fleet,
-    } = crate::OverLink::start("802.11g-good", 21, 6, TOKEN, &recordings).await?;
+    } = crate::OverLink::start("802.11g-good", 21, 6, TOKEN, &recordings, &[]).await?;
     let (status, body) = api.post("/api/recording/start", None, true).await?;
     assert_eq!(status, 200, "{body}");
     // When each outage began and the link came back, on the recording's clock.

@@ -23,7 +23,7 @@ async fn over_an_edge_link_heartbeats_hold_and_a_cut_kills_within_600_ms() -> an
         api,
         station: _station,
         fleet: _fleet,
-    } = crate::OverLink::start("802.11g-edge", 9, 2, TOKEN, &std::env::temp_dir()).await?;
+    } = crate::OverLink::start("802.11g-edge", 9, 2, TOKEN, &std::env::temp_dir(), &[]).await?;
     let (status, body) = api.post("/api/vessels/wamv-1/arm", None, true).await?;
     assert_eq!(status, 200, "arm over the edge link: {body}");
 
@@ -127,5 +127,105 @@ async fn over_an_edge_link_heartbeats_hold_and_a_cut_kills_within_600_ms() -> an
     let v = api.vessel("wamv-1").await.expect("row");
     assert_eq!(v["killed"], true, "the kill stays latched: {v}");
     assert_eq!(v["armed"], false, "{v}");
+    Ok(())
+}
+
+/// The link throttled below a vessel's default telemetry: the station sees the queues grow,
+/// tells the vessel (in its heartbeats) to back off, and the vessel stretches its thumbnail
+/// and map periods, staying armed throughout; freed again, the level comes back down.
+#[tokio::test(flavor = "multi_thread")]
+async fn a_throttled_downlink_makes_the_vessel_back_off_its_bulk_telemetry() -> anyhow::Result<()> {
+    let _serial = crate::SERIAL.lock().await;
+    let dir = std::env::temp_dir().join(format!("link-throttled-{}", std::process::id()));
+    std::fs::create_dir_all(&dir)?;
+    let crate::OverLink {
+        emulator,
+        observer,
+        health,
+        api,
+        station: _station,
+        fleet: _fleet,
+    } = crate::OverLink::start("802.11g-good", 5, 3, TOKEN, &dir, &[]).await?;
+    // Thumbnails counted as the vessel sends them, on its own endpoint (not over the link).
+    let thumbnails = observer
+        .declare_subscriber("fleet/wamv-1/camera/*")
+        .await
+        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    let (status, body) = api.post("/api/vessels/wamv-1/arm", None, true).await?;
+    assert_eq!(status, 200, "{body}");
+    let count = |sub: &zenoh::pubsub::Subscriber<
+        zenoh::handlers::FifoChannelHandler<zenoh::sample::Sample>,
+    >| {
+        let mut n = 0;
+        while let Ok(Some(_)) = sub.try_recv() {
+            n += 1;
+        }
+        n
+    };
+    let per_s = |n: usize, since: Instant| n as f64 / since.elapsed().as_secs_f64();
+
+    // Full rates on a good link: a thumbnail a second, no back-off.
+    count(&thumbnails);
+    let t0 = Instant::now();
+    tokio::time::sleep(Duration::from_secs(6)).await;
+    let before = per_s(count(&thumbnails), t0);
+    let v = api.vessel("wamv-1").await.expect("row");
+    assert_eq!(v["bulk_backoff"], 0, "{v}");
+
+    // Throttled to 150 kbit/s, below the ~180 of the default telemetry: the station raises
+    // the level within seconds, and the vessel reports applying it.
+    emulator.set_bandwidth(150.0);
+    let throttled = Instant::now();
+    let backed_off = wait_for(
+        Duration::from_secs(30),
+        "the vessel backing off",
+        || async {
+            let v = api.vessel("wamv-1").await?;
+            let asked = v["bulk_backoff"].as_u64()?;
+            let applied = v["bulk_backoff_applied"].as_u64()?;
+            (asked >= 2 && applied >= 2).then_some(v)
+        },
+    )
+    .await?;
+    eprintln!(
+        "throttled: level {} after {:.1} s, link {}",
+        backed_off["bulk_backoff"],
+        throttled.elapsed().as_secs_f64(),
+        backed_off["link"]
+    );
+    count(&thumbnails);
+    let t1 = Instant::now();
+    tokio::time::sleep(Duration::from_secs(8)).await;
+    let after = per_s(count(&thumbnails), t1);
+    eprintln!("thumbnails: {before:.2}/s at full rate, {after:.2}/s backed off");
+    // A thumbnail a second at most (none while no camera has a frame worth sending).
+    assert!(before >= 0.4, "{before} thumbnails/s before");
+    assert!(after <= before / 2.0, "{after} thumbnails/s backed off");
+
+    // Freed: ten clean seconds per level down.
+    emulator.set_bandwidth(20_000.0);
+    let freed = Instant::now();
+    let level = backed_off["bulk_backoff"].as_u64().unwrap_or(0);
+    wait_for(Duration::from_secs(40), "the level coming down", || async {
+        let v = api.vessel("wamv-1").await?;
+        (v["bulk_backoff"].as_u64()? < level).then_some(())
+    })
+    .await?;
+    eprintln!(
+        "freed: a level down after {:.1} s",
+        freed.elapsed().as_secs_f64()
+    );
+
+    // Heartbeats kept their priority: armed and never killed all along.
+    let mut reports = 0;
+    while let Ok(Some(sample)) = health.try_recv() {
+        let h = decode::<Health>(&sample.payload().to_bytes())?.body;
+        assert!(!h.killed, "killed on a throttled link: {h:?}");
+        reports += 1;
+    }
+    assert!(reports > 10, "{reports} health reports");
+    let v = api.vessel("wamv-1").await.expect("row");
+    assert_eq!(v["armed"], true, "{v}");
+    let _ = std::fs::remove_dir_all(&dir);
     Ok(())
 }

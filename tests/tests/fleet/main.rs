@@ -85,7 +85,8 @@ pub fn spawn_fleet(
 }
 
 /// A station (HTTP on `http`, `token`, recordings into `recordings`), one vessel
-/// (`sim_seed`) connected to it through a link emulator with `profile` (`link_seed`), and an
+/// (`sim_seed`, and `sim_args` after the others) connected to it through a link emulator with
+/// `profile` (`link_seed`), and an
 /// observer of the vessel's `health` on its own endpoint (not over the link), once the
 /// station hears the vessel.
 #[derive(Debug)]
@@ -112,6 +113,7 @@ impl OverLink {
         sim_seed: u64,
         token: &str,
         recordings: &std::path::Path,
+        sim_args: &[&str],
     ) -> anyhow::Result<Self> {
         use fleet_tests::{free_ports, observer_config, wait_for};
         let gs_zenoh = free_ports(1)?;
@@ -127,8 +129,10 @@ impl OverLink {
         )
         .await?;
         let seed = sim_seed.to_string();
+        let mut args = vec!["--vessels", "1", "--seed", &seed];
+        args.extend_from_slice(sim_args);
         let fleet = spawn_fleet(
-            &["--vessels", "1", "--seed", &seed],
+            &args,
             vessel_zenoh,
             &format!("tcp/{}", emulator.local_addr()),
         )?;

@@ -521,9 +521,11 @@ pub async fn run_fleet(
                 // Thumbnails are paced on the link clock as well: faster than real time, the
                 // link still carries at most `thumbnail_hz` of them (and none are drawn that
                 // would not be sent).
+                // The shore's back-off stretches the period when the downlink is congested.
                 let link_now = link_s(Instant::now());
-                let link_due = last_thumbnail[i]
-                    .is_none_or(|t| link_now - t >= 1.0 / config.rates.thumbnail_hz - 1e-3);
+                let period_s =
+                    f64::from(1u32 << node.stack.bulk_backoff()) / config.rates.thumbnail_hz;
+                let link_due = last_thumbnail[i].is_none_or(|t| link_now - t >= period_s - 1e-3);
                 if thumbnails_due
                     && link_due
                     && let Some(frame) = cameras[i].thumbnail(&view, &seen)
@@ -542,6 +544,11 @@ pub async fn run_fleet(
             let stamp_ns = epoch_ns + (world.time_s() * 1e9) as i64;
             let time_s = world.time_s();
             for node in nodes.iter_mut() {
+                // Backed off: every 2^level-th map period; the changes wait in the grid.
+                let every = schedule.map_every << node.stack.bulk_backoff();
+                if !step.is_multiple_of(every) {
+                    continue;
+                }
                 let msg = node.stack.map_update(time_s);
                 report.bytes += node.map.put(stamp_ns, msg).await? as u64;
                 report.messages += 1;

@@ -160,6 +160,7 @@ impl HeadlessVessel {
         let hb = Heartbeat {
             station: "headless".into(),
             kill: false,
+            bulk_backoff: 0,
         };
         self.stack.on_heartbeat(self.world.time_s(), &hb);
     }
