@@ -1,5 +1,5 @@
 //! The dashboard in a real browser: headless Chromium through ChromeDriver loads the page
-//! served by a running station with a simulated fleet, sees the vessels appear, plans a
+//! served by a running station with a simulated fleet, sees its three vessels appear, plans a
 //! mission by clicking the map (refused while disarmed, with the vessel's reason shown; sent
 //! once armed), and presses e-stop, one vessel's button and then Space for all. On the way
 //! it checks that the vessels' camera thumbnails and detections reach the panel. A second
@@ -39,7 +39,7 @@ async fn dashboard_shows_the_fleet_and_its_estop_buttons_work() -> anyhow::Resul
         },
     )
     .await?;
-    let mut fleet = FleetOptions::new(2);
+    let mut fleet = FleetOptions::new(3);
     fleet.warp = Warp::Factor(1.0);
     fleet.zenoh = ZenohArgs::loopback(vec!["tcp/127.0.0.1:0".into()], vec![endpoint]);
     let stop = Arc::new(AtomicBool::new(false));
@@ -50,7 +50,7 @@ async fn dashboard_shows_the_fleet_and_its_estop_buttons_work() -> anyhow::Resul
 
     let result = async {
         browser.goto(&format!("http://{}/", running.http)).await?;
-        for id in ["wamv-1", "wamv-2"] {
+        for id in ["wamv-1", "wamv-2", "wamv-3"] {
             let panel = browser
                 .wait()
                 .at_most(Duration::from_secs(30))
@@ -381,15 +381,17 @@ async fn dashboard_shows_the_fleet_and_its_estop_buttons_work() -> anyhow::Resul
             .await?
             .send_keys(" ")
             .await?;
-        wait_for(
-            Duration::from_secs(10),
-            "wamv-2 killed by e-stop all",
-            || async {
-                let v = api.vessel("wamv-2").await?;
-                (v["killed"] == true && v["estop_requested"] == true).then_some(())
-            },
-        )
-        .await?;
+        for id in ["wamv-2", "wamv-3"] {
+            wait_for(
+                Duration::from_secs(10),
+                &format!("{id} killed by e-stop all"),
+                || async {
+                    let v = api.vessel(id).await?;
+                    (v["killed"] == true && v["estop_requested"] == true).then_some(())
+                },
+            )
+            .await?;
+        }
         let shot = browser.screenshot().await?;
         std::fs::write(std::env::temp_dir().join("fleet-dashboard.png"), shot)?;
 

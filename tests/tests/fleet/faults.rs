@@ -156,6 +156,51 @@ async fn arm_when_possible(
     .await
 }
 
+/// An observer on the vessels' own `endpoints` (not over the faulty path), listening to
+/// every vessel's `health`.
+async fn observe_health(endpoints: &[String]) -> anyhow::Result<(zenoh::Session, HealthSub)> {
+    let observer = zenoh::open(observer_config(endpoints)?)
+        .await
+        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    let health = observer
+        .declare_subscriber("fleet/*/health")
+        .await
+        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    Ok((observer, health))
+}
+
+/// Arm `id` and send it `metres` north; the mission is accepted.
+async fn arm_and_send_north(api: &fleet_tests::Api, id: &str, metres: f64) -> anyhow::Result<()> {
+    arm_when_possible(api, id, Duration::from_secs(5)).await?;
+    let v = api.vessel(id).await.expect("row");
+    let (n, e) = (
+        v["north_m"].as_f64().unwrap_or(0.0),
+        v["east_m"].as_f64().unwrap_or(0.0),
+    );
+    let go = json!({"type": "waypoints", "waypoints": [{"north_m": n + metres, "east_m": e}]});
+    let (status, body) = api
+        .post(&format!("/api/vessels/{id}/mission"), Some(go), true)
+        .await?;
+    anyhow::ensure!(status == 200, "{id}: {body}");
+    Ok(())
+}
+
+/// Every vessel in `ids` killed within 0.6 s of `since` (when `what` happened), each time
+/// printed.
+async fn killed_in_time(
+    health: &HealthSub,
+    ids: &[&str],
+    since: Instant,
+    what: &str,
+) -> anyhow::Result<()> {
+    let times = kills(health, ids, since, Duration::from_secs(3)).await?;
+    for (id, t) in ids.iter().zip(&times) {
+        eprintln!("{id}: killed {:.0} ms after {what}", t.as_secs_f64() * 1e3);
+        anyhow::ensure!(*t <= Duration::from_millis(600), "{id}: {t:?}");
+    }
+    Ok(())
+}
+
 #[tokio::test(flavor = "multi_thread")]
 async fn a_station_restarted_mid_mission_leaves_vessels_killed_until_re_armed_then_they_resume()
 -> anyhow::Result<()> {
@@ -184,13 +229,7 @@ async fn a_station_restarted_mid_mission_leaves_vessels_killed_until_re_armed_th
     let endpoints: Vec<String> = (0..2)
         .map(|i| format!("tcp/127.0.0.1:{}", vessel_base + i))
         .collect();
-    let observer = zenoh::open(observer_config(&endpoints)?)
-        .await
-        .map_err(|e| anyhow::anyhow!("{e}"))?;
-    let health = observer
-        .declare_subscriber("fleet/*/health")
-        .await
-        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    let (observer, health) = observe_health(&endpoints).await?;
     let ids = ["wamv-1", "wamv-2"];
     let mut recorded_from = None;
     for id in ids {
@@ -204,17 +243,7 @@ async fn a_station_restarted_mid_mission_leaves_vessels_killed_until_re_armed_th
         )
         .await?;
         recorded_from.get_or_insert_with(shared::codec::wall_clock_ns);
-        arm_when_possible(&api, id, Duration::from_secs(5)).await?;
-        let v = api.vessel(id).await.expect("row");
-        let (n, e) = (
-            v["north_m"].as_f64().unwrap_or(0.0),
-            v["east_m"].as_f64().unwrap_or(0.0),
-        );
-        let go = json!({"type": "waypoints", "waypoints": [{"north_m": n + 25.0, "east_m": e}]});
-        let (status, body) = api
-            .post(&format!("/api/vessels/{id}/mission"), Some(go), true)
-            .await?;
-        assert_eq!(status, 200, "{id}: {body}");
+        arm_and_send_north(&api, id, 25.0).await?;
     }
     all_vessels(&api, 2, "both vessels under way", |v| {
         v["speed_mps"].as_f64().unwrap_or(0.0) > 0.3 && v["mission"] == "waypoints"
@@ -227,15 +256,7 @@ async fn a_station_restarted_mid_mission_leaves_vessels_killed_until_re_armed_th
     while health.try_recv().ok().flatten().is_some() {}
     let died_ns = shared::codec::wall_clock_ns();
     gs.kill().await?;
-    let died = Instant::now();
-    let times = kills(&health, &ids, died, Duration::from_secs(3)).await?;
-    for (id, t) in ids.iter().zip(&times) {
-        eprintln!(
-            "{id}: killed {:.0} ms after the station died",
-            t.as_secs_f64() * 1e3
-        );
-        assert!(*t <= Duration::from_millis(600), "{id}: {t:?}");
-    }
+    killed_in_time(&health, &ids, Instant::now(), "the station died").await?;
     let heard = stays_killed(&health, Duration::from_secs(3)).await?;
     assert!(
         heard >= 10,
@@ -519,13 +540,7 @@ async fn the_shore_router_restarted_mid_mission_kills_the_vessels_until_re_armed
     let endpoints: Vec<String> = (0..2)
         .map(|i| format!("tcp/127.0.0.1:{}", vessel_base + i))
         .collect();
-    let observer = zenoh::open(observer_config(&endpoints)?)
-        .await
-        .map_err(|e| anyhow::anyhow!("{e}"))?;
-    let health = observer
-        .declare_subscriber("fleet/*/health")
-        .await
-        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    let (observer, health) = observe_health(&endpoints).await?;
     let ids = ["wamv-1", "wamv-2"];
     all_vessels(&api, 2, "both vessels heard through the router", |v| {
         v["state_source"] == "estimate" && v["north_m"].is_number()
@@ -535,17 +550,7 @@ async fn the_shore_router_restarted_mid_mission_kills_the_vessels_until_re_armed
     assert_eq!(status, 200, "{body}");
     let recording_from = shared::codec::wall_clock_ns();
     for id in ids {
-        arm_when_possible(&api, id, Duration::from_secs(5)).await?;
-        let v = api.vessel(id).await.expect("row");
-        let (n, e) = (
-            v["north_m"].as_f64().unwrap_or(0.0),
-            v["east_m"].as_f64().unwrap_or(0.0),
-        );
-        let go = json!({"type": "waypoints", "waypoints": [{"north_m": n + 30.0, "east_m": e}]});
-        let (status, body) = api
-            .post(&format!("/api/vessels/{id}/mission"), Some(go), true)
-            .await?;
-        assert_eq!(status, 200, "{id}: {body}");
+        arm_and_send_north(&api, id, 30.0).await?;
     }
     all_vessels(&api, 2, "both vessels under way", |v| {
         v["speed_mps"].as_f64().unwrap_or(0.0) > 0.3 && v["mission"] == "waypoints"
@@ -557,15 +562,7 @@ async fn the_shore_router_restarted_mid_mission_kills_the_vessels_until_re_armed
     while health.try_recv().ok().flatten().is_some() {}
     let fault_at = shared::codec::wall_clock_ns();
     router.kill().await?;
-    let died = Instant::now();
-    let times = kills(&health, &ids, died, Duration::from_secs(3)).await?;
-    for (id, t) in ids.iter().zip(&times) {
-        eprintln!(
-            "{id}: killed {:.0} ms after the router died",
-            t.as_secs_f64() * 1e3
-        );
-        assert!(*t <= Duration::from_millis(600), "{id}: {t:?}");
-    }
+    killed_in_time(&health, &ids, Instant::now(), "the router died").await?;
     let heard = stays_killed(&health, Duration::from_secs(3)).await?;
     assert!(
         heard >= 4,
