@@ -288,7 +288,7 @@ pub struct VesselSummary {
 }
 
 /// The whole fleet.
-#[derive(Debug, Default)]
+#[derive(Debug, Default, Clone)]
 pub struct FleetRegistry {
     vessels: BTreeMap<VesselId, VesselRecord>,
     origin: Option<LocalNed>,
@@ -357,6 +357,41 @@ impl FleetRegistry {
             vessels: BTreeMap::new(),
             strays: StrayCounts::default(),
         };
+    }
+
+    /// Take back the fleet as `snapshot` held it (a replay seeking backwards restarts from its
+    /// nearest earlier snapshot). Like [`reset`](Self::reset) it starts a new epoch; every
+    /// entry is stamped with a new version, in its old order, so versions never go back.
+    pub fn restore(&mut self, snapshot: &FleetRegistry) {
+        let (version, epoch) = (self.version, self.epoch + 1);
+        *self = snapshot.clone();
+        self.epoch = epoch;
+        self.version = version;
+        let mut entries: Vec<&mut TopicEntry> = self
+            .vessels
+            .values_mut()
+            .flat_map(|r| r.topics.values_mut())
+            .collect();
+        entries.sort_by_key(|e| e.version);
+        for e in entries {
+            self.version += 1;
+            e.version = self.version;
+        }
+        self.version += 1;
+    }
+
+    /// Roughly how many bytes a copy of the registry holds of its own (raw messages are
+    /// shared between copies and not counted): what a replay's snapshots cost.
+    pub fn snapshot_bytes(&self) -> usize {
+        let per_vessel = |r: &VesselRecord| {
+            let map = r.map.as_ref().map_or(0, |m| {
+                m.cells.len() + m.hulls.iter().map(|h| h.len() * 16).sum::<usize>()
+            });
+            let link =
+                r.link.arrivals.len() * 40 + r.link.latencies_ms.len() * 8 + r.link.seqs.len() * 64;
+            size_of::<VesselRecord>() + r.topics.len() * 96 + map + link
+        };
+        size_of::<Self>() + self.vessels.values().map(per_vessel).sum::<usize>()
     }
 
     /// The map origin.

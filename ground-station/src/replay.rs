@@ -4,8 +4,12 @@
 //! [`FleetRegistry`] in log-time order, as if they arrived at their log times. Both are pure;
 //! the station's replay task calls [`Timeline::advance`] with the clock's time.
 //!
-//! Seeking backwards resets the registry and feeds it again from the start, so the state at t
-//! (link statistics and map included) is exactly what the live station had built by t.
+//! Seeking backwards restores the registry from the nearest [`Keyframe`] at or before t (a
+//! copy of it taken every [`KEYFRAME_MESSAGES`] messages while feeding forward, or from the
+//! start) and feeds it again from there, so the state at t (link statistics and map included)
+//! is exactly what the live station had built by t, and a seek costs at most one keyframe
+//! interval of refeeding, however long the recording. The keyframes' copies are held under
+//! [`KEYFRAME_BUDGET_BYTES`]: past it every other one is dropped and the interval doubles.
 
 use std::collections::BTreeSet;
 
@@ -170,6 +174,20 @@ enum Item {
     },
 }
 
+/// Messages between keyframes at first (about 0.1 s of refeeding at 19 µs a message).
+pub const KEYFRAME_MESSAGES: usize = 5_000;
+/// What the keyframes' registry copies may hold together.
+pub const KEYFRAME_BUDGET_BYTES: usize = 256 << 20;
+
+/// The fed registry as it stood before item `index`: where a backwards seek restarts.
+#[derive(Debug, Clone)]
+struct Keyframe {
+    index: usize,
+    left: BTreeSet<VesselId>,
+    registry: FleetRegistry,
+    bytes: usize,
+}
+
 /// The recorded messages the registry needs, in log-time order, and how far they have been fed.
 #[derive(Debug, Clone)]
 pub struct Timeline {
@@ -179,6 +197,10 @@ pub struct Timeline {
     start_ns: i64,
     end_ns: i64,
     left: BTreeSet<VesselId>,
+    /// In index order; every one at a multiple of `keyframe_every`.
+    keyframes: Vec<Keyframe>,
+    keyframe_every: usize,
+    keyframe_budget: usize,
 }
 
 impl Timeline {
@@ -233,7 +255,60 @@ impl Timeline {
             start_ns,
             end_ns,
             left: BTreeSet::new(),
+            keyframes: Vec::new(),
+            keyframe_every: KEYFRAME_MESSAGES,
+            keyframe_budget: KEYFRAME_BUDGET_BYTES,
         })
+    }
+
+    /// The same timeline with keyframes every `every` messages under `budget_bytes`.
+    pub fn with_keyframes(mut self, every: usize, budget_bytes: usize) -> Self {
+        self.keyframe_every = every.max(1);
+        self.keyframe_budget = budget_bytes;
+        self.keyframes.clear();
+        self
+    }
+
+    /// Keyframes held, and messages between them now.
+    pub fn keyframes(&self) -> (usize, usize) {
+        (self.keyframes.len(), self.keyframe_every)
+    }
+
+    /// Keep a copy of `registry` as it stands before item `self.next`.
+    fn take_keyframe(&mut self, registry: &FleetRegistry) {
+        let bytes = registry.snapshot_bytes();
+        self.keyframes.push(Keyframe {
+            index: self.next,
+            left: self.left.clone(),
+            registry: registry.clone(),
+            bytes,
+        });
+        while self.keyframes.iter().map(|k| k.bytes).sum::<usize>() > self.keyframe_budget
+            && !self.keyframes.is_empty()
+        {
+            self.keyframe_every *= 2;
+            let every = self.keyframe_every;
+            self.keyframes.retain(|k| k.index % every == 0);
+        }
+    }
+
+    /// Go back to the last state at or before `t_ns`: the latest keyframe all of whose fed
+    /// items are logged by then, or the start.
+    fn rewind(&mut self, t_ns: i64, registry: &mut FleetRegistry) {
+        let items = &self.items;
+        let usable = |k: &&Keyframe| items[k.index - 1].0 <= t_ns;
+        match self.keyframes.iter().rev().find(usable) {
+            Some(k) => {
+                registry.restore(&k.registry);
+                self.next = k.index;
+                self.left = k.left.clone();
+            }
+            None => {
+                registry.reset();
+                self.next = 0;
+                self.left.clear();
+            }
+        }
     }
 
     /// The first and last log times.
@@ -252,18 +327,24 @@ impl Timeline {
     }
 
     /// Bring `registry` to recording time `t_ns`: feed every message logged up to it, after
-    /// resetting the registry first if `t_ns` is behind what it already holds. Messages fed.
+    /// taking the registry back first (to a keyframe or the start) if `t_ns` is behind what it
+    /// already holds. Messages fed.
     pub fn advance(&mut self, t_ns: i64, registry: &mut FleetRegistry) -> usize {
         if t_ns < self.fed_to_ns {
-            registry.reset();
-            self.next = 0;
-            self.left.clear();
+            self.rewind(t_ns, registry);
         }
         let first = self.next;
-        while let Some((log_ns, item)) = self.items.get(self.next) {
+        while let Some((log_ns, _)) = self.items.get(self.next) {
             if *log_ns > t_ns {
                 break;
             }
+            let due = self.next > 0
+                && self.next % self.keyframe_every == 0
+                && self.keyframes.last().is_none_or(|k| k.index < self.next);
+            if due {
+                self.take_keyframe(registry);
+            }
+            let (log_ns, item) = &self.items[self.next];
             match item {
                 Item::Telemetry { id, topic, payload } => {
                     // A vessel that was there when the recording started never "joined" in

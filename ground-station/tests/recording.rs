@@ -267,6 +267,7 @@ async fn a_session_recorded_through_the_api_reads_back_whole() {
     assert_eq!(session.metadata["world"], "built-in test world");
 
     replay_reproduces_the_recorded_states(&on_disk, &file, &messages).await;
+    a_seek_from_a_keyframe_equals_a_refeed_from_the_start(&on_disk);
 
     // The independent reader: Python's mcap with CRCs, jsonschema against each channel's schema.
     if let Some(script) = python_checker() {
@@ -414,6 +415,78 @@ async fn replay_reproduces_the_recorded_states(
     ] {
         let (status, body) = call(&state, "POST", path, token, None).await;
         assert_eq!(status, StatusCode::CONFLICT, "{path}: {body}");
+    }
+}
+
+/// Everything of a registry the dashboard can see at `t_ns`, version counters aside: the fleet
+/// rows, every last message as received, and the rebuilt maps.
+fn registry_view(
+    reg: &ground_station::registry::FleetRegistry,
+    t_ns: i64,
+) -> (
+    String,
+    Vec<(String, String, String, i64)>,
+    Vec<Option<Vec<i8>>>,
+) {
+    let rows = serde_json::to_string(&reg.summaries(t_ns)).expect("rows");
+    let mut raw = Vec::new();
+    let mut maps = Vec::new();
+    for id in reg.ids() {
+        let r = reg.get(id).expect("listed");
+        for (topic, e) in &r.topics {
+            raw.push((
+                id.to_string(),
+                topic.clone(),
+                e.raw.to_string(),
+                e.received_ns,
+            ));
+        }
+        maps.push(r.map.as_ref().map(|m| m.cells.clone()));
+    }
+    (rows, raw, maps)
+}
+
+/// Seeks that restart from a keyframe (one every 20 messages here, under a budget that forces
+/// thinning) leave the registry exactly as feeding it from the start does, at many times in
+/// both directions; versions only go up.
+fn a_seek_from_a_keyframe_equals_a_refeed_from_the_start(bytes: &[u8]) {
+    use ground_station::registry::FleetRegistry;
+    use ground_station::replay::Timeline;
+    let fresh = Timeline::load(bytes).expect("loads");
+    let (start, end) = fresh.span();
+    assert!(fresh.len() > 200, "{} messages", fresh.len());
+    // A budget of six copies of the whole session's registry (the largest one) cannot hold a
+    // keyframe every 20 messages.
+    let mut whole = FleetRegistry::new(None);
+    fresh.clone().advance(end, &mut whole);
+    let budget = 6 * whole.snapshot_bytes();
+    let mut keyed = fresh.clone().with_keyframes(20, budget);
+    let mut reg = FleetRegistry::new(None);
+    keyed.advance(end, &mut reg);
+    let (held, every) = keyed.keyframes();
+    assert!(held >= 2, "{held} keyframes");
+    assert!(every > 20, "the budget thinned them: one every {every}");
+    let mut rng_state = 12345u64;
+    let mut last_version = reg.version();
+    for k in 0..40 {
+        rng_state = rng_state.wrapping_mul(6364136223846793005).wrapping_add(1);
+        let frac = (rng_state >> 11) as f64 / (1u64 << 53) as f64;
+        let t = if k == 0 {
+            start
+        } else {
+            start + ((end - start) as f64 * frac) as i64
+        };
+        keyed.advance(t, &mut reg);
+        assert!(reg.version() >= last_version, "versions never go back");
+        last_version = reg.version();
+        let mut truth_reg = FleetRegistry::new(None);
+        fresh.clone().advance(t, &mut truth_reg);
+        assert_eq!(
+            registry_view(&reg, t),
+            registry_view(&truth_reg, t),
+            "seek {k} to {:.3} of the recording",
+            (t - start) as f64 / (end - start) as f64
+        );
     }
 }
 
