@@ -48,7 +48,7 @@ fn main() -> anyhow::Result<()> {
 
     let mut keyed = timeline.clone();
     let (key_mean, key_worst) = seek_back(&mut keyed, &mut FleetRegistry::new(None));
-    let (held, every) = keyed.keyframes();
+    let (held, every, bytes) = keyed.keyframes();
 
     println!(
         "{path}: {} messages over {:.1} s; loaded in {loaded:.3} s; fed at {:.2} µs a message",
@@ -58,10 +58,11 @@ fn main() -> anyhow::Result<()> {
     );
     println!(
         "seek back, {SEEKS} times: from the start mean {:.2} ms worst {:.2} ms; \
-         from keyframes ({held} held, one every {every} messages) mean {:.3} ms worst {:.3} ms; \
+         from keyframes ({held} held, one every {every} messages, {:.1} MB) mean {:.3} ms worst {:.3} ms; \
          {:.0}x faster on the mean",
         base_mean * 1e3,
         base_worst * 1e3,
+        bytes as f64 / 1e6,
         key_mean * 1e3,
         key_worst * 1e3,
         base_mean / key_mean

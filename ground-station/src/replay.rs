@@ -174,8 +174,8 @@ enum Item {
     },
 }
 
-/// Messages between keyframes at first (about 0.1 s of refeeding at 19 µs a message).
-pub const KEYFRAME_MESSAGES: usize = 5_000;
+/// Messages between keyframes at first (about 12 ms of refeeding at 12 µs a message).
+pub const KEYFRAME_MESSAGES: usize = 1_000;
 /// What the keyframes' registry copies may hold together.
 pub const KEYFRAME_BUDGET_BYTES: usize = 256 << 20;
 
@@ -269,9 +269,10 @@ impl Timeline {
         self
     }
 
-    /// Keyframes held, and messages between them now.
-    pub fn keyframes(&self) -> (usize, usize) {
-        (self.keyframes.len(), self.keyframe_every)
+    /// Keyframes held, messages between them now, and the bytes they hold together.
+    pub fn keyframes(&self) -> (usize, usize, usize) {
+        let bytes = self.keyframes.iter().map(|k| k.bytes).sum();
+        (self.keyframes.len(), self.keyframe_every, bytes)
     }
 
     /// Keep a copy of `registry` as it stands before item `self.next`.

@@ -463,7 +463,7 @@ fn a_seek_from_a_keyframe_equals_a_refeed_from_the_start(bytes: &[u8]) {
     let mut keyed = fresh.clone().with_keyframes(20, budget);
     let mut reg = FleetRegistry::new(None);
     keyed.advance(end, &mut reg);
-    let (held, every) = keyed.keyframes();
+    let (held, every, _) = keyed.keyframes();
     assert!(held >= 2, "{held} keyframes");
     assert!(every > 20, "the budget thinned them: one every {every}");
     let mut rng_state = 12345u64;
