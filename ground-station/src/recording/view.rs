@@ -8,6 +8,7 @@
 //! Datums of one course are a few hundred metres apart, so the frames' meridian convergence
 //! (micro-radians) is ignored: `{id}` is not rotated in `map`.
 
+use std::borrow::Cow;
 use std::collections::BTreeMap;
 
 use base64::Engine;
@@ -184,7 +185,7 @@ impl FoxgloveView {
             Topic::Path => decode::<PlannedPath>(payload)
                 .map(|e| vec![path(id, &e)])
                 .unwrap_or_default(),
-            Topic::Camera(n) => serde_json::from_slice::<FrameRef<'_>>(payload)
+            Topic::Camera(n) => FrameRef::parse(payload)
                 .map(|e| vec![image(id, n, &e)])
                 .unwrap_or_default(),
             Topic::Acoustic => decode::<AcousticFix>(payload)
@@ -633,31 +634,131 @@ fn acoustic(id: &VesselId, e: &Envelope<AcousticFix>) -> Derived {
     Derived::of(topic_of(id, "scene"), e.stamp_ns, &scene(entity))
 }
 
-/// A camera frame's envelope, its JPEG left as the base64 text it travels as (Foxglove's JSON
-/// carries bytes as the same standard base64, so the image is copied, not decoded and
-/// re-encoded). The station has checked the whole message before it is recorded.
-#[derive(serde::Deserialize)]
-struct FrameRef<'a> {
-    stamp_ns: i64,
+/// A camera frame's envelope as the recorder needs it, its JPEG left as the base64 text it
+/// travels as (Foxglove's JSON carries bytes as the same standard base64, so the image is
+/// copied, not decoded and re-encoded). The station has checked the whole message before it is
+/// recorded. One parse serves the native channel's stamp and the image: a frame's 100 kB of
+/// text are scanned once.
+#[derive(Debug, serde::Deserialize)]
+pub struct FrameRef<'a> {
+    /// The envelope's kind.
+    #[serde(borrow)]
+    pub kind: Cow<'a, str>,
+    /// The envelope's sequence number.
+    pub seq: u64,
+    /// The vessel's stamp.
+    pub stamp_ns: i64,
     #[serde(borrow)]
     body: FrameBodyRef<'a>,
 }
 
-#[derive(serde::Deserialize)]
+#[derive(Debug, serde::Deserialize)]
 struct FrameBodyRef<'a> {
+    /// Borrowed when the text holds no escape sequence (the usual case): then, being parsed
+    /// JSON, it holds no control character either and is a JSON string's contents as it
+    /// stands. Owned (unescaped) when a sender escaped something, e.g. `\/`.
     #[serde(borrow)]
-    jpeg: &'a str,
+    jpeg: Cow<'a, str>,
 }
 
-fn image(id: &VesselId, n: u8, e: &FrameRef<'_>) -> Derived {
-    Derived::of(
-        topic_of(id, &format!("camera/{n}")),
-        e.stamp_ns,
-        &fg::CompressedImage {
+impl<'a> FrameRef<'a> {
+    /// Read a camera frame's payload.
+    pub fn parse(payload: &'a [u8]) -> serde_json::Result<Self> {
+        serde_json::from_slice(payload)
+    }
+}
+
+/// The frame as `foxglove.CompressedImage`. Written by hand around the base64 text, which needs
+/// no escaping, rather than through serde, whose escape scan of 100 kB a frame was the
+/// recorder's largest cost; the bytes equal serde's (tested).
+pub fn image(id: &VesselId, n: u8, e: &FrameRef<'_>) -> Derived {
+    let timestamp = fg::Time::from_ns(e.stamp_ns);
+    let frame_id = format!("{id}/camera/{n}");
+    let mut json = Vec::with_capacity(e.body.jpeg.len() + frame_id.len() + 96);
+    json.extend_from_slice(b"{\"timestamp\":");
+    // Serialising a time and a string into a Vec cannot fail.
+    let _ = serde_json::to_writer(&mut json, &timestamp);
+    json.extend_from_slice(b",\"frame_id\":");
+    let _ = serde_json::to_writer(&mut json, &frame_id);
+    json.extend_from_slice(b",\"data\":");
+    match &e.body.jpeg {
+        Cow::Borrowed(text) => {
+            json.push(b'"');
+            json.extend_from_slice(text.as_bytes());
+            json.push(b'"');
+        }
+        Cow::Owned(text) => {
+            let _ = serde_json::to_writer(&mut json, text);
+        }
+    }
+    json.extend_from_slice(b",\"format\":\"jpeg\"}");
+    Derived {
+        topic: topic_of(id, &format!("camera/{n}")),
+        schema_name: <fg::CompressedImage as WellKnown>::SCHEMA_NAME,
+        schema: <fg::CompressedImage as WellKnown>::SCHEMA,
+        stamp_ns: e.stamp_ns,
+        json,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use shared::codec::encode;
+    use shared::messages::CameraFrame;
+
+    fn frame_payload() -> Vec<u8> {
+        let jpeg: Vec<u8> = (0..3000u32).map(|k| (k * 7919 % 251) as u8).collect();
+        let t = 1_800_000_000_123_456_789;
+        encode(&Envelope::new(
+            42,
+            t,
+            t,
+            CameraFrame {
+                camera: 2,
+                width_px: 64,
+                height_px: 36,
+                jpeg,
+            },
+        ))
+        .expect("encodes")
+    }
+
+    fn by_serde(id: &VesselId, payload: &[u8]) -> Vec<u8> {
+        let e = decode::<CameraFrame>(payload).expect("decodes");
+        serde_json::to_vec(&fg::CompressedImage {
             timestamp: fg::Time::from_ns(e.stamp_ns),
-            frame_id: format!("{id}/camera/{n}"),
-            data: e.body.jpeg.to_owned(),
+            frame_id: format!("{id}/camera/2"),
+            data: base64::engine::general_purpose::STANDARD.encode(&e.body.jpeg),
             format: "jpeg".into(),
-        },
-    )
+        })
+        .expect("serialises")
+    }
+
+    #[test]
+    fn the_hand_written_image_equals_serdes() {
+        let id = VesselId::simulated(1);
+        let payload = frame_payload();
+        let frame = FrameRef::parse(&payload).expect("parses");
+        assert!(matches!(frame.body.jpeg, Cow::Borrowed(_)));
+        let d = image(&id, 2, &frame);
+        assert_eq!(d.json, by_serde(&id, &payload));
+        assert_eq!(d.schema_name, "foxglove.CompressedImage");
+        assert_eq!((frame.seq, frame.stamp_ns), (42, 1_800_000_000_123_456_789));
+        assert_eq!(frame.kind, "camera");
+    }
+
+    #[test]
+    fn an_escaped_jpeg_is_unescaped_into_the_image() {
+        // JSON lets a sender write `/` as `\/`; the frame cannot be borrowed then.
+        let id = VesselId::simulated(1);
+        let payload = frame_payload();
+        let text = String::from_utf8(payload.clone()).expect("utf-8");
+        assert!(text.contains('/'), "the base64 has a slash to escape");
+        let escaped = text.replace('/', "\\/");
+        let frame = FrameRef::parse(escaped.as_bytes()).expect("parses");
+        assert!(matches!(frame.body.jpeg, Cow::Owned(_)));
+        let d = image(&id, 2, &frame);
+        assert_eq!(d.json, by_serde(&id, &payload));
+    }
 }

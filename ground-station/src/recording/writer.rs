@@ -10,6 +10,7 @@
 //! [`FLUSH_PERIOD_NS`], so a crash loses at most the last second; `finish` writes the summary
 //! with the message and chunk indexes so readers can seek.
 
+use std::borrow::Cow;
 use std::collections::{BTreeMap, HashMap};
 use std::io::{Seek, Write};
 
@@ -17,7 +18,7 @@ use serde::Deserialize;
 use shared::keys::{self, CommandName, Topic, VesselId};
 
 use super::foxglove::{LOG_INFO, LOG_WARNING};
-use super::view::{CommandEnd, Derived, FoxgloveView};
+use super::view::{self, CommandEnd, Derived, FoxgloveView};
 
 /// The longest time a written message waits in an open chunk.
 pub const FLUSH_PERIOD_NS: i64 = 1_000_000_000;
@@ -102,8 +103,9 @@ pub struct RecordingStats {
 
 /// The envelope fields a recording needs; the station has already checked the whole message.
 #[derive(Deserialize)]
-struct Stamp {
-    kind: String,
+struct Stamp<'a> {
+    #[serde(borrow)]
+    kind: Cow<'a, str>,
     seq: u64,
     stamp_ns: i64,
 }
@@ -254,7 +256,12 @@ impl<W: Write + Seek> SessionWriter<W> {
             .map_err(fail)?;
         let s = &mut self.stats;
         s.messages += 1;
-        *s.per_topic.entry(topic.to_owned()).or_default() += 1;
+        match s.per_topic.get_mut(topic) {
+            Some(n) => *n += 1,
+            None => {
+                s.per_topic.insert(topic.to_owned(), 1);
+            }
+        }
         s.span_ns = Some(match s.span_ns {
             Some((a, b)) => (a.min(log_ns), b.max(log_ns)),
             None => (log_ns, log_ns),
@@ -271,11 +278,25 @@ impl<W: Write + Seek> SessionWriter<W> {
         vessel: &VesselId,
         payload: &[u8],
     ) -> anyhow::Result<()> {
-        let Ok(stamp) = serde_json::from_slice::<Stamp>(payload) else {
-            self.stats.skipped += 1;
-            return Ok(());
-        };
-        let Some((kind, _)) = self.native_schemas.get_key_value(stamp.kind.as_str()) else {
+        match serde_json::from_slice::<Stamp>(payload) {
+            Ok(stamp) => self.write_stamped(log_ns, key, vessel, &stamp, payload),
+            Err(_) => {
+                self.stats.skipped += 1;
+                Ok(())
+            }
+        }
+    }
+
+    /// [`write_native`](Self::write_native) with the envelope already read.
+    fn write_stamped(
+        &mut self,
+        log_ns: i64,
+        key: &str,
+        vessel: &VesselId,
+        stamp: &Stamp<'_>,
+        payload: &[u8],
+    ) -> anyhow::Result<()> {
+        let Some((kind, _)) = self.native_schemas.get_key_value(stamp.kind.as_ref()) else {
             self.stats.skipped += 1;
             return Ok(());
         };
@@ -355,6 +376,27 @@ impl<W: Write + Seek> SessionWriter<W> {
     /// Record one observation received (or sent) at `log_ns`.
     pub fn record(&mut self, log_ns: i64, observation: &Observation) -> anyhow::Result<()> {
         match observation {
+            Observation::Telemetry {
+                id,
+                topic: topic @ Topic::Camera(n),
+                payload,
+            } => {
+                let key = keys::telemetry(id, *topic);
+                // One parse for the native channel's stamp and the Foxglove image.
+                match view::FrameRef::parse(payload) {
+                    Ok(frame) => {
+                        let stamp = Stamp {
+                            kind: frame.kind.clone(),
+                            seq: frame.seq,
+                            stamp_ns: frame.stamp_ns,
+                        };
+                        self.write_stamped(log_ns, &key, id, &stamp, payload)?;
+                        self.write_derived(log_ns, view::image(id, *n, &frame))?;
+                    }
+                    // Stored raw by the registry (not a frame it can read): native only.
+                    Err(_) => self.write_native(log_ns, &key, id, payload)?,
+                }
+            }
             Observation::Telemetry { id, topic, payload } => {
                 match topic {
                     Topic::Health => self.describe_vessel(id, payload)?,
