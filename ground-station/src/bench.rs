@@ -81,6 +81,29 @@ fn time_plain_write(dir: &Path, payloads: &[Vec<u8>]) -> anyhow::Result<f64> {
     Ok(elapsed)
 }
 
+/// Compress every payload twice (as the recorder writes a camera frame: native, then the
+/// Foxglove image of the same base64 text) with zstd alone, at the recorder's level and
+/// workers, into a file, synced: seconds. What the recorder's compressor costs by itself.
+fn time_zstd_alone(dir: &Path, payloads: &[Vec<u8>]) -> anyhow::Result<f64> {
+    let path = dir.join("zstd-alone.zst");
+    let start = Instant::now();
+    let file = std::io::BufWriter::new(std::fs::File::create(&path)?);
+    let mut z = zstd::stream::write::Encoder::new(file, crate::recording::ZSTD_LEVEL)?;
+    z.multithread(crate::recording::zstd_workers())?;
+    for p in payloads {
+        z.write_all(p)?;
+        z.write_all(p)?;
+    }
+    let f = z
+        .finish()?
+        .into_inner()
+        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    f.sync_all()?;
+    let elapsed = start.elapsed().as_secs_f64();
+    std::fs::remove_file(&path)?;
+    Ok(elapsed)
+}
+
 fn heartbeat_payload(k: usize) -> anyhow::Result<Vec<u8>> {
     // A station name that brings the envelope to 200 bytes.
     let t = 1_800_000_000_000_000_000i64 + k as i64 * 1_000_000;
@@ -155,6 +178,7 @@ pub fn large_payloads_row(dir: &Path, count: usize) -> anyhow::Result<Row> {
     let mb = total as f64 / 1e6;
     let id = VesselId::simulated(0);
     let plain = time_plain_write(dir, &payloads)?;
+    let zstd_alone = time_zstd_alone(dir, &payloads)?;
     let (ours, bytes, _) = time_recorder(dir, count, |k| Observation::Telemetry {
         id: id.clone(),
         topic: Topic::Camera(0),
@@ -166,6 +190,9 @@ pub fn large_payloads_row(dir: &Path, count: usize) -> anyhow::Result<Row> {
             ("payload_mb_per_s", mb / ours),
             ("payload_bytes_mean", total as f64 / count as f64),
             ("file_bytes_per_payload_byte", bytes as f64 / total as f64),
+            // The same two copies through zstd alone: the compressor's own ceiling.
+            ("zstd_alone_payload_mb_per_s", mb / zstd_alone),
+            ("of_zstd_alone", zstd_alone / ours),
         ],
         baseline: "BufWriter<File> of the same payloads, synced",
         baseline_figures: vec![("payload_mb_per_s", mb / plain)],

@@ -289,7 +289,7 @@ impl Timeline {
         {
             self.keyframe_every *= 2;
             let every = self.keyframe_every;
-            self.keyframes.retain(|k| k.index % every == 0);
+            self.keyframes.retain(|k| k.index.is_multiple_of(every));
         }
     }
 
@@ -340,7 +340,7 @@ impl Timeline {
                 break;
             }
             let due = self.next > 0
-                && self.next % self.keyframe_every == 0
+                && self.next.is_multiple_of(self.keyframe_every)
                 && self.keyframes.last().is_none_or(|k| k.index < self.next);
             if due {
                 self.take_keyframe(registry);

@@ -418,16 +418,17 @@ async fn replay_reproduces_the_recorded_states(
     }
 }
 
-/// Everything of a registry the dashboard can see at `t_ns`, version counters aside: the fleet
-/// rows, every last message as received, and the rebuilt maps.
-fn registry_view(
-    reg: &ground_station::registry::FleetRegistry,
-    t_ns: i64,
-) -> (
+/// Everything of a registry the dashboard can see at a time, version counters aside: the fleet
+/// rows (as JSON), every last message as received (vessel, topic, payload, receive time), and
+/// the rebuilt maps' cells.
+type RegistryView = (
     String,
     Vec<(String, String, String, i64)>,
     Vec<Option<Vec<i8>>>,
-) {
+);
+
+/// The [`RegistryView`] of `reg` at `t_ns`.
+fn registry_view(reg: &ground_station::registry::FleetRegistry, t_ns: i64) -> RegistryView {
     let rows = serde_json::to_string(&reg.summaries(t_ns)).expect("rows");
     let mut raw = Vec::new();
     let mut maps = Vec::new();

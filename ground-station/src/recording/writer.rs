@@ -145,7 +145,8 @@ impl<W: Write + Seek> SessionWriter<W> {
             .profile(PROFILE)
             .library(concat!("ground-station ", env!("CARGO_PKG_VERSION")))
             .compression(Some(mcap::Compression::Zstd))
-            .compression_level(1)
+            .compression_level(super::ZSTD_LEVEL as u32)
+            .compression_threads(super::zstd_workers())
             // Large enough that zstd's workers get whole jobs under a burst; in normal
             // traffic the one-second flush closes chunks long before (BENCHMARKS.md).
             .chunk_size(Some(16 << 20))
