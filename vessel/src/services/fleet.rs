@@ -376,23 +376,37 @@ pub async fn run_fleet(
                     last_td_heartbeat[i] = Some(now_link);
                 }
             }
-            let time_s = world.time_s();
-            let current = world.environment().current_ned();
-            let sim = world.vessel_mut(i).context("vessel index")?;
-            let truth = TrueMotion::of(sim, &waves[i].at(time_s), current);
-            let readings = sensors[i].sample(time_s, &truth);
-            node.stack.on_readings(&readings);
-            if let Some(window) = listeners[i]
+        }
+
+        // Sensing: each vessel's sensors sampled on the truth, its estimator fed, its
+        // hydrophones' window processed; on every core at once, then published in order.
+        let time_s = world.time_s();
+        let current = world.environment().current_ned();
+        let jobs: Vec<_> = nodes
+            .iter_mut()
+            .zip(sensors.iter_mut())
+            .zip(listeners.iter_mut())
+            .enumerate()
+            .map(|(i, ((node, sensors), listener))| (i, &mut node.stack, sensors, listener))
+            .collect();
+        let (world_ref, waves_ref) = (&world, &waves);
+        let heard = each_in_parallel(jobs, |(i, stack, sensors, listener)| {
+            let truth = TrueMotion::of(&world_ref.vessels()[i], &waves_ref[i].at(time_s), current);
+            let readings = sensors.sample(time_s, &truth);
+            stack.on_readings(&readings);
+            let window = listener
                 .as_mut()
-                .and_then(|l| l.due(time_s, &truth, &waves[i]))
-            {
-                let outcome = node.stack.on_ping_window(&window);
-                if let Some(msg) = node.stack.acoustics().message(&outcome) {
-                    let stamp_ns = epoch_ns + (time_s * 1e9) as i64;
-                    report.bytes += node.acoustic.put(stamp_ns, msg).await? as u64;
-                    report.messages += 1;
-                }
-            }
+                .and_then(|l| l.due(time_s, &truth, &waves_ref[i]))?;
+            let outcome = stack.on_ping_window(&window);
+            stack.acoustics().message(&outcome).map(|msg| (i, msg))
+        });
+        for (i, msg) in heard.into_iter().flatten() {
+            report.bytes += nodes[i].acoustic.put(stamp_ns, msg).await? as u64;
+            report.messages += 1;
+        }
+
+        for (i, node) in nodes.iter_mut().enumerate() {
+            let sim = world.vessel_mut(i).context("vessel index")?;
             if step.is_multiple_of(schedule.control_every) {
                 // The truth is used only when the vessel is configured to steer by it.
                 let truth = Some(sim.planar_motion(current));
@@ -488,11 +502,32 @@ pub async fn run_fleet(
                     }
                 })
                 .collect();
-            for (i, node) in nodes.iter_mut().enumerate() {
-                if !cameras[i].enabled() {
-                    continue;
-                }
-                let pose = world.vessels()[i].pose();
+            // Each vessel's cameras and map are its own: the frames, their detections and the
+            // thumbnails are computed on every core at once, then published in vessel order.
+            let link_now = link_s(Instant::now());
+            let world_ref = &world;
+            let shapes = &shapes;
+            let waves = &waves;
+            let jobs: Vec<_> = nodes
+                .iter_mut()
+                .zip(cameras.iter_mut())
+                .zip(&last_thumbnail)
+                .enumerate()
+                .filter(|(_, ((_, cam), _))| cam.enabled())
+                .map(|(i, ((node, cam), last))| {
+                    // Thumbnails are paced on the link clock as well: faster than real time,
+                    // the link still carries at most `thumbnail_hz` of them (and none are
+                    // drawn that would not be sent). The shore's back-off stretches the
+                    // period when the downlink is congested.
+                    let period_s =
+                        f64::from(1u32 << node.stack.bulk_backoff()) / config.rates.thumbnail_hz;
+                    let want_thumbnail =
+                        thumbnails_due && last.is_none_or(|t| link_now - t >= period_s - 1e-3);
+                    (i, &mut node.stack, cam, want_thumbnail)
+                })
+                .collect();
+            let done = each_in_parallel(jobs, |(i, stack, cam, want_thumbnail)| {
+                let pose = world_ref.vessels()[i].pose();
                 let w = waves[i].at(time_s);
                 let others: Vec<VesselShape> = shapes
                     .iter()
@@ -501,35 +536,33 @@ pub async fn run_fleet(
                     .map(|(_, s)| *s)
                     .collect();
                 let view = View {
-                    objects: &world.spec().file().objects,
+                    objects: &world_ref.spec().file().objects,
                     others: &others,
                     position_ned_m: nalgebra::Vector3::new(pose.north_m, pose.east_m, w.heave.0),
                     rpy_rad: [w.roll.0, w.pitch.0, pose.yaw_rad],
                     time_s,
                     lighting,
                 };
-                let seen = cameras[i].frames(&view, node.stack.camera_attention());
-                node.stack.on_camera_frames(
+                let seen = cam.frames(&view, stack.camera_attention());
+                stack.on_camera_frames(
                     time_s,
-                    cameras[i].last_frame_cameras(),
+                    cam.last_frame_cameras(),
                     &seen,
                     Some((view.position_ned_m, view.rpy_rad)),
                 );
-                let msg = detections_message(&node.stack, &seen, &pose);
+                let msg = detections_message(stack, &seen, &pose);
+                let thumbnail = if want_thumbnail {
+                    cam.thumbnail(&view, &seen)
+                } else {
+                    None
+                };
+                (i, msg, thumbnail)
+            });
+            for (i, msg, thumbnail) in done {
+                let node = &mut nodes[i];
                 report.bytes += node.detections.put(stamp_ns, msg).await? as u64;
                 report.messages += 1;
-                // Thumbnails are paced on the link clock as well: faster than real time, the
-                // link still carries at most `thumbnail_hz` of them (and none are drawn that
-                // would not be sent).
-                // The shore's back-off stretches the period when the downlink is congested.
-                let link_now = link_s(Instant::now());
-                let period_s =
-                    f64::from(1u32 << node.stack.bulk_backoff()) / config.rates.thumbnail_hz;
-                let link_due = last_thumbnail[i].is_none_or(|t| link_now - t >= period_s - 1e-3);
-                if thumbnails_due
-                    && link_due
-                    && let Some(frame) = cameras[i].thumbnail(&view, &seen)
-                {
+                if let Some(frame) = thumbnail {
                     last_thumbnail[i] = Some(link_now);
                     let k = usize::from(frame.camera);
                     if let Some(publisher) = node.cameras.get_mut(k) {
@@ -543,14 +576,18 @@ pub async fn run_fleet(
         if step.is_multiple_of(schedule.map_every) {
             let stamp_ns = epoch_ns + (world.time_s() * 1e9) as i64;
             let time_s = world.time_s();
-            for node in nodes.iter_mut() {
-                // Backed off: every 2^level-th map period; the changes wait in the grid.
-                let every = schedule.map_every << node.stack.bulk_backoff();
-                if !step.is_multiple_of(every) {
-                    continue;
-                }
-                let msg = node.stack.map_update(time_s);
-                report.bytes += node.map.put(stamp_ns, msg).await? as u64;
+            // Backed off: every 2^level-th map period; the changes wait in the grid.
+            let jobs: Vec<_> = nodes
+                .iter_mut()
+                .enumerate()
+                .filter(|(_, node)| {
+                    step.is_multiple_of(schedule.map_every << node.stack.bulk_backoff())
+                })
+                .map(|(i, node)| (i, &mut node.stack))
+                .collect();
+            let updates = each_in_parallel(jobs, |(i, stack)| (i, stack.map_update(time_s)));
+            for (i, msg) in updates {
+                report.bytes += nodes[i].map.put(stamp_ns, msg).await? as u64;
                 report.messages += 1;
             }
         }
@@ -586,6 +623,21 @@ pub async fn run_fleet(
         node.close().await;
     }
     Ok(report)
+}
+
+/// `work` done on each of `items` on rayon's pool (every core), the results in the items'
+/// order. For the vessels' own computations, which share nothing mutable: the same as a loop
+/// over them, whatever the number of threads (`RAYON_NUM_THREADS=1` runs them on one).
+fn each_in_parallel<T: Send, R: Send>(
+    items: Vec<T>,
+    work: impl Fn(T) -> R + Sync + Send,
+) -> Vec<R> {
+    use rayon::prelude::*;
+    // One thread: in the loop itself, without handing each step to the pool and back.
+    if items.len() < 2 || rayon::current_num_threads() < 2 {
+        return items.into_iter().map(work).collect();
+    }
+    items.into_par_iter().map(work).collect()
 }
 
 /// The `detections` message for what a vessel's cameras saw: each object placed from its
@@ -755,5 +807,19 @@ mod tests {
         for bad in ["0", "-1", "nan", "fast", "inf"] {
             assert!(bad.parse::<Warp>().is_err(), "{bad}");
         }
+    }
+
+    #[test]
+    fn parallel_work_keeps_the_items_order_and_touches_each_once() {
+        let mut states: Vec<u64> = (0..37).collect();
+        let jobs: Vec<(usize, &mut u64)> = states.iter_mut().enumerate().collect();
+        let out = each_in_parallel(jobs, |(i, s)| {
+            *s = *s * 10 + 1;
+            (i, *s)
+        });
+        let expected: Vec<(usize, u64)> = (0..37).map(|i| (i, i as u64 * 10 + 1)).collect();
+        assert_eq!(out, expected);
+        assert_eq!(states, (0..37).map(|i| i * 10 + 1).collect::<Vec<u64>>());
+        assert!(each_in_parallel(Vec::<u8>::new(), |x| x).is_empty());
     }
 }
