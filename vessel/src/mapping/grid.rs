@@ -185,7 +185,7 @@ impl Obstacle {
         } else {
             0.0
         };
-        (a + d * t - self.centre_ned_m).norm() < self.radius_m
+        (a + d * t - self.centre_ned_m).norm_squared() < self.radius_m * self.radius_m
     }
 }
 
@@ -306,14 +306,22 @@ impl CameraView<'_> {
 
     /// The case for the water point `g` (north, east) within `max_range_m`.
     pub fn case(&self, g: &Vector2<f64>, max_range_m: f64) -> CellCase {
-        self.case_in(g, max_range_m, &self.cone())
+        self.case_in(g, max_range_m, &self.cone(), self.obstacles)
     }
 
-    fn case_in(&self, g: &Vector2<f64>, max_range_m: f64, cone: &ViewCone) -> CellCase {
-        if self
-            .obstacles
+    /// [`Self::case`] with the cone precomputed and `near`, the obstacles whose footprints
+    /// may hold `g` (any superset of those that do; the line of sight uses them all).
+    fn case_in(
+        &self,
+        g: &Vector2<f64>,
+        max_range_m: f64,
+        cone: &ViewCone,
+        near: &[Obstacle],
+    ) -> CellCase {
+        // Compared squared: no square root per cell and obstacle.
+        if near
             .iter()
-            .any(|o| (o.on_water() - g).norm() < o.radius_m)
+            .any(|o| (o.on_water() - g).norm_squared() < o.radius_m * o.radius_m)
         {
             return CellCase::Occupied;
         }
@@ -519,29 +527,42 @@ impl OccupancyGrid {
         // camera, where steep rays reach round it); elsewhere only obstacle footprints can.
         let wedge = view.wedge();
         let res = cfg.resolution_m;
-        let apply = |cells: &mut [f32], i: usize, j: usize, count: &mut UpdateCount| {
-            let g = Vector2::new(
-                cfg.north_m[0] + (i as f64 + 0.5) * res,
-                cfg.east_m[0] + (j as f64 + 0.5) * res,
-            );
-            let delta = match view.case_in(&g, max_range, &cone) {
-                CellCase::Occupied => {
-                    count.occupied += 1;
-                    hit
-                }
-                CellCase::Free => {
-                    count.free += 1;
-                    miss
-                }
-                CellCase::Unchanged => return,
+        let apply =
+            |cells: &mut [f32], i: usize, j: usize, near: &[Obstacle], count: &mut UpdateCount| {
+                let g = Vector2::new(
+                    cfg.north_m[0] + (i as f64 + 0.5) * res,
+                    cfg.east_m[0] + (j as f64 + 0.5) * res,
+                );
+                let delta = match view.case_in(&g, max_range, &cone, near) {
+                    CellCase::Occupied => {
+                        count.occupied += 1;
+                        hit
+                    }
+                    CellCase::Free => {
+                        count.free += 1;
+                        miss
+                    }
+                    CellCase::Unchanged => return,
+                };
+                let cell = &mut cells[i * self.size[1] + j];
+                *cell = (*cell + delta).clamp(min, max);
             };
-            let cell = &mut cells[i * self.size[1] + j];
-            *cell = (*cell + delta).clamp(min, max);
-        };
         let mut rows: Vec<[Option<(usize, usize)>; 2]> = Vec::with_capacity(i1 + 1 - i0);
+        // The obstacles whose footprints reach the row's cell centres (north within a
+        // radius): exactly those that can make one of its cells occupied.
+        let mut near: Vec<Obstacle> = Vec::with_capacity(view.obstacles.len());
+        let near_row = |north: f64, near: &mut Vec<Obstacle>| {
+            near.clear();
+            near.extend(
+                view.obstacles
+                    .iter()
+                    .filter(|o| (o.centre_ned_m.x - north).abs() < o.radius_m),
+            );
+        };
         for i in i0..=i1 {
             // The row's cells within reach (a cell's centre up to half a diagonal off).
             let north = cfg.north_m[0] + (i as f64 + 0.5) * res;
+            near_row(north, &mut near);
             let dn = (north - c.x).abs() - res;
             let half = (reach * reach - dn.max(0.0).powi(2)).max(0.0).sqrt() + res;
             let (ja, jb) = (
@@ -570,7 +591,7 @@ impl OccupancyGrid {
             };
             for (a, b) in spans.iter().flatten() {
                 for j in *a..=*b {
-                    apply(&mut self.cells, i, j, &mut count);
+                    apply(&mut self.cells, i, j, &near, &mut count);
                 }
             }
             rows.push(spans);
@@ -587,10 +608,11 @@ impl OccupancyGrid {
                 let (ja, jb) = (east_index(p.y - r).max(j0), east_index(p.y + r).min(j1));
                 for i in ia..=ib {
                     let spans = rows[i - i0];
+                    near_row(cfg.north_m[0] + (i as f64 + 0.5) * res, &mut near);
                     for j in ja..=jb {
                         let done = spans.iter().flatten().any(|(a, b)| (*a..=*b).contains(&j));
                         if !done {
-                            apply(&mut self.cells, i, j, &mut count);
+                            apply(&mut self.cells, i, j, &near, &mut count);
                         }
                     }
                 }
