@@ -15,7 +15,6 @@ use std::path::Path;
 pub use service::{Recorder, RecorderError, RecorderStatus, RecordingInfo};
 pub use writer::{Observation, RecordingStats, SessionMeta, SessionWriter};
 
-/// MCAP's magic, at both ends of a complete file.
 /// zstd's level for the chunks: 1 had twice the small-message rate of the default 3 at the
 /// same size (BENCHMARKS.md).
 pub const ZSTD_LEVEL: i32 = 1;
@@ -25,6 +24,7 @@ pub fn zstd_workers() -> u32 {
     std::thread::available_parallelism().map_or(1, |n| n.get() as u32)
 }
 
+/// MCAP's magic, at both ends of a complete file.
 const MAGIC: &[u8] = b"\x89MCAP0\r\n";
 /// Footer record: opcode, length, summary start, summary offset start, summary CRC.
 const FOOTER_LEN: u64 = 1 + 8 + 8 + 8 + 4;

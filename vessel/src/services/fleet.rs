@@ -389,14 +389,13 @@ pub async fn run_fleet(
             .enumerate()
             .map(|(i, ((node, sensors), listener))| (i, &mut node.stack, sensors, listener))
             .collect();
-        let (world_ref, waves_ref) = (&world, &waves);
         let heard = each_in_parallel(jobs, |(i, stack, sensors, listener)| {
-            let truth = TrueMotion::of(&world_ref.vessels()[i], &waves_ref[i].at(time_s), current);
+            let truth = TrueMotion::of(&world.vessels()[i], &waves[i].at(time_s), current);
             let readings = sensors.sample(time_s, &truth);
             stack.on_readings(&readings);
             let window = listener
                 .as_mut()
-                .and_then(|l| l.due(time_s, &truth, &waves_ref[i]))?;
+                .and_then(|l| l.due(time_s, &truth, &waves[i]))?;
             let outcome = stack.on_ping_window(&window);
             stack.acoustics().message(&outcome).map(|msg| (i, msg))
         });
@@ -505,9 +504,6 @@ pub async fn run_fleet(
             // Each vessel's cameras and map are its own: the frames, their detections and the
             // thumbnails are computed on every core at once, then published in vessel order.
             let link_now = link_s(Instant::now());
-            let world_ref = &world;
-            let shapes = &shapes;
-            let waves = &waves;
             let jobs: Vec<_> = nodes
                 .iter_mut()
                 .zip(cameras.iter_mut())
@@ -527,7 +523,7 @@ pub async fn run_fleet(
                 })
                 .collect();
             let done = each_in_parallel(jobs, |(i, stack, cam, want_thumbnail)| {
-                let pose = world_ref.vessels()[i].pose();
+                let pose = world.vessels()[i].pose();
                 let w = waves[i].at(time_s);
                 let others: Vec<VesselShape> = shapes
                     .iter()
@@ -536,7 +532,7 @@ pub async fn run_fleet(
                     .map(|(_, s)| *s)
                     .collect();
                 let view = View {
-                    objects: &world_ref.spec().file().objects,
+                    objects: &world.spec().file().objects,
                     others: &others,
                     position_ned_m: nalgebra::Vector3::new(pose.north_m, pose.east_m, w.heave.0),
                     rpy_rad: [w.roll.0, w.pitch.0, pose.yaw_rad],
