@@ -354,6 +354,7 @@ impl VesselConfig {
         positive("guidance.max_accel_mps2", g.max_accel_mps2)?;
         positive("guidance.max_yaw_rate_radps", g.max_yaw_rate_radps)?;
         positive("guidance.max_yaw_accel_radps2", g.max_yaw_accel_radps2)?;
+        positive("guidance.max_astern_speed_mps", g.max_astern_speed_mps)?;
         let m = &self.mission;
         non_negative("mission.governor_full_rate_m", m.governor_full_rate_m)?;
         if !(m.governor_stop_m.is_finite() && m.governor_stop_m > m.governor_full_rate_m) {
@@ -452,6 +453,7 @@ mod tests {
             "[safety]\nheartbeat_timeout_s = nan",
             "[remote]\ntimeout_s = -1.0",
             "[guidance]\nmax_speed_mps = 0.0\nmax_accel_mps2 = 0.2\nmax_yaw_rate_radps = 0.3\nmax_yaw_accel_radps2 = 0.1",
+            "[guidance]\nmax_speed_mps = 1.5\nmax_accel_mps2 = 0.2\nmax_yaw_rate_radps = 0.3\nmax_yaw_accel_radps2 = 0.1\nmax_astern_speed_mps = -0.3",
             "[mission]\ngovernor_full_rate_m = 3.0\ngovernor_stop_m = 2.0\nheading_error_m_per_rad = 4.0\nstall_abort_s = 60.0",
             "[rates]\ncontrol_hz = 20.0\nstate_hz = 10.0\nhealth_hz = 1.0\nturbo = true",
             "warp = 2",

@@ -11,7 +11,17 @@ use vessel::sim::world::WorldSpec;
 
 #[test]
 fn the_vessel_docks_in_the_bay_of_the_wanted_placard_and_backs_out() {
-    let seed = 3;
+    docks_and_backs_out(3);
+}
+
+/// Seed 6 has the strongest wind of the ten (5.9 m/s, on the beam in the bay): backing out at
+/// 0.75 m/s the hull slid sideways onto a finger, the astern thrust spent on speed.
+#[test]
+fn the_vessel_backs_out_of_its_bay_in_a_beam_wind_without_touching_a_finger() {
+    docks_and_backs_out(6);
+}
+
+fn docks_and_backs_out(seed: u64) {
     let r = run(
         Task::Docking,
         seed,

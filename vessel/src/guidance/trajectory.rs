@@ -37,6 +37,19 @@ pub struct TrajectoryLimits {
     pub max_yaw_rate_radps: f64,
     /// Largest yaw acceleration, rad/s².
     pub max_yaw_accel_radps2: f64,
+    /// Top speed going astern (backing out of a dock bay), m/s.
+    #[serde(default = "default_max_astern_speed_mps")]
+    pub max_astern_speed_mps: f64,
+}
+
+/// The WAM-V's propellers give 100 N astern against 250 N ahead, and holding a bay's centre
+/// line in a beam wind already takes much of one propeller's astern thrust (the stern
+/// thrusters' sway force turns the hull, and the turn is undone by running them apart). At
+/// 0.3 m/s the hull's drag is 22 N of the 200 N astern; at 0.75 m/s (half the top speed, as
+/// it was) it is 79 N, and in a 5.9 m/s beam wind the hull slid 1.3 m sideways onto a finger
+/// while backing out (docking seed 6).
+fn default_max_astern_speed_mps() -> f64 {
+    0.3
 }
 
 impl Default for TrajectoryLimits {
@@ -49,6 +62,7 @@ impl Default for TrajectoryLimits {
             max_accel_mps2: 0.2,
             max_yaw_rate_radps: 0.3,
             max_yaw_accel_radps2: 0.15,
+            max_astern_speed_mps: default_max_astern_speed_mps(),
         }
     }
 }
@@ -605,8 +619,9 @@ impl Trajectory {
     }
 
     /// From `start` at rest straight to `to` holding the start's heading (astern when `to` is
-    /// behind: backing out of a dock bay, where there is no room to turn), at half the speed
-    /// limit (the hull and the propellers are built to go ahead).
+    /// behind: backing out of a dock bay, where there is no room to turn), at no more than
+    /// [`TrajectoryLimits::max_astern_speed_mps`] (the hull and the propellers are built to
+    /// go ahead).
     pub fn astern(start: Pose2, to: NorthEast, limits: &TrajectoryLimits) -> Self {
         let (dn, de) = (to.north_m - start.north_m, to.east_m - start.east_m);
         let length = dn.hypot(de);
@@ -623,7 +638,7 @@ impl Trajectory {
                 },
                 profile: Profile::Rest(RestToRest::new(
                     length,
-                    0.5 * limits.max_speed_mps,
+                    limits.max_astern_speed_mps.min(limits.max_speed_mps),
                     limits.max_accel_mps2,
                 )),
                 waypoint: 0,
@@ -714,6 +729,47 @@ mod tests {
             east_m,
             yaw_rad,
         }
+    }
+
+    #[test]
+    fn backing_out_keeps_the_heading_and_the_astern_speed_limit() {
+        let limits = TrajectoryLimits::default();
+        let start = Pose2 {
+            north_m: 10.0,
+            east_m: 5.0,
+            yaw_rad: 0.5,
+        };
+        // 6.8 m straight behind the hull.
+        let to = NorthEast {
+            north_m: 10.0 - 6.8 * 0.5f64.cos(),
+            east_m: 5.0 - 6.8 * 0.5f64.sin(),
+        };
+        let t = Trajectory::astern(start, to, &limits);
+        let (mut top, mut ahead) = (0.0f64, 0.0f64);
+        let mut time = 0.0;
+        while time <= t.duration_s() {
+            let r = t.sample(time);
+            assert_eq!(r.q.z, 0.5, "the heading is held at {time}");
+            top = top.max(r.q_dot.x.hypot(r.q_dot.y));
+            // The velocity along the hull's axis: never forward.
+            ahead = ahead.max(r.q_dot.x * 0.5f64.cos() + r.q_dot.y * 0.5f64.sin());
+            time += 0.05;
+        }
+        assert!(top <= limits.max_astern_speed_mps * (1.0 + 1e-12), "{top}");
+        assert!(top > 0.9 * limits.max_astern_speed_mps, "{top}");
+        assert!(ahead <= 1e-12, "{ahead}");
+        let end = t.sample(t.duration_s() + 1.0).q;
+        assert!((end.x - to.north_m).hypot(end.y - to.east_m) < 1e-9);
+        // A configured astern limit above the top speed is held to the top speed.
+        let fast = TrajectoryLimits {
+            max_astern_speed_mps: 9.0,
+            ..limits
+        };
+        let t = Trajectory::astern(start, to, &fast);
+        let top = (0..2000)
+            .map(|k| t.sample(k as f64 * 0.05).q_dot.xy().norm())
+            .fold(0.0, f64::max);
+        assert!(top <= fast.max_speed_mps * (1.0 + 1e-12), "{top}");
     }
 
     #[test]
