@@ -339,9 +339,21 @@ fn bearing_error_against_snr_matches_the_committed_table() {
 fn the_vessel_finds_the_pinger_and_stops_within_1_m_of_it() {
     // `vessel score --task acoustic --seed 6`: the whole stack on its own estimate, the
     // pinger heard through the simulated hydrophones.
+    finds_the_pinger(6);
+}
+
+#[test]
+fn a_shallow_pinger_under_a_strong_surface_reflection_is_found() {
+    // Seed 5: 2.1 m deep at 45 m, the reflection nearly as strong as the direct path. With
+    // the deep baseline's edges trusted to 3 µs the elevations came out steep and the vessel
+    // stopped short of a near, shallow estimate.
+    finds_the_pinger(5);
+}
+
+fn finds_the_pinger(seed: u64) {
     let report = vessel::score::run(
         vessel::score::Task::Acoustic,
-        6,
+        seed,
         vessel::sim::world::WorldSpec::default_world(),
         vessel::config::VesselSettings::default(),
     )

@@ -40,6 +40,18 @@ pub const UNIT_NORM_STD: f64 = 0.2;
 /// tens of µs at range and bends the edges, s.
 pub const EDGE_FLOOR_S: f64 = 3e-6;
 
+/// The same floor on a baseline between hydrophones at different depths, s. The reflection
+/// arrives 2 h sin θ / c after the direct path at a hydrophone h deep (θ the pinger's
+/// depression seen from the surface), so the two ends of the array's 0.5 m vertical offset
+/// hear it 20-110 µs apart at the acoustic task's 30-60 m and 2-5 m, and their edges bend
+/// differently; a level baseline's ends bend alike. At 3 µs the edges outvoted the phase and
+/// the geometry on the deep hydrophone's cycle when they were wrong by one: seed 5 of
+/// `vessel score --task acoustic` never settled (the elevations biased steep by 5-20°) and
+/// seeds 3, 7 and 9 took 160-230 s. Over floors of 3-15 µs on seeds 1-10, 6.5-12 µs all
+/// succeed; on the held-out seeds 11-20 8 µs succeeds where 3 µs does (9 of 10) and takes
+/// 89 s on the mean against 124 (docs/scores.md).
+pub const EDGE_FLOOR_ACROSS_DEPTH_S: f64 = 8e-6;
+
 /// The three baselines h_c − h₀ as rows.
 pub fn baselines(h: &[[f64; 3]; HYDROPHONES]) -> Matrix3<f64> {
     let h0 = Vector3::from(h[0]);
@@ -135,6 +147,9 @@ pub fn resolve(
     });
     let spread: [i64; 3] =
         std::array::from_fn(|k| ((3.0 * obs.edge_std_s[k] / period).ceil() as i64).clamp(1, 3));
+    // Baselines between hydrophones at different depths: the surface reflection bends their
+    // two ends' edges differently.
+    let across_depth: [bool; 3] = std::array::from_fn(|m| b[(m, 2)].abs() > 0.1 * b.row(m).norm());
     if obs.snr_db < config.min_fix_snr_db {
         return Err(Unresolved::Weak { snr_db: obs.snr_db });
     }
@@ -151,7 +166,12 @@ pub fn resolve(
                 }
                 let mut score = 0.0;
                 for m in 0..3 {
-                    let std = obs.edge_std_s[m].hypot(EDGE_FLOOR_S);
+                    let floor = if across_depth[m] {
+                        EDGE_FLOOR_ACROSS_DEPTH_S
+                    } else {
+                        EDGE_FLOOR_S
+                    };
+                    let std = obs.edge_std_s[m].hypot(floor);
                     score += ((tau[m] - obs.edge_delay_s[m]) / std).powi(2);
                 }
                 let u = -c * (b_inv * tau);
@@ -181,7 +201,7 @@ pub fn resolve(
     // Only a baseline between hydrophones at different depths may stay open: the reflection
     // bends both ends' edges alike on a level one, so doubt there is a real ambiguity.
     let open: Vec<usize> = (0..3)
-        .filter(|&m| alone[m] < RESOLVE_MARGIN && b[(m, 2)].abs() > 0.1 * b.row(m).norm())
+        .filter(|&m| alone[m] < RESOLVE_MARGIN && across_depth[m])
         .collect();
     // Every alternative that changes a baseline taken as resolved must lose by the margin.
     let margin = scored[1..]
