@@ -128,6 +128,15 @@ struct RemoteSetpoint {
     received_link_s: f64,
 }
 
+/// A pinger estimate nearer than this to the vessel is not stopped on before the vessel has
+/// heard the pinger from places [`PROBE_SPAN_M`] apart, m.
+pub const PROBE_NEAR_M: f64 = 6.0;
+/// See [`PROBE_NEAR_M`], m.
+pub const PROBE_SPAN_M: f64 = 5.0;
+/// How far along the latest fix's bearing the vessel goes to hear the pinger from elsewhere
+/// when the estimate is not yet trusted, m.
+pub const PROBE_M: f64 = 10.0;
+
 /// One vessel's onboard stack.
 #[derive(Debug)]
 pub struct VesselStack {
@@ -158,6 +167,11 @@ pub struct VesselStack {
     acoustics: crate::acoustics::PingerTracker,
     /// Where a find-pinger mission was last sent.
     pinger_goal: Option<NorthEast>,
+    /// Whether that was a probe along a ping's bearing (see [`PROBE_M`]).
+    pinger_probe: bool,
+    /// Where the vessel was at the first ping fused since the task began, and the farthest
+    /// it has heard one from there since, m.
+    pinger_heard: Option<(NorthEast, f64)>,
     /// What the cameras have found, as tracks (for the task behaviours).
     objects: crate::tasks::objects::ObjectTracker,
     /// The gates task, while a gates mission runs.
@@ -243,6 +257,8 @@ impl VesselStack {
             hulls_updated_s: f64::NEG_INFINITY,
             acoustics,
             pinger_goal: None,
+            pinger_probe: false,
+            pinger_heard: None,
             objects: crate::tasks::objects::ObjectTracker::new(),
             gates: None,
             scan: None,
@@ -317,6 +333,12 @@ impl VesselStack {
         };
         let outcome = self.acoustics.on_window(window, &pose);
         if let crate::acoustics::PingOutcome::Fused(_, estimate) = outcome {
+            let at = NorthEast {
+                north_m: x[NORTH],
+                east_m: x[EAST],
+            };
+            let (first, span) = self.pinger_heard.get_or_insert((at, 0.0));
+            *span = span.max((at.north_m - first.north_m).hypot(at.east_m - first.east_m));
             self.seek_pinger(&estimate);
         }
         outcome
@@ -325,16 +347,39 @@ impl VesselStack {
     /// Sends a find-pinger mission to `estimate`'s surface position when it has moved by
     /// 0.3 m or a fifth of the way still to go since the mission was last sent (each new plan
     /// starts from rest: replanning on every ping's jitter would keep the vessel turning).
+    ///
+    /// An estimate within [`PROBE_NEAR_M`] of the vessel before it has heard the pinger from
+    /// places [`PROBE_SPAN_M`] apart is not trusted: from one place the wavefront's curvature
+    /// is all that ranges, and slipped cycles fit a shallow pinger a metre off as well as a
+    /// far one (held-out acoustic seed 16 sat on such a fit for 300 s, the pinger 25 m away).
+    /// The vessel goes [`PROBE_M`] along the latest fix's bearing instead, to hear the pinger
+    /// from somewhere else, and keeps that goal until it has.
     fn seek_pinger(&mut self, estimate: &crate::acoustics::locator::PingerEstimate) {
         let Some(nav) = self.nav else {
             return;
         };
-        let goal = NorthEast {
+        let mut goal = NorthEast {
             north_m: estimate.position_ned_m.x,
             east_m: estimate.position_ned_m.y,
         };
         let to_go = (goal.north_m - nav.q.x).hypot(goal.east_m - nav.q.y);
-        if let Some(g) = self.pinger_goal {
+        let unproven = to_go < PROBE_NEAR_M
+            && self
+                .pinger_heard
+                .is_none_or(|(_, span)| span < PROBE_SPAN_M);
+        let probe = match self.acoustics.last_fix() {
+            Some(fix) if unproven => Some(fix.bearing_rad),
+            _ => None,
+        };
+        if let Some(bearing) = probe {
+            if self.pinger_probe && self.pinger_goal.is_some() {
+                return;
+            }
+            goal = NorthEast {
+                north_m: nav.q.x + PROBE_M * bearing.cos(),
+                east_m: nav.q.y + PROBE_M * bearing.sin(),
+            };
+        } else if let (Some(g), false) = (self.pinger_goal, self.pinger_probe) {
             let moved = (g.north_m - goal.north_m).hypot(g.east_m - goal.east_m);
             if moved < (0.2 * to_go).max(0.3) {
                 return;
@@ -345,6 +390,7 @@ impl VesselStack {
             && self.mission.seek(here, goal).is_ok()
         {
             self.pinger_goal = Some(goal);
+            self.pinger_probe = probe.is_some();
         }
     }
 
@@ -835,6 +881,8 @@ impl VesselStack {
         self.mission.start(mission, here)?;
         self.remote = None;
         self.pinger_goal = None;
+        self.pinger_probe = false;
+        self.pinger_heard = None;
         self.gates = match mission {
             MissionSpec::Gates { gates } => {
                 Some(crate::tasks::gates::GateRun::new(*gates, here.yaw_rad))

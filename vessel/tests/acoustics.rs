@@ -350,6 +350,15 @@ fn a_shallow_pinger_under_a_strong_surface_reflection_is_found() {
     finds_the_pinger(5);
 }
 
+#[test]
+fn a_near_fit_from_one_place_is_not_stopped_on() {
+    // Seed 16: the pinger 52 m off astern to starboard, and every fix from the start wrong by
+    // 5-27 degrees; the first pings' fit put it 1.5 m deep beside the array, and the vessel,
+    // sent to where it already was, sat there for the whole run. It now first goes 10 m
+    // along the ping's bearing to hear it from elsewhere.
+    finds_the_pinger(16);
+}
+
 fn finds_the_pinger(seed: u64) {
     let report = vessel::score::run(
         vessel::score::Task::Acoustic,

@@ -49,7 +49,8 @@ pub const EDGE_FLOOR_S: f64 = 3e-6;
 /// `vessel score --task acoustic` never settled (the elevations biased steep by 5-20°) and
 /// seeds 3, 7 and 9 took 160-230 s. Over floors of 3-15 µs on seeds 1-10, 6.5-12 µs all
 /// succeed; on the held-out seeds 11-20 8 µs succeeds where 3 µs does (9 of 10) and takes
-/// 89 s on the mean against 124 (docs/scores.md).
+/// 89 s on the mean against 124, before the find-pinger behaviour probed near fits
+/// (docs/scores.md).
 pub const EDGE_FLOOR_ACROSS_DEPTH_S: f64 = 8e-6;
 
 /// The three baselines h_c − h₀ as rows.
