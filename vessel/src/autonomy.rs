@@ -367,12 +367,14 @@ impl VesselStack {
             && self
                 .pinger_heard
                 .is_none_or(|(_, span)| span < PROBE_SPAN_M);
-        let probe = match self.acoustics.last_fix() {
-            Some(fix) if unproven => Some(fix.bearing_rad),
-            _ => None,
-        };
+        let probe = self
+            .acoustics
+            .last_fix()
+            .filter(|_| unproven)
+            .map(|fix| fix.bearing_rad);
         if let Some(bearing) = probe {
-            if self.pinger_probe && self.pinger_goal.is_some() {
+            // A probe already under way is kept until the pinger has been heard from afar.
+            if self.pinger_probe {
                 return;
             }
             goal = NorthEast {
