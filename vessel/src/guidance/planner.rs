@@ -25,8 +25,7 @@
 //! brought up to date (their rhs recomputed) before the search resumes; the work is
 //! proportional to the part of the plan the change affects, not to the grid.
 
-use std::cmp::Reverse;
-use std::collections::BinaryHeap;
+use super::queue::VertexQueue;
 
 /// Cost units per cell length of a cell of cost 1.
 pub const COST_SCALE: u64 = 1 << 16;
@@ -319,7 +318,6 @@ pub fn heuristic(a: Cell, b: Cell) -> u64 {
 
 const INF: u64 = u64::MAX;
 type Key = (u64, u64);
-const NOT_QUEUED: Key = (INF, INF);
 
 /// A planned path: the cells from the start to the goal and its cost in [`COST_SCALE`] units.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -337,10 +335,8 @@ pub struct DStarLite {
     transitions: Transitions,
     g: Vec<u64>,
     rhs: Vec<u64>,
-    /// The key each queued vertex is queued under ([`NOT_QUEUED`] if not): heap entries whose
-    /// key differs are stale and skipped.
-    queued: Vec<Key>,
-    heap: BinaryHeap<Reverse<(Key, u32)>>,
+    /// U, the inconsistent vertices by key.
+    queue: VertexQueue<Key>,
     start: Cell,
     goal: Cell,
     km: u64,
@@ -388,8 +384,7 @@ impl DStarLite {
             transitions,
             g: vec![INF; n],
             rhs: vec![INF; n],
-            queued: vec![NOT_QUEUED; n],
-            heap: BinaryHeap::new(),
+            queue: VertexQueue::new(n),
             start,
             goal,
             km: 0,
@@ -400,7 +395,7 @@ impl DStarLite {
         let goal_index = planner.index(goal);
         planner.rhs[goal_index] = 0;
         let key = planner.key(goal_index);
-        planner.push(goal_index, key);
+        planner.queue.set(goal_index, key);
         Ok(planner)
     }
 
@@ -443,30 +438,14 @@ impl DStarLite {
         (m.saturating_add(h).saturating_add(self.km), m)
     }
 
-    fn push(&mut self, k: usize, key: Key) {
-        self.queued[k] = key;
-        self.heap.push(Reverse((key, k as u32)));
-    }
-
-    /// The smallest live key and its vertex, dropping stale heap entries.
-    fn top(&mut self) -> Option<(Key, usize)> {
-        while let Some(&Reverse((key, k))) = self.heap.peek() {
-            if self.queued[k as usize] == key {
-                return Some((key, k as usize));
-            }
-            self.heap.pop();
-        }
-        None
-    }
-
     fn update_vertex(&mut self, k: usize) {
         if self.g[k] != self.rhs[k] {
             let key = self.key(k);
-            if self.queued[k] != key {
-                self.push(k, key);
+            if self.queue.key(k) != Some(key) {
+                self.queue.set(k, key);
             }
         } else {
-            self.queued[k] = NOT_QUEUED;
+            self.queue.remove(k);
         }
     }
 
@@ -560,19 +539,19 @@ impl DStarLite {
         let start = self.index(self.start);
         let goal = self.index(self.goal);
         let mut preds = Vec::with_capacity(self.linear.len());
-        while let Some((k_old, u)) = self.top() {
+        while let Some((k_old, u)) = self.queue.top() {
             if !(k_old < self.key(start) || self.rhs[start] > self.g[start]) {
                 break;
             }
             let k_new = self.key(u);
             if k_old < k_new {
-                self.push(u, k_new);
+                self.queue.set(u, k_new);
                 continue;
             }
             self.expansions += 1;
             if self.g[u] > self.rhs[u] {
                 self.g[u] = self.rhs[u];
-                self.queued[u] = NOT_QUEUED;
+                self.queue.remove(u);
                 let gu = self.g[u];
                 self.predecessors(u, &mut preds);
                 for &(s, c) in &preds {
