@@ -313,7 +313,7 @@ impl Transitions {
 pub fn heuristic(a: Cell, b: Cell) -> u64 {
     let dr = a[0] as f64 - b[0] as f64;
     let dc = a[1] as f64 - b[1] as f64;
-    (dr.hypot(dc) * COST_SCALE as f64 * 0.999) as u64
+    ((dr * dr + dc * dc).sqrt() * COST_SCALE as f64 * 0.999) as u64
 }
 
 const INF: u64 = u64::MAX;
@@ -333,8 +333,8 @@ pub struct GridPath {
 pub struct DStarLite {
     grid: CostGrid,
     transitions: Transitions,
-    g: Vec<u64>,
-    rhs: Vec<u64>,
+    /// Each vertex's g and rhs, side by side (they are read together).
+    vertices: Vec<Vertex>,
     /// U, the inconsistent vertices by key.
     queue: VertexQueue<Key>,
     start: Cell,
@@ -346,6 +346,15 @@ pub struct DStarLite {
     /// Scratch marks for [`Self::set_costs`].
     marks: Vec<u32>,
     mark: u32,
+}
+
+/// D* Lite's two estimates of a vertex's cost to the goal.
+#[derive(Debug, Clone, Copy)]
+struct Vertex {
+    /// The cost to the goal as last expanded.
+    g: u64,
+    /// The one-step lookahead: min over successors of c + g.
+    rhs: u64,
 }
 
 /// A transition as steps in row-major cell indices of one grid.
@@ -382,8 +391,7 @@ impl DStarLite {
             linear,
             grid,
             transitions,
-            g: vec![INF; n],
-            rhs: vec![INF; n],
+            vertices: vec![Vertex { g: INF, rhs: INF }; n],
             queue: VertexQueue::new(n),
             start,
             goal,
@@ -393,7 +401,7 @@ impl DStarLite {
             mark: 0,
         };
         let goal_index = planner.index(goal);
-        planner.rhs[goal_index] = 0;
+        planner.vertices[goal_index].rhs = 0;
         let key = planner.key(goal_index);
         planner.queue.set(goal_index, key);
         Ok(planner)
@@ -433,13 +441,13 @@ impl DStarLite {
     }
 
     fn key(&self, k: usize) -> Key {
-        let m = self.g[k].min(self.rhs[k]);
+        let m = self.vertices[k].g.min(self.vertices[k].rhs);
         let h = heuristic(self.start, self.cell(k));
         (m.saturating_add(h).saturating_add(self.km), m)
     }
 
     fn update_vertex(&mut self, k: usize) {
-        if self.g[k] != self.rhs[k] {
+        if self.vertices[k].g != self.vertices[k].rhs {
             let key = self.key(k);
             if self.queue.key(k) != Some(key) {
                 self.queue.set(k, key);
@@ -489,7 +497,7 @@ impl DStarLite {
         if self.grid.costs[u] == BLOCKED {
             return INF;
         }
-        let via = |(to, c): (usize, u64)| c.saturating_add(self.g[to]);
+        let via = |(to, c): (usize, u64)| c.saturating_add(self.vertices[to].g);
         if self.clear_of_edges(u, self.transitions.radius) {
             self.linear
                 .iter()
@@ -540,7 +548,7 @@ impl DStarLite {
         let goal = self.index(self.goal);
         let mut preds = Vec::with_capacity(self.linear.len());
         while let Some((k_old, u)) = self.queue.top() {
-            if !(k_old < self.key(start) || self.rhs[start] > self.g[start]) {
+            if !(k_old < self.key(start) || self.vertices[start].rhs > self.vertices[start].g) {
                 break;
             }
             let k_new = self.key(u);
@@ -549,28 +557,28 @@ impl DStarLite {
                 continue;
             }
             self.expansions += 1;
-            if self.g[u] > self.rhs[u] {
-                self.g[u] = self.rhs[u];
+            if self.vertices[u].g > self.vertices[u].rhs {
+                self.vertices[u].g = self.vertices[u].rhs;
                 self.queue.remove(u);
-                let gu = self.g[u];
+                let gu = self.vertices[u].g;
                 self.predecessors(u, &mut preds);
                 for &(s, c) in &preds {
                     if s != goal {
                         let via = c.saturating_add(gu);
-                        if via < self.rhs[s] {
-                            self.rhs[s] = via;
+                        if via < self.vertices[s].rhs {
+                            self.vertices[s].rhs = via;
                             self.update_vertex(s);
                         }
                     }
                 }
             } else {
-                let g_old = self.g[u];
-                self.g[u] = INF;
+                let g_old = self.vertices[u].g;
+                self.vertices[u].g = INF;
                 self.predecessors(u, &mut preds);
                 preds.push((u, 0));
                 for &(s, c) in &preds {
-                    if s != goal && (s == u || self.rhs[s] == c.saturating_add(g_old)) {
-                        self.rhs[s] = self.best_successor_cost(s);
+                    if s != goal && (s == u || self.vertices[s].rhs == c.saturating_add(g_old)) {
+                        self.vertices[s].rhs = self.best_successor_cost(s);
                     }
                     self.update_vertex(s);
                 }
@@ -630,7 +638,7 @@ impl DStarLite {
         let goal = self.index(self.goal);
         for u in affected {
             if u != goal {
-                self.rhs[u] = self.best_successor_cost(u);
+                self.vertices[u].rhs = self.best_successor_cost(u);
             }
             self.update_vertex(u);
         }
@@ -640,7 +648,7 @@ impl DStarLite {
     /// The cost from the start to the goal, if there is a path (after [`Self::plan`]).
     pub fn cost(&self) -> Option<u64> {
         let s = self.index(self.start);
-        (self.rhs[s] != INF).then_some(self.rhs[s])
+        (self.vertices[s].rhs != INF).then_some(self.vertices[s].rhs)
     }
 
     /// The path from the start, each step to the successor minimising c + g (after
@@ -656,12 +664,12 @@ impl DStarLite {
             let (next, c) = self
                 .transitions
                 .successors(&self.grid, from)
-                .filter(|&(to, _)| self.g[self.index(to)] != INF)
-                .min_by_key(|&(to, c)| c.saturating_add(self.g[self.index(to)]))?;
+                .filter(|&(to, _)| self.vertices[self.index(to)].g != INF)
+                .min_by_key(|&(to, c)| c.saturating_add(self.vertices[self.index(to)].g))?;
             cost += c;
             at = self.index(next);
             cells.push(next);
-            if cells.len() > self.g.len() {
+            if cells.len() > self.vertices.len() {
                 return None;
             }
         }
