@@ -176,6 +176,17 @@ impl Obstacle {
         self.centre_ned_m.xy()
     }
 
+    /// Whether the segment from `a` to `b` may come within the radius of the centre, judged
+    /// on the water plane: seen from above, the segment's line passes the centre at less than
+    /// the radius (with a relative margin of 10⁻⁶ against rounding). Projecting onto the plane
+    /// shortens every distance, so when this is false [`Self::blocks`] is too. `horizontal`
+    /// is b − a on the plane and `length2` its squared length, which must not be 0.
+    fn may_block(&self, a: &Vector3<f64>, horizontal: &Vector2<f64>, length2: f64) -> bool {
+        let p = self.centre_ned_m.xy() - a.xy();
+        let cross = p.x * horizontal.y - p.y * horizontal.x;
+        cross * cross <= self.radius_m * self.radius_m * length2 * (1.0 + 1e-6)
+    }
+
     /// Whether the segment from `a` to `b` comes within the radius of the centre.
     fn blocks(&self, a: &Vector3<f64>, b: &Vector3<f64>) -> bool {
         let d = b - a;
@@ -211,13 +222,22 @@ pub enum CellCase {
     Unchanged,
 }
 
-/// The cone that holds every ray a camera images: its optical axis in NED and the cosine of
-/// its widest field angle (at the image corners). A cheap necessary test before projecting.
+/// The cone that holds every ray a camera images and the cone that every ray within it
+/// images: its optical axis in NED, the cosine of its widest field angle (at the image
+/// corners) and of its narrowest (at the middle of the image's nearer edges, less
+/// [`INNER_MARGIN_RAD`]; ∞ where every ray is to be projected). Cheap tests before
+/// projecting: outside the first a ray is out of view, inside the second it is in view.
 #[derive(Debug, Clone, Copy)]
 struct ViewCone {
     axis_ned: Vector3<f64>,
     cos_widest: f64,
+    cos_inner: f64,
 }
+
+/// How far inside the image's nearer edges the inner cone stays, rad: hundreds of times the
+/// single-precision projection's error, so a ray the cone calls in view projects into the
+/// image.
+const INNER_MARGIN_RAD: f64 = 1e-3;
 
 /// Cells nearer the camera than this are always examined: a steep ray to the water close
 /// by can be in view at an azimuth beyond the wedge's when the camera is tilted, m.
@@ -296,15 +316,30 @@ impl CameraView<'_> {
         })
     }
 
+    /// The outer cone only (no ray is taken as in view without projecting it).
     fn cone(&self) -> ViewCone {
         let [h, v] = self.camera.fov_rad();
         ViewCone {
             axis_ned: self.pose.rotation_nc * Vector3::z(),
             cos_widest: (h / 2.0).hypot(v / 2.0).min(std::f64::consts::PI).cos(),
+            cos_inner: f64::INFINITY,
         }
     }
 
-    /// The case for the water point `g` (north, east) within `max_range_m`.
+    /// [`Self::cone`] with the inner cone as well.
+    fn cones(&self) -> ViewCone {
+        let [h, v] = self.camera.fov_rad();
+        // Eq. 20: a ray at field angle θ lands θ / d from the image centre along its
+        // direction, so every ray within the smaller half field of view lands on the image.
+        let inner = (h.min(v) / 2.0 - INNER_MARGIN_RAD).clamp(0.0, std::f64::consts::FRAC_PI_2);
+        ViewCone {
+            cos_inner: inner.cos(),
+            ..self.cone()
+        }
+    }
+
+    /// The case for the water point `g` (north, east) within `max_range_m`, every ray in the
+    /// outer cone projected: the plain test the update's shortcuts are checked against.
     pub fn case(&self, g: &Vector2<f64>, max_range_m: f64) -> CellCase {
         self.case_in(g, max_range_m, &self.cone(), self.obstacles)
     }
@@ -326,32 +361,42 @@ impl CameraView<'_> {
             return CellCase::Occupied;
         }
         let c = self.pose.position_ned_m;
-        if (g - c.xy()).norm() > max_range_m {
+        let horizontal = g - c.xy();
+        let length2 = horizontal.norm_squared();
+        if length2 > max_range_m * max_range_m {
             return CellCase::Unchanged;
         }
         let water = Vector3::new(g.x, g.y, 0.0);
         let to = water - c;
+        let (along, distance) = (to.dot(&cone.axis_ned), to.norm());
         // Outside the cone of every imaged ray: out of view without projecting.
-        if to.dot(&cone.axis_ned) < to.norm() * cone.cos_widest {
+        if along < distance * cone.cos_widest {
             return CellCase::Unchanged;
         }
-        let in_camera = self.pose.rotation_nc.transpose() * to;
-        // In front of the camera the single-precision projection (within 0.01 px of eq. 20's
-        // inverse) decides; behind it (cameras wider than 180°) the exact one.
-        let in_view = if in_camera.z > 0.0 {
-            let c = [in_camera.x as f32, in_camera.y as f32, in_camera.z as f32];
-            self.camera.pixel_fast(c).is_some_and(|(u, v)| {
-                u >= 0.0
-                    && v >= 0.0
-                    && u < self.camera.width as f32
-                    && v < self.camera.height as f32
-            })
-        } else {
-            self.camera
-                .pixel(&in_camera)
-                .is_some_and(|p| self.camera.contains(p))
+        // Inside the cone of rays that all land on the image: in view without projecting.
+        // Otherwise, in front of the camera the single-precision projection (within 0.01 px
+        // of eq. 20's inverse) decides; behind it (cameras wider than 180°) the exact one.
+        let in_view = along > distance * cone.cos_inner || {
+            let in_camera = self.pose.rotation_nc.transpose() * to;
+            if in_camera.z > 0.0 {
+                let c = [in_camera.x as f32, in_camera.y as f32, in_camera.z as f32];
+                self.camera.pixel_fast(c).is_some_and(|(u, v)| {
+                    u >= 0.0
+                        && v >= 0.0
+                        && u < self.camera.width as f32
+                        && v < self.camera.height as f32
+                })
+            } else {
+                self.camera
+                    .pixel(&in_camera)
+                    .is_some_and(|p| self.camera.contains(p))
+            }
         };
-        if !in_view || self.obstacles.iter().any(|o| o.blocks(&c, &water)) {
+        // The line of sight, first from above (no division), then in 3-D.
+        let shaded = |o: &Obstacle| {
+            (length2 == 0.0 || o.may_block(&c, &horizontal, length2)) && o.blocks(&c, &water)
+        };
+        if !in_view || self.obstacles.iter().any(shaded) {
             return CellCase::Unchanged;
         }
         CellCase::Free
@@ -517,7 +562,7 @@ impl OccupancyGrid {
             cfg.max_log_odds,
         );
         let max_range = cfg.max_range_m;
-        let cone = view.cone();
+        let cone = view.cones();
         let mut count = UpdateCount::default();
         let east_index = |v: f64| {
             (((v - cfg.east_m[0]) / cfg.resolution_m).floor().max(0.0) as usize)
@@ -878,6 +923,50 @@ mod tests {
         }
         let between = grid.cell_of(10.0, 0.6).expect("on grid");
         assert_eq!(grid.log_odds(between), cfg.miss_log_odds);
+    }
+
+    /// The test from above never clears a line of sight that the 3-D test blocks: on random
+    /// segments from a camera height to the water, past buoys placed on and near them.
+    #[test]
+    fn the_test_from_above_never_clears_a_blocked_line_of_sight() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+        let (mut blocked, mut cleared_early) = (0, 0);
+        for _ in 0..200_000 {
+            let a = Vector3::new(
+                rng.random_range(-1.0..1.0),
+                rng.random_range(-1.0..1.0),
+                -rng.random_range(0.5..3.0),
+            );
+            let b = Vector3::new(
+                rng.random_range(-30.0..30.0),
+                rng.random_range(-30.0..30.0),
+                0.0,
+            );
+            // A buoy somewhere along the segment, pushed off it by up to about its radius.
+            let radius = rng.random_range(0.1..1.5);
+            let t = rng.random_range(-0.1..1.1);
+            let off = Vector3::new(
+                rng.random_range(-1.5..1.5),
+                rng.random_range(-1.5..1.5),
+                rng.random_range(-1.0..1.0),
+            ) * radius;
+            let o = Obstacle {
+                centre_ned_m: a + (b - a) * t + off,
+                radius_m: radius,
+            };
+            let horizontal = (b - a).xy();
+            let may = o.may_block(&a, &horizontal, horizontal.norm_squared());
+            let blocks = o.blocks(&a, &b);
+            assert!(may || !blocks, "{o:?} blocks {a:?} → {b:?} but was cleared");
+            blocked += usize::from(blocks);
+            cleared_early += usize::from(!may);
+        }
+        // Both outcomes occur often, so the property is exercised.
+        assert!(
+            blocked > 20_000 && cleared_early > 20_000,
+            "{blocked} {cleared_early}"
+        );
     }
 
     #[test]
