@@ -222,21 +222,30 @@ pub enum CellCase {
     Unchanged,
 }
 
-/// The cone that holds every ray a camera images and the cone that every ray within it
-/// images: its optical axis in NED, the cosine of its widest field angle (at the image
-/// corners) and of its narrowest (at the middle of the image's nearer edges, less
-/// [`INNER_MARGIN_RAD`]; ∞ where every ray is to be projected). Cheap tests before
-/// projecting: outside the first a ray is out of view, inside the second it is in view.
+/// The cone that holds every ray a camera images, its optical axis in NED and the cosine of
+/// its widest field angle (at the image corners): outside it a ray is out of view without
+/// projecting. With `inner`, two cheap tests that a ray is in view.
 #[derive(Debug, Clone, Copy)]
 struct ViewCone {
     axis_ned: Vector3<f64>,
     cos_widest: f64,
-    cos_inner: f64,
+    inner: Option<InnerView>,
 }
 
-/// How far inside the image's nearer edges the inner cone stays, rad: hundreds of times the
-/// single-precision projection's error, so a ray the cone calls in view projects into the
-/// image.
+/// Rays surely on the image (eq. 20: a ray at field angle θ, direction φ about the axis,
+/// lands at θ cos φ / d_u, θ sin φ / d_v from the image centre, so it is on the image when
+/// θ |cos φ| < h/2 and θ |sin φ| < v/2), each bound less [`INNER_MARGIN_RAD`]:
+/// - the cone of field angles below the smaller half field of view;
+/// - in camera axes, |x| / z < h/2 and |y| / z < v/2: since θ ≤ tan θ = s / z (s the ray's
+///   distance from the axis), θ |cos φ| ≤ |x| / z, and likewise for y.
+#[derive(Debug, Clone, Copy)]
+struct InnerView {
+    cos_cone: f64,
+    half_fov: [f64; 2],
+}
+
+/// How far inside the image's edges the in-view shortcuts stay, rad: hundreds of times the
+/// single-precision projection's error, so a ray they call in view projects into the image.
 const INNER_MARGIN_RAD: f64 = 1e-3;
 
 /// Cells nearer the camera than this are always examined: a steep ray to the water close
@@ -322,18 +331,19 @@ impl CameraView<'_> {
         ViewCone {
             axis_ned: self.pose.rotation_nc * Vector3::z(),
             cos_widest: (h / 2.0).hypot(v / 2.0).min(std::f64::consts::PI).cos(),
-            cos_inner: f64::INFINITY,
+            inner: None,
         }
     }
 
-    /// [`Self::cone`] with the inner cone as well.
-    fn cones(&self) -> ViewCone {
+    /// [`Self::cone`] with the in-view shortcuts.
+    fn cone_and_shortcuts(&self) -> ViewCone {
         let [h, v] = self.camera.fov_rad();
-        // Eq. 20: a ray at field angle θ lands θ / d from the image centre along its
-        // direction, so every ray within the smaller half field of view lands on the image.
-        let inner = (h.min(v) / 2.0 - INNER_MARGIN_RAD).clamp(0.0, std::f64::consts::FRAC_PI_2);
+        let half = |f: f64| (f / 2.0 - INNER_MARGIN_RAD).max(0.0);
         ViewCone {
-            cos_inner: inner.cos(),
+            inner: Some(InnerView {
+                cos_cone: half(h.min(v)).min(std::f64::consts::FRAC_PI_2).cos(),
+                half_fov: [half(h), half(v)],
+            }),
             ..self.cone()
         }
     }
@@ -373,13 +383,17 @@ impl CameraView<'_> {
         if along < distance * cone.cos_widest {
             return CellCase::Unchanged;
         }
-        // Inside the cone of rays that all land on the image: in view without projecting.
-        // Otherwise, in front of the camera the single-precision projection (within 0.01 px
-        // of eq. 20's inverse) decides; behind it (cameras wider than 180°) the exact one.
-        let in_view = along > distance * cone.cos_inner || {
+        // Where a shortcut says so, in view without projecting. Otherwise, in front of the
+        // camera the single-precision projection (within 0.01 px of eq. 20's inverse)
+        // decides; behind it (cameras wider than 180°) the exact one.
+        let inner = cone.inner.as_ref();
+        let in_view = inner.is_some_and(|s| along > distance * s.cos_cone) || {
             let in_camera = self.pose.rotation_nc.transpose() * to;
-            if in_camera.z > 0.0 {
-                let c = [in_camera.x as f32, in_camera.y as f32, in_camera.z as f32];
+            let [x, y, z] = [in_camera.x, in_camera.y, in_camera.z];
+            if inner.is_some_and(|s| x.abs() < z * s.half_fov[0] && y.abs() < z * s.half_fov[1]) {
+                true
+            } else if z > 0.0 {
+                let c = [x as f32, y as f32, z as f32];
                 self.camera.pixel_fast(c).is_some_and(|(u, v)| {
                     u >= 0.0
                         && v >= 0.0
@@ -562,7 +576,7 @@ impl OccupancyGrid {
             cfg.max_log_odds,
         );
         let max_range = cfg.max_range_m;
-        let cone = view.cones();
+        let cone = view.cone_and_shortcuts();
         let mut count = UpdateCount::default();
         let east_index = |v: f64| {
             (((v - cfg.east_m[0]) / cfg.resolution_m).floor().max(0.0) as usize)
