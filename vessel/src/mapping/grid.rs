@@ -586,26 +586,39 @@ impl OccupancyGrid {
         // camera, where steep rays reach round it); elsewhere only obstacle footprints can.
         let wedge = view.wedge();
         let res = cfg.resolution_m;
-        let apply =
-            |cells: &mut [f32], i: usize, j: usize, near: &[Obstacle], count: &mut UpdateCount| {
-                let g = Vector2::new(
-                    cfg.north_m[0] + (i as f64 + 0.5) * res,
-                    cfg.east_m[0] + (j as f64 + 0.5) * res,
-                );
-                let delta = match view.case_in(&g, max_range, &cone, near) {
-                    CellCase::Occupied => {
-                        count.occupied += 1;
-                        hit
-                    }
-                    CellCase::Free => {
-                        count.free += 1;
-                        miss
-                    }
-                    CellCase::Unchanged => return,
-                };
-                let cell = &mut cells[i * self.size[1] + j];
-                *cell = (*cell + delta).clamp(min, max);
+        // The rows and columns of the cells whose log-odds changed (a cell at its clamp
+        // does not change): the blocks the map link must look at again.
+        let mut changed: Option<[usize; 4]> = None;
+        let apply = |cells: &mut [f32],
+                     i: usize,
+                     j: usize,
+                     near: &[Obstacle],
+                     count: &mut UpdateCount,
+                     changed: &mut Option<[usize; 4]>| {
+            let g = Vector2::new(
+                cfg.north_m[0] + (i as f64 + 0.5) * res,
+                cfg.east_m[0] + (j as f64 + 0.5) * res,
+            );
+            let delta = match view.case_in(&g, max_range, &cone, near) {
+                CellCase::Occupied => {
+                    count.occupied += 1;
+                    hit
+                }
+                CellCase::Free => {
+                    count.free += 1;
+                    miss
+                }
+                CellCase::Unchanged => return,
             };
+            let cell = &mut cells[i * self.size[1] + j];
+            let new = (*cell + delta).clamp(min, max);
+            if new != *cell {
+                *cell = new;
+                *changed = Some(changed.map_or([i, i, j, j], |[a, b, c, d]| {
+                    [a.min(i), b.max(i), c.min(j), d.max(j)]
+                }));
+            }
+        };
         let mut rows: Vec<[Option<(usize, usize)>; 2]> = Vec::with_capacity(i1 + 1 - i0);
         // The obstacles whose footprints reach the row's cell centres (north within a
         // radius): exactly those that can make one of its cells occupied.
@@ -650,7 +663,7 @@ impl OccupancyGrid {
             };
             for (a, b) in spans.iter().flatten() {
                 for j in *a..=*b {
-                    apply(&mut self.cells, i, j, &near, &mut count);
+                    apply(&mut self.cells, i, j, &near, &mut count, &mut changed);
                 }
             }
             rows.push(spans);
@@ -671,14 +684,14 @@ impl OccupancyGrid {
                     for j in ja..=jb {
                         let done = spans.iter().flatten().any(|(a, b)| (*a..=*b).contains(&j));
                         if !done {
-                            apply(&mut self.cells, i, j, &near, &mut count);
+                            apply(&mut self.cells, i, j, &near, &mut count, &mut changed);
                         }
                     }
                 }
             }
         }
-        if count.occupied + count.free > 0 {
-            self.stamp((i0, i1), (j0, j1));
+        if let Some([a, b, c, d]) = changed {
+            self.stamp((a, b), (c, d));
         }
         count
     }
@@ -1003,6 +1016,16 @@ mod tests {
             .fold((f32::MAX, f32::MIN), |(a, b), v| (a.min(*v), b.max(*v)));
         assert_eq!(lo, cfg.min_log_odds);
         assert_eq!(hi, cfg.max_log_odds);
+        // At the clamps the same view changes no cell, so it is no write and stamps nothing
+        // (the map link looks again only at blocks that may have changed).
+        let (writes, stamps) = (grid.writes(), grid.block_stamps().to_vec());
+        grid.update(&CameraView {
+            camera: &cam,
+            pose: p,
+            obstacles: &[buoy],
+        });
+        assert_eq!(grid.writes(), writes);
+        assert_eq!(grid.block_stamps(), &stamps[..]);
         // The buoy moves away: its old cells turn free within a bounded number of updates.
         let cell = grid.cell_of(10.1, 0.1).expect("on grid");
         let moved = sighting(&p, Vector3::new(10.0, 5.0, 0.0), 0.5);
@@ -1016,6 +1039,11 @@ mod tests {
             updates += 1;
             assert!(updates <= 11, "still occupied after {updates} updates");
         }
+        // Those updates changed cells, and the block holding the buoy's old cell says so.
+        assert!(grid.writes() > writes);
+        let per_row = grid.size()[1].div_ceil(STAMP_BLOCK);
+        let block = cell[0] / STAMP_BLOCK * per_row + cell[1] / STAMP_BLOCK;
+        assert!(grid.block_stamps()[block] > writes);
     }
 
     #[test]
