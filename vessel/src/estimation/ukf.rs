@@ -126,6 +126,24 @@ fn weighted_mean<const D: usize>(
     mean
 }
 
+/// acc += a bᵀ w, in place. Each element is rounded as `a * b.transpose() * w` rounds it
+/// ((a_i b_j) w, then the sum), so the filter's numbers do not change; the expression
+/// builds two temporary matrices per sigma point, and those copies were a fifth of
+/// `predict`.
+fn add_weighted_outer<const R: usize, const C: usize>(
+    acc: &mut SMatrix<f64, R, C>,
+    a: &SVector<f64, R>,
+    b: &SVector<f64, C>,
+    w: f64,
+) {
+    // Column-major: each column of acc is a scaled by one b_j.
+    for (column, &bj) in acc.as_mut_slice().chunks_exact_mut(R).zip(b.iter()) {
+        for (x, &ai) in column.iter_mut().zip(a.iter()) {
+            *x += ai * bj * w;
+        }
+    }
+}
+
 /// a − b, wrapped for the indices in `angles`.
 fn residual<const D: usize>(
     a: &SVector<f64, D>,
@@ -204,7 +222,7 @@ impl<const N: usize> Ukf<N> {
         let mut p = *q;
         for (s, w) in self.sigmas.iter().zip(&self.wc) {
             let d = residual(s, &x, &self.state_angles);
-            p += d * d.transpose() * *w;
+            add_weighted_outer(&mut p, &d, &d, *w);
         }
         self.x = x;
         self.p = (p + p.transpose()) * 0.5;
@@ -239,8 +257,8 @@ impl<const N: usize> Ukf<N> {
         for (i, (sig, w)) in self.sigmas.iter().zip(&self.wc).enumerate() {
             let dy = residual(&y_at(i), &y_hat, measurement_angles);
             let dx = residual(sig, &self.x, &self.state_angles);
-            s += dy * dy.transpose() * *w;
-            pxy += dx * dy.transpose() * *w;
+            add_weighted_outer(&mut s, &dy, &dy, *w);
+            add_weighted_outer(&mut pxy, &dx, &dy, *w);
         }
         let s = (s + s.transpose()) * 0.5;
         let chol = s
@@ -350,6 +368,26 @@ mod tests {
     use super::*;
     use nalgebra::{Matrix2, Matrix4, Vector2, Vector4};
     use proptest::prelude::*;
+
+    proptest! {
+        /// The in-place sum rounds every element as the matrix expression does, to the bit.
+        #[test]
+        fn the_in_place_outer_sum_equals_the_expression_to_the_bit(
+            a in proptest::array::uniform18(-1e3f64..1e3),
+            b in proptest::array::uniform6(-1e3f64..1e3),
+            w in -2.0f64..2.0,
+            start in -1e3f64..1e3,
+        ) {
+            let (a, b) = (SVector::<f64, 18>::from(a), SVector::<f64, 6>::from(b));
+            let mut acc = SMatrix::<f64, 18, 6>::from_element(start);
+            let mut want = acc;
+            add_weighted_outer(&mut acc, &a, &b, w);
+            want += a * b.transpose() * w;
+            for (x, y) in acc.iter().zip(want.iter()) {
+                prop_assert_eq!(x.to_bits(), y.to_bits());
+            }
+        }
+    }
 
     /// A constant-velocity target in 2-D, position measured: linear, so the UKF must equal
     /// the Kalman filter exactly (up to rounding).
