@@ -83,14 +83,19 @@ impl<K: Ord + Copy> VertexQueue<K> {
         let last = self.heap.pop().expect("a queued vertex is in the heap");
         if at < self.heap.len() {
             let old = self.heap[at].0;
-            self.heap[at] = last;
-            self.position[last.1 as usize] = at as u32;
+            self.place(at, last);
             if last.0 < old {
                 self.sift_up(at);
             } else {
                 self.sift_down(at);
             }
         }
+    }
+
+    /// Puts `entry` at heap index `at` and records where its vertex now is.
+    fn place(&mut self, at: usize, entry: (K, u32)) {
+        self.heap[at] = entry;
+        self.position[entry.1 as usize] = at as u32;
     }
 
     fn sift_up(&mut self, mut at: usize) {
@@ -100,12 +105,10 @@ impl<K: Ord + Copy> VertexQueue<K> {
             if self.heap[parent].0 <= entry.0 {
                 break;
             }
-            self.heap[at] = self.heap[parent];
-            self.position[self.heap[at].1 as usize] = at as u32;
+            self.place(at, self.heap[parent]);
             at = parent;
         }
-        self.heap[at] = entry;
-        self.position[entry.1 as usize] = at as u32;
+        self.place(at, entry);
     }
 
     fn sift_down(&mut self, mut at: usize) {
@@ -122,12 +125,10 @@ impl<K: Ord + Copy> VertexQueue<K> {
             if self.heap[smallest].0 >= entry.0 {
                 break;
             }
-            self.heap[at] = self.heap[smallest];
-            self.position[self.heap[at].1 as usize] = at as u32;
+            self.place(at, self.heap[smallest]);
             at = smallest;
         }
-        self.heap[at] = entry;
-        self.position[entry.1 as usize] = at as u32;
+        self.place(at, entry);
     }
 }
 
