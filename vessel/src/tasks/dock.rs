@@ -9,7 +9,11 @@
 //! tracked, the normal of the line through them, on the vessel's side; with one, the direction
 //! from it to the vessel.
 //!
-//! - **Look**: hold until the placard is identified.
+//! - **Look**: hold until the placard is identified. Not identified after [`LOOK_WAIT_S`], the
+//!   vessel searches: with any placard tracked (whatever its label), it closes to
+//!   [`SURVEY_M`] of the nearest, facing it, where the wide cameras can read the symbols;
+//!   with none, it turns on the spot in steps of [`SWEEP_STEP_RAD`], holding each for
+//!   [`SWEEP_DWELL_S`], so the long-focus camera sweeps the horizon.
 //! - **Approach**: to [`APPROACH_M`] out from the placard along the normal, facing it;
 //!   replanned (at most every [`REPLAN_PERIOD_S`]) when the placard moves by
 //!   [`REPLAN_SHIFT_M`] or the normal turns by [`REPLAN_TURN_RAD`].
@@ -47,6 +51,19 @@ pub const REPLAN_TURN_RAD: f64 = 0.05;
 /// through two placards 5 m apart wavers by more than the threshold from frame to frame (the
 /// vessel replanned every step and never left the start).
 pub const REPLAN_PERIOD_S: f64 = 4.0;
+
+/// How long the vessel looks from where it is before it searches, s.
+pub const LOOK_WAIT_S: f64 = 5.0;
+/// How far from a placard it cannot yet read the search takes it, m: the wide cameras find
+/// placards inside about 10-20 m, the long-focus camera (40° wide) inside about 20-28 m.
+pub const SURVEY_M: f64 = 12.0;
+/// The survey point is re-planned when the placard it was planned for moves this far, m.
+pub const SURVEY_REPLAN_M: f64 = 2.0;
+/// Each turn of the sweep, rad: under the long-focus camera's 40°.
+pub const SWEEP_STEP_RAD: f64 = 30.0 * std::f64::consts::PI / 180.0;
+/// How long the sweep holds each heading, s (the cameras take turns, so the long-focus one
+/// sees a few frames).
+pub const SWEEP_DWELL_S: f64 = 4.0;
 
 /// Where the task is.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -88,6 +105,12 @@ pub struct DockRun {
     planned: Option<(NorthEast, f64)>,
     /// When the approach was last planned, s.
     planned_at_s: f64,
+    /// When looking began, s.
+    look_since_s: Option<f64>,
+    /// The placard the survey point was planned for.
+    surveyed: Option<NorthEast>,
+    /// Since when the sweep has held its present heading, s.
+    sweep_held_since_s: Option<f64>,
 }
 
 fn distance(a: NorthEast, b: NorthEast) -> f64 {
@@ -181,7 +204,62 @@ impl DockRun {
             phase: DockPhase::Look,
             planned: None,
             planned_at_s: f64::NEG_INFINITY,
+            look_since_s: None,
+            surveyed: None,
+            sweep_held_since_s: None,
         }
+    }
+
+    /// The search while the placard is not identified (see the module's Look).
+    fn search<'a>(
+        &mut self,
+        time_s: f64,
+        here: Pose2,
+        plan_finished: bool,
+        objects: impl IntoIterator<Item = &'a TrackedObject>,
+    ) -> DockStep {
+        let since = *self.look_since_s.get_or_insert(time_s);
+        if self.phase != DockPhase::Look || time_s - since < LOOK_WAIT_S {
+            return DockStep::Keep;
+        }
+        let position = here.north_east();
+        let nearest = objects
+            .into_iter()
+            .filter(|o| o.class == ObjectClass::Placard && o.confirmed())
+            .map(|o| o.position)
+            .min_by(|a, b| distance(*a, position).total_cmp(&distance(*b, position)));
+        if let Some(placard) = nearest {
+            self.sweep_held_since_s = None;
+            let far = distance(placard, position) > SURVEY_M + 1.0;
+            let moved = self
+                .surveyed
+                .is_none_or(|p| distance(p, placard) > SURVEY_REPLAN_M);
+            if !far || !moved {
+                return DockStep::Keep;
+            }
+            self.surveyed = Some(placard);
+            let towards =
+                (placard.east_m - position.east_m).atan2(placard.north_m - position.north_m);
+            let point = out_from(placard, towards + std::f64::consts::PI, SURVEY_M);
+            return DockStep::Go(vec![LocalWaypoint {
+                north_m: point.north_m,
+                east_m: point.east_m,
+                yaw_rad: Some(towards),
+            }]);
+        }
+        if !plan_finished {
+            return DockStep::Keep;
+        }
+        let held = *self.sweep_held_since_s.get_or_insert(time_s);
+        if time_s - held < SWEEP_DWELL_S {
+            return DockStep::Keep;
+        }
+        self.sweep_held_since_s = None;
+        DockStep::Go(vec![LocalWaypoint {
+            north_m: position.north_m,
+            east_m: position.east_m,
+            yaw_rad: Some(crate::kinematics::wrap_angle(here.yaw_rad + SWEEP_STEP_RAD)),
+        }])
     }
 
     /// Where the task is.
@@ -212,7 +290,7 @@ impl DockRun {
         match self.phase {
             DockPhase::Look | DockPhase::Approach => {
                 let Some(placard) = identify(objects.clone(), self.colour, self.symbol) else {
-                    return DockStep::Keep;
+                    return self.search(time_s, here, plan_finished, objects);
                 };
                 let normal = dock_normal(objects, placard, position);
                 let moved = self.planned.is_none_or(|(p, n)| {
@@ -333,6 +411,62 @@ mod tests {
         // One placard: towards the vessel.
         let n = dock_normal(&objects[..1], at(30.0, -5.0), at(30.0, -15.0));
         assert!((n + std::f64::consts::FRAC_PI_2).abs() < 1e-9, "{n}");
+    }
+
+    /// Nothing identified: the vessel looks from where it is, then sweeps on the spot in
+    /// steps, holding each; a placard seen far off with the wrong or no reading draws it to
+    /// the survey distance, facing it; near it, it waits; identified, it approaches.
+    #[test]
+    fn unidentified_it_sweeps_then_closes_on_any_placard_then_approaches() {
+        let mut run = DockRun::new(Colour::Green, Symbol::Cross);
+        let here = Pose2 {
+            north_m: 0.0,
+            east_m: 0.0,
+            yaw_rad: 0.5,
+        };
+        let none: Vec<TrackedObject> = Vec::new();
+        assert_eq!(run.step(10.0, here, true, &none), DockStep::Keep);
+        assert_eq!(
+            run.step(10.0 + LOOK_WAIT_S / 2.0, here, true, &none),
+            DockStep::Keep
+        );
+        let t = 10.0 + LOOK_WAIT_S;
+        // The first sweep step holds the present heading for the dwell, then turns.
+        assert_eq!(run.step(t, here, true, &none), DockStep::Keep);
+        let DockStep::Go(turn) = run.step(t + SWEEP_DWELL_S, here, true, &none) else {
+            panic!("a turn on the spot");
+        };
+        assert_eq!((turn[0].north_m, turn[0].east_m), (0.0, 0.0));
+        let yaw = turn[0].yaw_rad.expect("a heading");
+        assert!((yaw - (0.5 + SWEEP_STEP_RAD)).abs() < 1e-9, "{yaw}");
+        // Turning: nothing new until the turn is done and held.
+        assert_eq!(
+            run.step(t + SWEEP_DWELL_S + 1.0, here, false, &none),
+            DockStep::Keep
+        );
+        assert_eq!(run.phase(), DockPhase::Look);
+        // A placard 28 m north read as the wrong bay: go to 12 m short of it, facing it.
+        let far = vec![placard(Colour::Red, Symbol::Circle, at(28.0, 0.0), 4)];
+        let DockStep::Go(survey) = run.step(t + 8.0, here, false, &far) else {
+            panic!("a survey point");
+        };
+        assert!((survey[0].north_m - (28.0 - SURVEY_M)).abs() < 1e-9);
+        assert!(survey[0].east_m.abs() < 1e-9);
+        assert!(survey[0].yaw_rad.is_some_and(|y| y.abs() < 1e-9));
+        // Not re-planned while the placard stays put, nor once there.
+        assert_eq!(run.step(t + 9.0, here, false, &far), DockStep::Keep);
+        let there = Pose2 {
+            north_m: 28.0 - SURVEY_M,
+            east_m: 0.0,
+            yaw_rad: 0.0,
+        };
+        assert_eq!(run.step(t + 20.0, there, true, &far), DockStep::Keep);
+        assert_eq!(run.phase(), DockPhase::Look);
+        // Read at last: the approach.
+        let DockStep::Go(_) = run.step(t + 25.0, there, true, &dock()) else {
+            panic!("the approach");
+        };
+        assert_eq!(run.phase(), DockPhase::Approach);
     }
 
     #[test]
