@@ -147,6 +147,7 @@ pub struct LinkModel {
     rng: rand_chacha::ChaCha8Rng,
     wire_free_s: f64,
     last_delivery_s: f64,
+    last_datagram_s: f64,
     in_burst: bool,
     recovering_until_s: f64,
     outage: Option<(f64, f64)>,
@@ -163,6 +164,7 @@ impl LinkModel {
             rng,
             wire_free_s: 0.0,
             last_delivery_s: 0.0,
+            last_datagram_s: 0.0,
             in_burst: false,
             recovering_until_s: f64::NEG_INFINITY,
             outage: None,
@@ -267,7 +269,9 @@ impl LinkModel {
 
     /// A datagram of `bytes` (UDP) handed to the link at `now_s`: when it arrives, or `None`
     /// if it is lost (to the loss process, or to a cut). It shares the wire and the losses
-    /// with the stream but nothing waits for anything: no retransmission, no ordering.
+    /// with the stream but waits for no retransmission. Datagrams keep their order, as a
+    /// radio link's one transmit queue keeps it: jitter (contention, MAC retries) delays what
+    /// is behind a datagram too, it does not let a later one overtake it.
     pub fn datagram_at(&mut self, now_s: f64, bytes: usize) -> Option<f64> {
         let p = LinkNumbers::of(&self.profile);
         let serialise_s = bytes as f64 * 8.0 / (p.bandwidth_kbit_s * 1000.0);
@@ -284,7 +288,9 @@ impl LinkModel {
         if self.segment_lost(&p) {
             return None;
         }
-        Some(sent + p.latency_ms / 1000.0 + jitter_s)
+        let arrive = (sent + p.latency_ms / 1000.0 + jitter_s).max(self.last_datagram_s);
+        self.last_datagram_s = arrive;
+        Some(arrive)
     }
 
     fn jitter_s(&mut self, p: &LinkNumbers) -> f64 {
@@ -591,13 +597,14 @@ async fn pump(
 
 /// The UDP side. Each client address gets a socket of its own towards `upstream` (so the
 /// server sees one peer per client, as it would without the emulator); replies go back from
-/// the listening socket. Every datagram goes through the model: lost, or sent at its time.
+/// the listening socket. Every datagram goes through the model: lost, or delivered at its
+/// time, in order, by the client's delivery task for that direction.
 async fn relay_datagrams(
     socket: Arc<tokio::net::UdpSocket>,
     upstream: SocketAddr,
     shared: Arc<Shared>,
 ) {
-    let mut clients: std::collections::HashMap<SocketAddr, Arc<tokio::net::UdpSocket>> =
+    let mut clients: std::collections::HashMap<SocketAddr, Delivery> =
         std::collections::HashMap::new();
     // The per-client return paths end with the relay.
     let mut returns = tokio::task::JoinSet::new();
@@ -606,8 +613,8 @@ async fn relay_datagrams(
         let Ok((n, from)) = socket.recv_from(&mut buf).await else {
             continue;
         };
-        let towards = match clients.get(&from) {
-            Some(s) => s.clone(),
+        let upward = match clients.get(&from) {
+            Some(d) => d.clone(),
             None => {
                 let Ok(s) = bind_towards(socket.local_addr(), upstream).await else {
                     tracing::debug!("link emulator: no UDP socket towards {upstream}");
@@ -620,13 +627,15 @@ async fn relay_datagrams(
                     from,
                     shared.clone(),
                 ));
-                clients.insert(from, s.clone());
-                s
+                let d = spawn_delivery(shared.clone(), true, move |bytes| {
+                    let s = s.clone();
+                    async move { s.send(&bytes).await }
+                });
+                clients.insert(from, d.clone());
+                d
             }
         };
-        send_datagram(&shared, true, buf[..n].to_vec(), move |bytes| async move {
-            towards.send(&bytes).await
-        });
+        send_datagram(&shared, true, buf[..n].to_vec(), &upward);
     }
 }
 
@@ -648,49 +657,64 @@ async fn return_datagrams(
     client: SocketAddr,
     shared: Arc<Shared>,
 ) {
+    let downward = spawn_delivery(shared.clone(), false, move |bytes| {
+        let socket = socket.clone();
+        async move { socket.send_to(&bytes, client).await }
+    });
     let mut buf = vec![0u8; 65_536];
     while let Ok(n) = towards.recv(&mut buf).await {
-        let socket = socket.clone();
-        send_datagram(&shared, false, buf[..n].to_vec(), move |bytes| async move {
-            socket.send_to(&bytes, client).await
-        });
+        send_datagram(&shared, false, buf[..n].to_vec(), &downward);
     }
 }
 
-/// Put `bytes` through the model one way and, unless lost (or the link is cut when it would
-/// arrive), `send` it at its time.
-fn send_datagram<F, Fut>(shared: &Arc<Shared>, upward: bool, bytes: Vec<u8>, send: F)
+/// Datagrams of one client one way, with the time each is due: the delivery task sends them
+/// in the order handed over (their due times never decrease) and ends when this is dropped.
+type Delivery = mpsc::UnboundedSender<(f64, Vec<u8>)>;
+
+/// Start the delivery task of one client's datagrams `upward` (or down) through `send`.
+fn spawn_delivery<F, Fut>(shared: Arc<Shared>, upward: bool, send: F) -> Delivery
 where
-    F: FnOnce(Vec<u8>) -> Fut + Send + 'static,
+    F: Fn(Vec<u8>) -> Fut + Send + 'static,
     Fut: Future<Output = std::io::Result<usize>> + Send,
 {
+    let (tx, mut rx) = mpsc::unbounded_channel::<(f64, Vec<u8>)>();
+    tokio::spawn(async move {
+        while let Some((at, bytes)) = rx.recv().await {
+            let wait = at - shared.now_s();
+            if wait > 0.0 {
+                tokio::time::sleep(Duration::from_secs_f64(wait)).await;
+            }
+            let n = bytes.len() as u64;
+            let delivered = !*shared.cut.borrow() && send(bytes).await.is_ok();
+            let mut c = lock(&shared.counters);
+            match (delivered, upward) {
+                (false, _) => c.lost_datagrams += 1,
+                (true, true) => {
+                    c.up_datagrams += 1;
+                    c.up_datagram_bytes += n;
+                }
+                (true, false) => {
+                    c.down_datagrams += 1;
+                    c.down_datagram_bytes += n;
+                }
+            }
+        }
+    });
+    tx
+}
+
+/// Put `bytes` through the model one way and, unless lost, hand it to `delivery` with its
+/// time (the delivery loses it too if the link is cut when it is due).
+fn send_datagram(shared: &Arc<Shared>, upward: bool, bytes: Vec<u8>, delivery: &Delivery) {
     let now = shared.now_s();
     let at = shared.model(upward).datagram_at(now, bytes.len());
     let Some(at) = at else {
         lock(&shared.counters).lost_datagrams += 1;
         return;
     };
-    let shared = shared.clone();
-    tokio::spawn(async move {
-        let wait = at - shared.now_s();
-        if wait > 0.0 {
-            tokio::time::sleep(Duration::from_secs_f64(wait)).await;
-        }
-        let n = bytes.len() as u64;
-        let delivered = !*shared.cut.borrow() && send(bytes).await.is_ok();
-        let mut c = lock(&shared.counters);
-        match (delivered, upward) {
-            (false, _) => c.lost_datagrams += 1,
-            (true, true) => {
-                c.up_datagrams += 1;
-                c.up_datagram_bytes += n;
-            }
-            (true, false) => {
-                c.down_datagrams += 1;
-                c.down_datagram_bytes += n;
-            }
-        }
-    });
+    if delivery.send((at, bytes)).is_err() {
+        lock(&shared.counters).lost_datagrams += 1;
+    }
 }
 
 #[cfg(test)]
@@ -785,12 +809,16 @@ mod tests {
         let n = 100_000;
         let mut lost = 0;
         let mut worst: f64 = 0.0;
+        let mut last = 0.0;
         for k in 0..n {
             let now = k as f64 * 0.01;
             match m.datagram_at(now, 180) {
                 None => lost += 1,
                 Some(t) => {
                     assert!(t >= now + p.latency_ms / 1000.0, "early at {k}");
+                    // Jitter of 15 ms on datagrams 10 ms apart: none overtakes another.
+                    assert!(t >= last, "datagram {k} overtook the one before");
+                    last = t;
                     worst = worst.max(t - now);
                 }
             }

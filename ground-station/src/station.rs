@@ -23,6 +23,9 @@ use crate::replay::{PlayClock, ReplayError, ReplayStatus, Timeline};
 /// Heartbeat period: 10 Hz (ARCHITECTURE.md).
 pub const HEARTBEAT_PERIOD: Duration = Duration::from_millis(100);
 
+/// How soon a command that found no route to its vessel is sent again (within the timeout).
+const UNROUTED_COMMAND_RETRY: Duration = Duration::from_millis(100);
+
 /// Every heartbeat goes twice: best effort, which Zenoh puts on the session's UDP link where
 /// there is one (never held behind a TCP retransmission), and reliable, on its TCP link (never
 /// lost). The vessel counts whichever copy arrives first (`vessel::safety::HeartbeatCopies`).
@@ -421,35 +424,52 @@ impl Station {
             payload: bytes.clone(),
         });
         let q = Qos::COMMAND;
-        let replies = self
-            .session()?
-            .get(key.clone())
-            .payload(bytes)
-            .encoding(encoding::<Command>())
-            .priority(q.priority)
-            .congestion_control(q.congestion)
-            .express(q.express)
-            .timeout(self.config.command_timeout)
-            .await
-            .map_err(|e| anyhow!("query {key}: {e}"))?;
-        while let Ok(reply) = replies.recv_async().await {
-            let Ok(sample) = reply.result() else { continue };
-            let payload = sample.payload().to_bytes();
-            match decode::<CommandReply>(&payload) {
-                Ok(env) => {
-                    self.recorder
-                        .observe(wall_clock_ns(), || Observation::Reply {
-                            id: id.clone(),
-                            name,
-                            payload: payload.to_vec(),
-                        });
-                    return Ok(match env.body {
-                        CommandReply::Ack { .. } => CommandOutcome::Acked,
-                        CommandReply::Refused { reason, .. } => CommandOutcome::Refused(reason),
-                    });
-                }
-                Err(e) => tracing::warn!("{key}: undecodable reply: {e}"),
+        let deadline = std::time::Instant::now() + self.config.command_timeout;
+        // A query that no queryable matches ends at once with no reply: the vessel's command
+        // queryable is not known here yet (its declaration is still on the way, over a link
+        // that lost or delayed it). Such a query reached nothing, so it is safe to send again
+        // until the timeout; one that reached the vessel waits for its answer.
+        loop {
+            let remaining = deadline.saturating_duration_since(std::time::Instant::now());
+            if remaining.is_zero() {
+                break;
             }
+            let replies = self
+                .session()?
+                .get(key.clone())
+                .payload(bytes.clone())
+                .encoding(encoding::<Command>())
+                .priority(q.priority)
+                .congestion_control(q.congestion)
+                .express(q.express)
+                .timeout(remaining)
+                .await
+                .map_err(|e| anyhow!("query {key}: {e}"))?;
+            let mut answered = false;
+            while let Ok(reply) = replies.recv_async().await {
+                answered = true;
+                let Ok(sample) = reply.result() else { continue };
+                let payload = sample.payload().to_bytes();
+                match decode::<CommandReply>(&payload) {
+                    Ok(env) => {
+                        self.recorder
+                            .observe(wall_clock_ns(), || Observation::Reply {
+                                id: id.clone(),
+                                name,
+                                payload: payload.to_vec(),
+                            });
+                        return Ok(match env.body {
+                            CommandReply::Ack { .. } => CommandOutcome::Acked,
+                            CommandReply::Refused { reason, .. } => CommandOutcome::Refused(reason),
+                        });
+                    }
+                    Err(e) => tracing::warn!("{key}: undecodable reply: {e}"),
+                }
+            }
+            if answered {
+                break;
+            }
+            tokio::time::sleep(UNROUTED_COMMAND_RETRY.min(remaining)).await;
         }
         self.recorder
             .observe(wall_clock_ns(), || Observation::Unanswered {
