@@ -1,4 +1,4 @@
-//! Per-class precision and recall: `cargo run --release -p vessel --example vision_stats -- FRAMES [HOUR_FROM HOUR_TO] [noextend]`.
+//! Per-class precision, recall and range error (signed mean and RMS per 10 m): `cargo run --release -p vessel --example vision_stats -- FRAMES [HOUR_FROM HOUR_TO] [noextend]`.
 //! `CALIBRATE_AT_H=18` takes the operator's hints at 18:00 instead of noon (what a LUT that
 //! had followed the drift perfectly could do). With `NOISE_MODEL=path` it also writes the `--vision detections` noise model measured on
 //! the frames (objects counted to 50 m, binned every 10 m) to `path`.
@@ -68,6 +68,28 @@ fn main() -> anyhow::Result<()> {
         e.range_rms(18.0..22.0),
         e.classified_px / e.frames
     );
+    // Range error per class and 10 m bin, signed (a bias shows here, not in the RMS).
+    for c in e.recall.keys() {
+        for bin in 0..5 {
+            let window = f64::from(bin) * 10.0..f64::from(bin + 1) * 10.0;
+            let errors: Vec<f64> = e
+                .outcomes
+                .iter()
+                .filter(|o| format!("{:?}", o.class) == *c && window.contains(&o.range_m))
+                .filter_map(|o| o.found?.range_m.map(|d| (d - o.range_m) / o.range_m))
+                .collect();
+            if errors.is_empty() {
+                continue;
+            }
+            let n = errors.len() as f64;
+            let mean = errors.iter().sum::<f64>() / n;
+            let rms = (errors.iter().map(|x| x * x).sum::<f64>() / n).sqrt();
+            println!(
+                "{c:10} {:2.0}-{:2.0} m: range error mean {:+.3}, RMS {:.3} of {} ranged",
+                window.start, window.end, mean, rms, n
+            );
+        }
+    }
     if let Ok(path) = std::env::var("NOISE_MODEL") {
         let command = format!(
             "NOISE_MODEL={path} cargo run --release -p vessel --example vision_stats -- {}",

@@ -131,6 +131,18 @@ impl Geometry {
         }
     }
 
+    /// Whether the angular width says how far it is. A board seen at an angle θ off its
+    /// normal looks narrower by cos θ, and nothing in one frame says what θ is: ranged on its
+    /// width, a board 25° off reads 10 % too far (the docks' placards, seen on the way in, put
+    /// the dock half a metre too far back). Its height does not change with θ, so a board is
+    /// ranged on its height and the ground, and its width only bounds that from above (it
+    /// can look narrower than it is, never wider). On rendered frames this took the placards'
+    /// mean range error from +1.3-2.2 % to within ±0.4 %, and their RMS from 2.0-3.3 % to
+    /// 1.7-2.7 % (`examples/vision_stats`, 400 frames).
+    fn width_is_a_cue(&self) -> bool {
+        !matches!(self, Geometry::Board { .. })
+    }
+
     /// The angular width at horizontal distance `d` to the axis, for a camera `h` up.
     fn width_at(&self, d: f64, h: f64) -> f64 {
         match *self {
@@ -183,6 +195,7 @@ pub fn fuse(
             }
         }
         if obs.angular_width_rad > 0.0
+            && g.width_is_a_cue()
             && let Some((d, var)) = cue(|d| g.width_at(d, h), obs.angular_width_rad, sigma_width)
         {
             cues.push((Cue::Width, d, var));
@@ -201,7 +214,13 @@ pub fn fuse(
             continue;
         }
         let weight: f64 = cues.iter().map(|c| 1.0 / c.2).sum();
-        let range = cues.iter().map(|c| c.1 / c.2).sum::<f64>() / weight;
+        let mut range = cues.iter().map(|c| c.1 / c.2).sum::<f64>() / weight;
+        if !g.width_is_a_cue()
+            && obs.angular_width_rad > 0.0
+            && let Some((d, _)) = cue(|d| g.width_at(d, h), obs.angular_width_rad, sigma_width)
+        {
+            range = range.min(d);
+        }
         // Agreement of the cues with the fused value: χ² with (cues − 1) degrees of freedom.
         let chi2: f64 = cues.iter().map(|c| (c.1 - range).powi(2) / c.2).sum();
         let estimate = RangeEstimate {
@@ -255,16 +274,46 @@ mod tests {
             for d in [3.0, 10.0, 20.0, 40.0] {
                 let r = fuse(&observe(&g, d), &[g], H).expect("ranged");
                 assert!((r.range_m - d).abs() < 1e-6 * d, "{g:?} at {d}: {r:?}");
-                let expected_cues = if matches!(g, Geometry::Sphere { .. }) {
-                    2
-                } else {
+                // A sphere has no height cue, a board no width cue.
+                let expected_cues = if matches!(g, Geometry::Cylinder { .. }) {
                     3
+                } else {
+                    2
                 };
                 assert_eq!(r.cues.len(), expected_cues);
                 // Fusing never does worse than the best single cue.
                 let best_single = r.cues.iter().map(|c| c.2).fold(f64::INFINITY, f64::min);
                 assert!(r.variance_m2 <= best_single);
             }
+        }
+    }
+
+    #[test]
+    fn a_board_seen_at_an_angle_is_ranged_on_its_height_not_its_narrower_width() {
+        let g = Geometry::Board {
+            half_width_m: 0.6,
+            bottom_m: 0.8,
+            top_m: 2.0,
+        };
+        for d in [5.0, 10.0, 20.0] {
+            for off_deg in [0.0_f64, 25.0, 45.0] {
+                // Turned off the line of sight, the board's edges close in by cos θ.
+                let mut o = observe(&g, d);
+                let half = 0.6 * off_deg.to_radians().cos();
+                o.angular_width_rad = 2.0 * (half / d).atan();
+                let r = fuse(&o, &[g], H).expect("ranged");
+                assert!(
+                    (r.range_m - d).abs() < 1e-6 * d,
+                    "{off_deg}° off at {d} m: {r:?}"
+                );
+                assert!(r.cues.iter().all(|c| c.0 != Cue::Width), "{r:?}");
+            }
+            // A height read 10 % short puts the board farther than its width allows: the
+            // width caps it.
+            let mut o = observe(&g, d);
+            o.angular_height_rad *= 0.9;
+            let r = fuse(&o, &[g], H).expect("ranged");
+            assert!((r.range_m - d).abs() < 1e-6 * d, "at {d} m: {r:?}");
         }
     }
 
