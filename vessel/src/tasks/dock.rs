@@ -6,17 +6,25 @@
 //! has at least [`MIN_HITS`] detections and more than any differently labelled track within
 //! [`SAME_PLACARD_M`] of it (the cameras mislabel a placard now and then: a lone wrong label
 //! must not win). The dock faces the water the bays open onto: with two or more placards
-//! tracked, the normal of the line through them, on the vessel's side; with one, the direction
-//! from it to the vessel.
+//! tracked along it, the normal of the line through them, on the vessel's side; with one, the
+//! direction from it to the vessel. Any placard track of [`WALL_HITS`] detections within
+//! [`WALL_SPAN_M`] of the wanted one counts for the line, whatever its label: a neighbour
+//! seen twice from afar places the wall as well as one read many times.
 //!
 //! - **Look**: hold until the placard is identified. Not identified after [`LOOK_WAIT_S`], the
 //!   vessel searches: with any placard tracked (whatever its label), it closes to
-//!   [`SURVEY_M`] of the nearest, facing it, where the wide cameras can read the symbols;
-//!   with none, it turns on the spot in steps of [`SWEEP_STEP_RAD`], holding each for
-//!   [`SWEEP_DWELL_S`], so the long-focus camera sweeps the horizon.
+//!   [`SURVEY_M`] of the nearest, facing it, where the wide cameras can read the symbols,
+//!   and waits there [`SURVEY_WAIT_S`]; still not identified, it surveys the next placard
+//!   track, and with none left the places a bay to either side of the last one (the wanted
+//!   bay may be one the cameras have not placed at all). With nothing to survey, it turns on
+//!   the spot in steps of [`SWEEP_STEP_RAD`], holding each for [`SWEEP_DWELL_S`], so the
+//!   long-focus camera sweeps the horizon.
 //! - **Approach**: to [`APPROACH_M`] out from the placard along the normal, facing it;
 //!   replanned (at most every [`REPLAN_PERIOD_S`]) when the placard moves by
-//!   [`REPLAN_SHIFT_M`] or the normal turns by [`REPLAN_TURN_RAD`].
+//!   [`REPLAN_SHIFT_M`] or the normal turns by [`REPLAN_TURN_RAD`]. Arrived with only the one
+//!   placard placing the wall, the vessel holds there up to [`ALIGN_WAIT_S`] for the wide
+//!   cameras to place a neighbour (the normal towards where it came from can be 15° off the
+//!   wall's, enough to put the hull on a finger).
 //! - **Enter**: bow first to [`DOCKED_M`] out (the bow 1 m off the placard), with the obstacle
 //!   planner off: the bay's fingers are closer than its open-water margin.
 //! - **Docked**: hold for [`DWELL_S`], report, then **leave** astern straight back along the
@@ -52,6 +60,14 @@ pub const REPLAN_TURN_RAD: f64 = 0.05;
 /// vessel replanned every step and never left the start).
 pub const REPLAN_PERIOD_S: f64 = 4.0;
 
+/// Detections a placard track needs to place the wall (any label).
+pub const WALL_HITS: u32 = 2;
+/// How far along the wall from the wanted placard a track places it, m (two bays of 5 m,
+/// and a margin; a placard track farther off is of something else).
+pub const WALL_SPAN_M: f64 = 11.0;
+/// How long the vessel holds at the approach point for a second placard, s.
+pub const ALIGN_WAIT_S: f64 = 12.0;
+
 /// How long the vessel looks from where it is before it searches, s.
 pub const LOOK_WAIT_S: f64 = 5.0;
 /// How far from a placard it cannot yet read the search takes it, m: the wide cameras find
@@ -59,6 +75,11 @@ pub const LOOK_WAIT_S: f64 = 5.0;
 pub const SURVEY_M: f64 = 12.0;
 /// The survey point is re-planned when the placard it was planned for moves this far, m.
 pub const SURVEY_REPLAN_M: f64 = 2.0;
+/// How long the vessel waits at a survey point for the placard to be read, s.
+pub const SURVEY_WAIT_S: f64 = 8.0;
+/// How far apart the dock's placards are, m (one bay): where the survey looks for the bays
+/// either side of a placard with no neighbour tracked.
+pub const BAY_PITCH_M: f64 = 5.0;
 /// Each turn of the sweep, rad: under the long-focus camera's 40°.
 pub const SWEEP_STEP_RAD: f64 = 30.0 * std::f64::consts::PI / 180.0;
 /// How long the sweep holds each heading, s (the cameras take turns, so the long-focus one
@@ -95,6 +116,28 @@ pub enum DockStep {
     Report,
 }
 
+/// A survey under way.
+#[derive(Debug, Clone, Copy)]
+struct Survey {
+    /// The placard track's position, or the place a bay should be.
+    target: NorthEast,
+    /// Since when the vessel has waited at the survey point, s.
+    waiting_since_s: Option<f64>,
+    /// Whether a placard was tracked there.
+    tracked: bool,
+}
+
+/// A placard or place surveyed without the wanted placard being read.
+#[derive(Debug, Clone, Copy)]
+struct Surveyed {
+    /// Where.
+    at: NorthEast,
+    /// The way it was looked at from (rad from north, from it towards the vessel).
+    from_rad: f64,
+    /// Whether a placard was tracked there (the bays either side are surveyed from these).
+    tracked: bool,
+}
+
 /// The task's state.
 #[derive(Debug, Clone)]
 pub struct DockRun {
@@ -107,10 +150,15 @@ pub struct DockRun {
     planned_at_s: f64,
     /// When looking began, s.
     look_since_s: Option<f64>,
-    /// The placard the survey point was planned for.
-    surveyed: Option<NorthEast>,
+    /// The present survey: the placard or place it is for, since when the vessel has waited
+    /// there (s), and whether a placard was tracked there.
+    survey: Option<Survey>,
+    /// The placards and places surveyed and not read.
+    surveyed: Vec<Surveyed>,
     /// Since when the sweep has held its present heading, s.
     sweep_held_since_s: Option<f64>,
+    /// Since when the vessel has held at the approach point for a second placard, s.
+    align_since_s: Option<f64>,
 }
 
 fn distance(a: NorthEast, b: NorthEast) -> f64 {
@@ -148,19 +196,24 @@ pub fn identify<'a>(
         .map(|o| o.position)
 }
 
-/// The direction the dock faces at `placard`, rad from north, on the side of `vessel`: the
-/// normal of the least-squares line through the placards' positions (merged within
-/// [`SAME_PLACARD_M`]), or the bearing from the placard to the vessel with only one.
-pub fn dock_normal<'a>(
+/// The placards along the wall at `placard`: the tracks of [`WALL_HITS`] or more within
+/// [`WALL_SPAN_M`] of it, whatever their label, merged within [`SAME_PLACARD_M`] (the one
+/// with more hits placing each), `placard` first.
+pub fn wall_placards<'a>(
     objects: impl IntoIterator<Item = &'a TrackedObject>,
     placard: NorthEast,
-    vessel: NorthEast,
-) -> f64 {
-    let mut points: Vec<NorthEast> = Vec::new();
-    for o in objects
+) -> Vec<NorthEast> {
+    let mut tracks: Vec<&TrackedObject> = objects
         .into_iter()
-        .filter(|o| o.class == ObjectClass::Placard && o.confirmed())
-    {
+        .filter(|o| {
+            o.class == ObjectClass::Placard
+                && o.hits >= WALL_HITS
+                && distance(o.position, placard) <= WALL_SPAN_M
+        })
+        .collect();
+    tracks.sort_by(|a, b| b.hits.cmp(&a.hits));
+    let mut points = vec![placard];
+    for o in tracks {
         if points
             .iter()
             .all(|p| distance(*p, o.position) > SAME_PLACARD_M)
@@ -168,6 +221,18 @@ pub fn dock_normal<'a>(
             points.push(o.position);
         }
     }
+    points
+}
+
+/// The direction the dock faces at `placard`, rad from north, on the side of `vessel`: the
+/// normal of the least-squares line through the placards along the wall
+/// ([`wall_placards`]), or the bearing from the placard to the vessel with only one.
+pub fn dock_normal<'a>(
+    objects: impl IntoIterator<Item = &'a TrackedObject>,
+    placard: NorthEast,
+    vessel: NorthEast,
+) -> f64 {
+    let points = wall_placards(objects, placard);
     let to_vessel = (vessel.east_m - placard.east_m).atan2(vessel.north_m - placard.north_m);
     if points.len() < 2 {
         return to_vessel;
@@ -205,8 +270,10 @@ impl DockRun {
             planned: None,
             planned_at_s: f64::NEG_INFINITY,
             look_since_s: None,
-            surveyed: None,
+            survey: None,
+            surveyed: Vec::new(),
             sweep_held_since_s: None,
+            align_since_s: None,
         }
     }
 
@@ -223,29 +290,81 @@ impl DockRun {
             return DockStep::Keep;
         }
         let position = here.north_east();
-        let nearest = objects
+        let placards: Vec<NorthEast> = objects
             .into_iter()
             .filter(|o| o.class == ObjectClass::Placard && o.confirmed())
             .map(|o| o.position)
-            .min_by(|a, b| distance(*a, position).total_cmp(&distance(*b, position)));
-        if let Some(placard) = nearest {
-            self.sweep_held_since_s = None;
-            let far = distance(placard, position) > SURVEY_M + 1.0;
-            let moved = self
-                .surveyed
-                .is_none_or(|p| distance(p, placard) > SURVEY_REPLAN_M);
-            if !far || !moved {
+            .collect();
+        // The present survey: follow its placard's track while it moves; once there, wait.
+        if let Some(survey) = self.survey {
+            let moved_to = placards
+                .iter()
+                .copied()
+                .filter(|p| distance(*p, survey.target) <= SURVEY_REPLAN_M)
+                .min_by(|a, b| distance(*a, survey.target).total_cmp(&distance(*b, survey.target)));
+            if survey.waiting_since_s.is_none() {
+                if let Some(p) = moved_to
+                    && survey.tracked
+                    && distance(p, survey.target) > SURVEY_REPLAN_M / 2.0
+                {
+                    return self.survey_at(p, position, None);
+                }
+                if !plan_finished {
+                    return DockStep::Keep;
+                }
+            }
+            let since = *self
+                .survey
+                .as_mut()
+                .map(|s| s.waiting_since_s.get_or_insert(time_s))
+                .expect("a survey under way");
+            if time_s - since < SURVEY_WAIT_S {
                 return DockStep::Keep;
             }
-            self.surveyed = Some(placard);
-            let towards =
-                (placard.east_m - position.east_m).atan2(placard.north_m - position.north_m);
-            let point = out_from(placard, towards + std::f64::consts::PI, SURVEY_M);
-            return DockStep::Go(vec![LocalWaypoint {
-                north_m: point.north_m,
-                east_m: point.east_m,
-                yaw_rad: Some(towards),
-            }]);
+            let t = survey.target;
+            self.surveyed.push(Surveyed {
+                at: t,
+                from_rad: (position.east_m - t.east_m).atan2(position.north_m - t.north_m),
+                tracked: survey.tracked,
+            });
+            self.survey = None;
+        }
+        let fresh = |p: &NorthEast, surveyed: &[Surveyed]| {
+            surveyed.iter().all(|s| distance(s.at, *p) > SAME_PLACARD_M)
+        };
+        let nearest = |a: &NorthEast, b: &NorthEast| {
+            distance(*a, position).total_cmp(&distance(*b, position))
+        };
+        // The next: the nearest placard track not yet surveyed; with none, a bay either side
+        // of a placard surveyed, along the wall as it looked from where it was surveyed.
+        let track = placards
+            .iter()
+            .copied()
+            .filter(|p| fresh(p, &self.surveyed))
+            .min_by(nearest);
+        if let Some(target) = track {
+            self.sweep_held_since_s = None;
+            return self.survey_at(target, position, None);
+        }
+        let beside = self
+            .surveyed
+            .iter()
+            .filter(|s| s.tracked)
+            .flat_map(|s| {
+                [1.0, -1.0].map(|side| {
+                    let at = out_from(
+                        s.at,
+                        s.from_rad + side * std::f64::consts::FRAC_PI_2,
+                        BAY_PITCH_M,
+                    );
+                    (at, s.from_rad)
+                })
+            })
+            .filter(|(p, _)| fresh(p, &self.surveyed))
+            .min_by(|a, b| nearest(&a.0, &b.0));
+        if let Some((target, from)) = beside {
+            self.sweep_held_since_s = None;
+            return self.survey_at(target, position, Some(from));
         }
         if !plan_finished {
             return DockStep::Keep;
@@ -259,6 +378,38 @@ impl DockRun {
             north_m: position.north_m,
             east_m: position.east_m,
             yaw_rad: Some(crate::kinematics::wrap_angle(here.yaw_rad + SWEEP_STEP_RAD)),
+        }])
+    }
+
+    /// Survey `target`: a placard track (`from_rad` `None`), from [`SURVEY_M`] short of it on
+    /// the way from `position` (or from `position`, if nearer); a place a bay should be,
+    /// from [`SURVEY_M`] out from it towards `from_rad` (rad from north), as its neighbour was
+    /// looked at. Facing it, either way.
+    fn survey_at(
+        &mut self,
+        target: NorthEast,
+        position: NorthEast,
+        from_rad: Option<f64>,
+    ) -> DockStep {
+        self.survey = Some(Survey {
+            target,
+            waiting_since_s: None,
+            tracked: from_rad.is_none(),
+        });
+        let point = match from_rad {
+            Some(from) => out_from(target, from, SURVEY_M),
+            None if distance(target, position) > SURVEY_M => {
+                let back =
+                    (position.east_m - target.east_m).atan2(position.north_m - target.north_m);
+                out_from(target, back, SURVEY_M)
+            }
+            None => position,
+        };
+        let towards = (target.east_m - point.east_m).atan2(target.north_m - point.north_m);
+        DockStep::Go(vec![LocalWaypoint {
+            north_m: point.north_m,
+            east_m: point.east_m,
+            yaw_rad: Some(towards),
         }])
     }
 
@@ -292,13 +443,18 @@ impl DockRun {
                 let Some(placard) = identify(objects.clone(), self.colour, self.symbol) else {
                     return self.search(time_s, here, plan_finished, objects);
                 };
-                let normal = dock_normal(objects, placard, position);
+                let normal = dock_normal(objects.clone(), placard, position);
                 let moved = self.planned.is_none_or(|(p, n)| {
                     distance(p, placard) > REPLAN_SHIFT_M
                         || crate::kinematics::wrap_angle(n - normal).abs() > REPLAN_TURN_RAD
                 });
                 let facing = crate::kinematics::wrap_angle(normal + std::f64::consts::PI);
                 if self.phase == DockPhase::Approach && plan_finished && !moved {
+                    let alone = wall_placards(objects, placard).len() < 2;
+                    let since = *self.align_since_s.get_or_insert(time_s);
+                    if alone && time_s - since < ALIGN_WAIT_S {
+                        return DockStep::Keep;
+                    }
                     self.phase = DockPhase::Enter;
                     let docked = out_from(placard, normal, DOCKED_M);
                     return DockStep::Go(vec![LocalWaypoint {
@@ -411,6 +567,136 @@ mod tests {
         // One placard: towards the vessel.
         let n = dock_normal(&objects[..1], at(30.0, -5.0), at(30.0, -15.0));
         assert!((n + std::f64::consts::FRAC_PI_2).abs() < 1e-9, "{n}");
+    }
+
+    #[test]
+    fn the_wall_is_placed_by_neighbours_seen_twice_under_any_label_not_by_far_off_tracks() {
+        let wanted = at(30.0, 0.0);
+        let mut objects = vec![placard(Colour::Blue, Symbol::Triangle, wanted, 20)];
+        // A neighbour seen twice, misread, and one seen once; a track 25 m off.
+        objects.push(placard(Colour::Green, Symbol::Circle, at(30.1, 5.0), 2));
+        objects.push(placard(Colour::Red, Symbol::Cross, at(29.9, -5.0), 1));
+        objects.push(placard(Colour::Red, Symbol::Triangle, at(5.0, 1.0), 6));
+        assert_eq!(wall_placards(&objects, wanted), vec![wanted, at(30.1, 5.0)]);
+        // The wall's normal, not the bearing to a vessel off to the side.
+        let n = dock_normal(&objects, wanted, at(10.0, 10.0));
+        let square = std::f64::consts::PI - (0.1f64).atan2(5.0);
+        assert!(
+            crate::kinematics::wrap_angle(n - square).abs() < 1e-9,
+            "{n} against {square}"
+        );
+    }
+
+    /// Lined up with only the wanted placard placing the wall, the vessel holds for a second
+    /// one; one found, the approach turns square to the wall; none, it enters after the wait.
+    #[test]
+    fn lined_up_on_one_placard_it_holds_for_a_neighbour_before_it_enters() {
+        let wanted = at(30.0, 0.0);
+        let one = vec![placard(Colour::Blue, Symbol::Triangle, wanted, 20)];
+        // From a start 15° off the wall's normal.
+        let start = Pose2 {
+            north_m: 30.0 - 25.0 * 15f64.to_radians().cos(),
+            east_m: -25.0 * 15f64.to_radians().sin(),
+            yaw_rad: 15f64.to_radians(),
+        };
+        let mut run = DockRun::new(Colour::Blue, Symbol::Triangle);
+        let DockStep::Go(points) = run.step(0.0, start, true, &one) else {
+            panic!("an approach");
+        };
+        let lined_up = Pose2 {
+            north_m: points[0].north_m,
+            east_m: points[0].east_m,
+            yaw_rad: points[0].yaw_rad.expect("facing"),
+        };
+        assert_eq!(run.step(20.0, lined_up, true, &one), DockStep::Keep);
+        assert_eq!(
+            run.step(20.0 + ALIGN_WAIT_S - 1.0, lined_up, true, &one),
+            DockStep::Keep
+        );
+        assert_eq!(run.phase(), DockPhase::Approach);
+        // A neighbour on the wall: a new approach, square to it (facing north).
+        let mut two = one.clone();
+        two.push(placard(Colour::Red, Symbol::Circle, at(30.0, 5.0), 2));
+        let DockStep::Go(points) = run.step(20.0 + ALIGN_WAIT_S - 0.5, lined_up, true, &two) else {
+            panic!("the approach square to the wall");
+        };
+        assert!((points[0].north_m - (30.0 - APPROACH_M)).abs() < 1e-9);
+        assert!(points[0].east_m.abs() < 1e-9);
+        // Without one, it goes in when the wait is up.
+        let mut run = DockRun::new(Colour::Blue, Symbol::Triangle);
+        run.step(0.0, start, true, &one);
+        assert_eq!(run.step(20.0, lined_up, true, &one), DockStep::Keep);
+        let DockStep::Go(_) = run.step(20.0 + ALIGN_WAIT_S, lined_up, true, &one) else {
+            panic!("in after the wait");
+        };
+        assert_eq!(run.phase(), DockPhase::Enter);
+    }
+
+    /// Surveyed and still not read: after the wait the next placard track, then the bays
+    /// either side of the last one (from in front of the wall), then the sweep.
+    #[test]
+    fn a_survey_that_reads_nothing_moves_on_to_the_next_placard_then_the_bays_beside_it() {
+        let mut run = DockRun::new(Colour::Green, Symbol::Cross);
+        let start = Pose2 {
+            north_m: 0.0,
+            east_m: 0.0,
+            yaw_rad: 0.0,
+        };
+        let none: Vec<TrackedObject> = Vec::new();
+        run.step(0.0, start, true, &none);
+        // The red circle read, 30 m north: survey it.
+        let one = vec![placard(Colour::Red, Symbol::Circle, at(30.0, 0.0), 6)];
+        let DockStep::Go(p) = run.step(LOOK_WAIT_S, start, true, &one) else {
+            panic!("a survey point");
+        };
+        assert!(distance(at(p[0].north_m, p[0].east_m), at(30.0 - SURVEY_M, 0.0)) < 1e-9);
+        let there = Pose2 {
+            north_m: 30.0 - SURVEY_M,
+            east_m: 0.0,
+            yaw_rad: 0.0,
+        };
+        // There: it waits for the reading ...
+        let t = LOOK_WAIT_S + 30.0;
+        assert_eq!(run.step(t, there, true, &one), DockStep::Keep);
+        assert_eq!(
+            run.step(t + SURVEY_WAIT_S - 0.1, there, true, &one),
+            DockStep::Keep
+        );
+        // ... then, with no other track, surveys the bay beside it, from in front of the wall.
+        let DockStep::Go(p) = run.step(t + SURVEY_WAIT_S, there, true, &one) else {
+            panic!("the bay beside");
+        };
+        let beside = at(p[0].north_m, p[0].east_m);
+        assert!(
+            distance(beside, at(30.0 - SURVEY_M, BAY_PITCH_M)) < 1e-9
+                || distance(beside, at(30.0 - SURVEY_M, -BAY_PITCH_M)) < 1e-9,
+            "{beside:?}"
+        );
+        assert!(p[0].yaw_rad.is_some_and(|y| y.abs() < 1e-9), "facing the wall");
+        // A second placard tracked meanwhile comes first: it is a real one.
+        let two = vec![
+            one[0].clone(),
+            placard(Colour::Blue, Symbol::Triangle, at(30.0, 5.0), 3),
+        ];
+        let at_beside = Pose2 {
+            north_m: beside.north_m,
+            east_m: beside.east_m,
+            yaw_rad: 0.0,
+        };
+        let t = t + SURVEY_WAIT_S + 20.0;
+        assert_eq!(run.step(t, at_beside, true, &two), DockStep::Keep);
+        let DockStep::Go(p) = run.step(t + SURVEY_WAIT_S, at_beside, true, &two) else {
+            panic!("the blue triangle");
+        };
+        let towards = at(p[0].north_m, p[0].east_m);
+        assert!(distance(towards, at(30.0, 5.0)) <= SURVEY_M + 1e-9, "{towards:?}");
+        // Read at last: the wanted cross, two bays along.
+        let mut three = two.clone();
+        three.push(placard(Colour::Green, Symbol::Cross, at(30.0, -5.0), 6));
+        let DockStep::Go(_) = run.step(t + SURVEY_WAIT_S + 1.0, at_beside, true, &three) else {
+            panic!("the approach");
+        };
+        assert_eq!(run.phase(), DockPhase::Approach);
     }
 
     /// Nothing identified: the vessel looks from where it is, then sweeps on the spot in
