@@ -211,7 +211,7 @@ pub fn wall_placards<'a>(
                 && distance(o.position, placard) <= WALL_SPAN_M
         })
         .collect();
-    tracks.sort_by(|a, b| b.hits.cmp(&a.hits));
+    tracks.sort_by_key(|o| std::cmp::Reverse(o.hits));
     let mut points = vec![placard];
     for o in tracks {
         if points
