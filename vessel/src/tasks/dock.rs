@@ -672,7 +672,10 @@ mod tests {
                 || distance(beside, at(30.0 - SURVEY_M, -BAY_PITCH_M)) < 1e-9,
             "{beside:?}"
         );
-        assert!(p[0].yaw_rad.is_some_and(|y| y.abs() < 1e-9), "facing the wall");
+        assert!(
+            p[0].yaw_rad.is_some_and(|y| y.abs() < 1e-9),
+            "facing the wall"
+        );
         // A second placard tracked meanwhile comes first: it is a real one.
         let two = vec![
             one[0].clone(),
@@ -689,7 +692,10 @@ mod tests {
             panic!("the blue triangle");
         };
         let towards = at(p[0].north_m, p[0].east_m);
-        assert!(distance(towards, at(30.0, 5.0)) <= SURVEY_M + 1e-9, "{towards:?}");
+        assert!(
+            distance(towards, at(30.0, 5.0)) <= SURVEY_M + 1e-9,
+            "{towards:?}"
+        );
         // Read at last: the wanted cross, two bays along.
         let mut three = two.clone();
         three.push(placard(Colour::Green, Symbol::Cross, at(30.0, -5.0), 6));
