@@ -9,20 +9,39 @@ use std::time::{Duration, Instant};
 use anyhow::{Context, bail};
 use serde_json::Value;
 
-/// A free TCP port on 127.0.0.1, and `count - 1` free ports after it.
+/// A free port on 127.0.0.1 (TCP and UDP), and `count - 1` free ports after it, all below
+/// the kernel's ephemeral range. Ports from that range are what the OS hands out for
+/// outgoing connections, and fifty vessels each connecting to the station took one inside a
+/// run picked from it before the vessel meant to listen there had started (CI: "Address
+/// already in use" for the 42nd of 50, and the whole fleet process stopped).
 pub fn free_ports(count: u16) -> anyhow::Result<u16> {
-    for _ in 0..200 {
-        let probe = TcpListener::bind("127.0.0.1:0")?;
-        let base = probe.local_addr()?.port();
-        drop(probe);
-        if base.checked_add(count).is_none() {
-            continue;
-        }
-        if (0..count).all(|i| TcpListener::bind(("127.0.0.1", base + i)).is_ok()) {
-            return Ok(base);
+    use std::sync::atomic::{AtomicU32, Ordering};
+    static TAKEN: AtomicU32 = AtomicU32::new(0);
+    const FLOOR: u32 = 10_000;
+    let ephemeral_low = std::fs::read_to_string("/proc/sys/net/ipv4/ip_local_port_range")
+        .ok()
+        .and_then(|s| s.split_whitespace().next()?.parse::<u32>().ok())
+        .unwrap_or(32_768);
+    let count32 = u32::from(count);
+    let span = ephemeral_low.saturating_sub(FLOOR + count32);
+    if span == 0 {
+        bail!("no room for {count} ports below the ephemeral range ({ephemeral_low})");
+    }
+    // Each process starts somewhere of its own, and each call moves on past the last run.
+    let start = std::process::id().wrapping_mul(7_919) % span;
+    for _ in 0..400 {
+        let offset = TAKEN.fetch_add(count32 + 1, Ordering::Relaxed);
+        let base = FLOOR + (start + offset) % span;
+        let free = (base..base + count32).all(|p| {
+            let p = p as u16;
+            TcpListener::bind(("127.0.0.1", p)).is_ok()
+                && std::net::UdpSocket::bind(("127.0.0.1", p)).is_ok()
+        });
+        if free {
+            return Ok(base as u16);
         }
     }
-    bail!("no run of {count} free ports found")
+    bail!("no run of {count} free ports found below {ephemeral_low}")
 }
 
 /// A child process killed when dropped.
@@ -270,5 +289,28 @@ impl Browser {
     /// Close the window, stop the driver and remove the profile.
     pub async fn close(self) {
         let _ = self.client.clone().close().await;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn free_ports_are_free_below_the_ephemeral_range_and_never_handed_out_twice() {
+        let low = std::fs::read_to_string("/proc/sys/net/ipv4/ip_local_port_range")
+            .ok()
+            .and_then(|s| s.split_whitespace().next()?.parse::<u32>().ok())
+            .unwrap_or(32_768);
+        let a = free_ports(50).expect("a run of 50");
+        let b = free_ports(50).expect("another");
+        assert!(
+            u32::from(a) + 50 <= low && u32::from(b) + 50 <= low,
+            "{a} {b} {low}"
+        );
+        assert!(a.abs_diff(b) >= 50, "{a} and {b} overlap");
+        for p in a..a + 50 {
+            TcpListener::bind(("127.0.0.1", p)).expect("free");
+        }
     }
 }
