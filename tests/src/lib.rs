@@ -18,10 +18,7 @@ pub fn free_ports(count: u16) -> anyhow::Result<u16> {
     use std::sync::atomic::{AtomicU32, Ordering};
     static TAKEN: AtomicU32 = AtomicU32::new(0);
     const FLOOR: u32 = 10_000;
-    let ephemeral_low = std::fs::read_to_string("/proc/sys/net/ipv4/ip_local_port_range")
-        .ok()
-        .and_then(|s| s.split_whitespace().next()?.parse::<u32>().ok())
-        .unwrap_or(32_768);
+    let ephemeral_low = ephemeral_low();
     let count32 = u32::from(count);
     let span = ephemeral_low.saturating_sub(FLOOR + count32);
     if span == 0 {
@@ -42,6 +39,14 @@ pub fn free_ports(count: u16) -> anyhow::Result<u16> {
         }
     }
     bail!("no run of {count} free ports found below {ephemeral_low}")
+}
+
+/// The first port of the kernel's ephemeral range (Linux's default when it cannot be read).
+fn ephemeral_low() -> u32 {
+    std::fs::read_to_string("/proc/sys/net/ipv4/ip_local_port_range")
+        .ok()
+        .and_then(|s| s.split_whitespace().next()?.parse::<u32>().ok())
+        .unwrap_or(32_768)
 }
 
 /// A child process killed when dropped.
@@ -298,10 +303,7 @@ mod tests {
 
     #[test]
     fn free_ports_are_free_below_the_ephemeral_range_and_never_handed_out_twice() {
-        let low = std::fs::read_to_string("/proc/sys/net/ipv4/ip_local_port_range")
-            .ok()
-            .and_then(|s| s.split_whitespace().next()?.parse::<u32>().ok())
-            .unwrap_or(32_768);
+        let low = ephemeral_low();
         let a = free_ports(50).expect("a run of 50");
         let b = free_ports(50).expect("another");
         assert!(

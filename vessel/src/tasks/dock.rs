@@ -165,6 +165,11 @@ fn distance(a: NorthEast, b: NorthEast) -> f64 {
     (a.north_m - b.north_m).hypot(a.east_m - b.east_m)
 }
 
+/// The bearing from `from` to `to`, rad from north.
+fn bearing(from: NorthEast, to: NorthEast) -> f64 {
+    (to.east_m - from.east_m).atan2(to.north_m - from.north_m)
+}
+
 fn out_from(p: NorthEast, normal_rad: f64, metres: f64) -> NorthEast {
     NorthEast {
         north_m: p.north_m + metres * normal_rad.cos(),
@@ -232,8 +237,12 @@ pub fn dock_normal<'a>(
     placard: NorthEast,
     vessel: NorthEast,
 ) -> f64 {
-    let points = wall_placards(objects, placard);
-    let to_vessel = (vessel.east_m - placard.east_m).atan2(vessel.north_m - placard.north_m);
+    wall_normal(&wall_placards(objects, placard), placard, vessel)
+}
+
+/// [`dock_normal`] from the placards along the wall, `points` ([`wall_placards`]).
+fn wall_normal(points: &[NorthEast], placard: NorthEast, vessel: NorthEast) -> f64 {
+    let to_vessel = bearing(placard, vessel);
     if points.len() < 2 {
         return to_vessel;
     }
@@ -244,7 +253,7 @@ pub fn dock_normal<'a>(
         points.iter().map(|p| p.east_m).sum::<f64>() / n,
     );
     let (mut snn, mut see, mut sne) = (0.0, 0.0, 0.0);
-    for p in &points {
+    for p in points {
         let (a, b) = (p.north_m - mn, p.east_m - me);
         snn += a * a;
         see += b * b;
@@ -324,7 +333,7 @@ impl DockRun {
             let t = survey.target;
             self.surveyed.push(Surveyed {
                 at: t,
-                from_rad: (position.east_m - t.east_m).atan2(position.north_m - t.north_m),
+                from_rad: bearing(t, position),
                 tracked: survey.tracked,
             });
             self.survey = None;
@@ -399,13 +408,11 @@ impl DockRun {
         let point = match from_rad {
             Some(from) => out_from(target, from, SURVEY_M),
             None if distance(target, position) > SURVEY_M => {
-                let back =
-                    (position.east_m - target.east_m).atan2(position.north_m - target.north_m);
-                out_from(target, back, SURVEY_M)
+                out_from(target, bearing(target, position), SURVEY_M)
             }
             None => position,
         };
-        let towards = (target.east_m - point.east_m).atan2(target.north_m - point.north_m);
+        let towards = bearing(point, target);
         DockStep::Go(vec![LocalWaypoint {
             north_m: point.north_m,
             east_m: point.east_m,
@@ -443,14 +450,15 @@ impl DockRun {
                 let Some(placard) = identify(objects.clone(), self.colour, self.symbol) else {
                     return self.search(time_s, here, plan_finished, objects);
                 };
-                let normal = dock_normal(objects.clone(), placard, position);
+                let wall = wall_placards(objects, placard);
+                let normal = wall_normal(&wall, placard, position);
                 let moved = self.planned.is_none_or(|(p, n)| {
                     distance(p, placard) > REPLAN_SHIFT_M
                         || crate::kinematics::wrap_angle(n - normal).abs() > REPLAN_TURN_RAD
                 });
                 let facing = crate::kinematics::wrap_angle(normal + std::f64::consts::PI);
                 if self.phase == DockPhase::Approach && plan_finished && !moved {
-                    let alone = wall_placards(objects, placard).len() < 2;
+                    let alone = wall.len() < 2;
                     let since = *self.align_since_s.get_or_insert(time_s);
                     if alone && time_s - since < ALIGN_WAIT_S {
                         return DockStep::Keep;
