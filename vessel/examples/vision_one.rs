@@ -42,7 +42,17 @@ fn main() -> anyhow::Result<()> {
             });
             light_buoy(vec![first, Colour::Red, Colour::Green], range, 0.0)
         }
-        "totem" => totem(Colour::Yellow, range, 0.0),
+        // COLOUR=white is a dock's finger post.
+        "totem" => totem(
+            std::env::var("COLOUR").map_or(Colour::Yellow, |c| {
+                Colour::ALL
+                    .into_iter()
+                    .find(|x| x.name() == c)
+                    .unwrap_or(Colour::Yellow)
+            }),
+            range * yaw.cos(),
+            range * yaw.sin(),
+        ),
         _ => WorldObject::buoy(
             std::env::var("COLOUR").map_or(Colour::Blue, |c| {
                 Colour::ALL

@@ -652,7 +652,8 @@ impl VesselStack {
 
     /// The camera a running task watches through, if one: while scanning the code, the one
     /// that has the tracked light buoy nearest its axis (well inside its field of view);
-    /// while docking, the one with the wanted placard (once identified). A compute-limited
+    /// while docking, the one with the wanted placard (once identified), or with the place
+    /// a neighbouring bay's placard would be while the task looks for one. A compute-limited
     /// vision scheduler gives that camera more of its frames.
     pub fn camera_attention(&self) -> Option<usize> {
         use shared::messages::ObjectClass;
@@ -663,7 +664,8 @@ impl VesselStack {
                 .map(|o| o.position)
         } else if let Some(dock) = &self.dock {
             let (colour, symbol) = dock.target();
-            crate::tasks::dock::identify(self.objects.tracks(), colour, symbol)
+            dock.looking_aside()
+                .or_else(|| crate::tasks::dock::identify(self.objects.tracks(), colour, symbol))
         } else {
             None
         }?;

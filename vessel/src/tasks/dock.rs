@@ -13,8 +13,9 @@
 //!
 //! - **Look**: hold until the placard is identified. Not identified after [`LOOK_WAIT_S`], the
 //!   vessel searches: with any placard tracked (whatever its label), it closes to
-//!   [`SURVEY_M`] of the nearest, facing it, where the wide cameras can read the symbols,
-//!   and waits there [`SURVEY_WAIT_S`]; still not identified, it surveys the next placard
+//!   [`SURVEY_M`] of the nearest, facing it, where the wide cameras can read the symbols
+//!   (out along the wall's normal once a neighbour places the wall, on the way from the
+//!   vessel before), and waits there [`SURVEY_WAIT_S`]; still not identified, it surveys the next placard
 //!   track, and with none left the places a bay to either side of the last one (the wanted
 //!   bay may be one the cameras have not placed at all). With nothing to survey, it turns on
 //!   the spot in steps of [`SWEEP_STEP_RAD`], holding each for [`SWEEP_DWELL_S`], so the
@@ -22,9 +23,12 @@
 //! - **Approach**: to [`APPROACH_M`] out from the placard along the normal, facing it;
 //!   replanned (at most every [`REPLAN_PERIOD_S`]) when the placard moves by
 //!   [`REPLAN_SHIFT_M`] or the normal turns by [`REPLAN_TURN_RAD`]. Arrived with only the one
-//!   placard placing the wall, the vessel holds there up to [`ALIGN_WAIT_S`] for the wide
+//!   placard placing the wall, the vessel holds there up to [`ALIGN_WAIT_S`] for the
 //!   cameras to place a neighbour (the normal towards where it came from can be 15° off the
-//!   wall's, enough to put the hull on a finger).
+//!   wall's, enough to put the hull on a finger): it turns to face the place a bay
+//!   ([`BAY_PITCH_M`]) to one side, then to the other, bringing it into the long-focus
+//!   camera (from 10 m out a neighbour is 27° off the bow, between the long-focus camera's
+//!   field and the bow cameras' edge), and squares up again before it goes in.
 //! - **Enter**: bow first to [`DOCKED_M`] out (the bow 1 m off the placard), with the obstacle
 //!   planner off: the bay's fingers are closer than its open-water margin.
 //! - **Docked**: hold for [`DWELL_S`], report, then **leave** astern straight back along the
@@ -65,6 +69,9 @@ pub const WALL_HITS: u32 = 2;
 /// How far along the wall from the wanted placard a track places it, m (two bays of 5 m,
 /// and a margin; a placard track farther off is of something else).
 pub const WALL_SPAN_M: f64 = 11.0;
+/// How far from the line through the wall's placards a track may lie and count, m (the
+/// tracks' scatter is a few tenths; a board of the next bay is 5 m along, not off the line).
+pub const WALL_LINE_M: f64 = 0.8;
 /// How long the vessel holds at the approach point for a second placard, s.
 pub const ALIGN_WAIT_S: f64 = 12.0;
 
@@ -159,6 +166,9 @@ pub struct DockRun {
     sweep_held_since_s: Option<f64>,
     /// Since when the vessel has held at the approach point for a second placard, s.
     align_since_s: Option<f64>,
+    /// While it holds there: the place a neighbour would be that it has turned to look at,
+    /// and on which side (+1 clockwise of the normal, -1 anticlockwise).
+    looking_aside: Option<(NorthEast, f64)>,
 }
 
 fn distance(a: NorthEast, b: NorthEast) -> f64 {
@@ -201,9 +211,12 @@ pub fn identify<'a>(
         .map(|o| o.position)
 }
 
-/// The placards along the wall at `placard`: the tracks of [`WALL_HITS`] or more within
+/// The placards along the wall at `placard`: of the tracks of [`WALL_HITS`] or more within
 /// [`WALL_SPAN_M`] of it, whatever their label, merged within [`SAME_PLACARD_M`] (the one
-/// with more hits placing each), `placard` first.
+/// with more hits placing each), those on the line through `placard` that most detections
+/// agree on (within [`WALL_LINE_M`]), `placard` first. A stray track of two detections
+/// (a misread board seen from afar, a phantom short of the dock) turned the line through all
+/// of them 34° off the wall's, and the approach point put the hull onto a finger.
 pub fn wall_placards<'a>(
     objects: impl IntoIterator<Item = &'a TrackedObject>,
     placard: NorthEast,
@@ -217,14 +230,34 @@ pub fn wall_placards<'a>(
         })
         .collect();
     tracks.sort_by_key(|o| std::cmp::Reverse(o.hits));
-    let mut points = vec![placard];
+    let mut others: Vec<(NorthEast, u32)> = Vec::new();
     for o in tracks {
-        if points
-            .iter()
-            .all(|p| distance(*p, o.position) > SAME_PLACARD_M)
+        if distance(placard, o.position) > SAME_PLACARD_M
+            && others
+                .iter()
+                .all(|(p, _)| distance(*p, o.position) > SAME_PLACARD_M)
         {
-            points.push(o.position);
+            others.push((o.position, o.hits));
         }
+    }
+    // Each line through the placard and one of the others, scored by the detections of the
+    // tracks near it; the first (most seen) wins ties.
+    let near = |through: NorthEast, p: NorthEast| {
+        let along = bearing(placard, through);
+        let (dn, de) = (p.north_m - placard.north_m, p.east_m - placard.east_m);
+        (de * along.cos() - dn * along.sin()).abs() <= WALL_LINE_M
+    };
+    // (max_by_key keeps the last of equals, so the candidates go in reverse.)
+    let best = others.iter().rev().map(|(q, _)| *q).max_by_key(|q| {
+        others
+            .iter()
+            .filter(|(p, _)| near(*q, *p))
+            .map(|(_, hits)| hits)
+            .sum::<u32>()
+    });
+    let mut points = vec![placard];
+    if let Some(q) = best {
+        points.extend(others.iter().map(|(p, _)| *p).filter(|p| near(q, *p)));
     }
     points
 }
@@ -269,6 +302,19 @@ fn wall_normal(points: &[NorthEast], placard: NorthEast, vessel: NorthEast) -> f
     }
 }
 
+/// Where a placard track at `target` is surveyed from (rad from north, from it): out along
+/// the wall's normal when a neighbour places the wall ([`wall_placards`]); with none, `None`
+/// (on the way from the vessel). A point on the line from the vessel after an oblique
+/// approach stands a few metres off the fingers' tips, and the turn there touched one.
+fn placard_survey_from<'a>(
+    objects: impl IntoIterator<Item = &'a TrackedObject>,
+    target: NorthEast,
+    position: NorthEast,
+) -> Option<f64> {
+    let wall = wall_placards(objects, target);
+    (wall.len() >= 2).then(|| wall_normal(&wall, target, position))
+}
+
 impl DockRun {
     /// Dock at the bay marked by `symbol` in `colour`.
     pub fn new(colour: Colour, symbol: Symbol) -> Self {
@@ -283,6 +329,7 @@ impl DockRun {
             surveyed: Vec::new(),
             sweep_held_since_s: None,
             align_since_s: None,
+            looking_aside: None,
         }
     }
 
@@ -294,13 +341,14 @@ impl DockRun {
         plan_finished: bool,
         objects: impl IntoIterator<Item = &'a TrackedObject>,
     ) -> DockStep {
+        let objects: Vec<&TrackedObject> = objects.into_iter().collect();
         let since = *self.look_since_s.get_or_insert(time_s);
         if self.phase != DockPhase::Look || time_s - since < LOOK_WAIT_S {
             return DockStep::Keep;
         }
         let position = here.north_east();
         let placards: Vec<NorthEast> = objects
-            .into_iter()
+            .iter()
             .filter(|o| o.class == ObjectClass::Placard && o.confirmed())
             .map(|o| o.position)
             .collect();
@@ -316,7 +364,8 @@ impl DockRun {
                     && survey.tracked
                     && distance(p, survey.target) > SURVEY_REPLAN_M / 2.0
                 {
-                    return self.survey_at(p, position, None);
+                    let from = placard_survey_from(objects.iter().copied(), p, position);
+                    return self.survey_at(p, position, from, true);
                 }
                 if !plan_finished {
                     return DockStep::Keep;
@@ -353,7 +402,8 @@ impl DockRun {
             .min_by(nearest);
         if let Some(target) = track {
             self.sweep_held_since_s = None;
-            return self.survey_at(target, position, None);
+            let from = placard_survey_from(objects.iter().copied(), target, position);
+            return self.survey_at(target, position, from, true);
         }
         let beside = self
             .surveyed
@@ -373,7 +423,7 @@ impl DockRun {
             .min_by(|a, b| nearest(&a.0, &b.0));
         if let Some((target, from)) = beside {
             self.sweep_held_since_s = None;
-            return self.survey_at(target, position, Some(from));
+            return self.survey_at(target, position, Some(from), false);
         }
         if !plan_finished {
             return DockStep::Keep;
@@ -390,20 +440,20 @@ impl DockRun {
         }])
     }
 
-    /// Survey `target`: a placard track (`from_rad` `None`), from [`SURVEY_M`] short of it on
-    /// the way from `position` (or from `position`, if nearer); a place a bay should be,
-    /// from [`SURVEY_M`] out from it towards `from_rad` (rad from north), as its neighbour was
-    /// looked at. Facing it, either way.
+    /// Survey `target`, a placard track (`tracked`) or the place a bay should be: from
+    /// [`SURVEY_M`] out from it towards `from_rad` (rad from north), or with `None`, on the
+    /// way from `position` (or from `position`, if nearer). Facing it, either way.
     fn survey_at(
         &mut self,
         target: NorthEast,
         position: NorthEast,
         from_rad: Option<f64>,
+        tracked: bool,
     ) -> DockStep {
         self.survey = Some(Survey {
             target,
             waiting_since_s: None,
-            tracked: from_rad.is_none(),
+            tracked,
         });
         let point = match from_rad {
             Some(from) => out_from(target, from, SURVEY_M),
@@ -418,6 +468,12 @@ impl DockRun {
             east_m: point.east_m,
             yaw_rad: Some(towards),
         }])
+    }
+
+    /// Where the cameras should look: while holding for a neighbour, where one would be;
+    /// otherwise `None` (the wanted placard, once identified).
+    pub fn looking_aside(&self) -> Option<NorthEast> {
+        self.looking_aside.map(|(p, _)| p)
     }
 
     /// Where the task is.
@@ -460,8 +516,35 @@ impl DockRun {
                 if self.phase == DockPhase::Approach && plan_finished && !moved {
                     let alone = wall.len() < 2;
                     let since = *self.align_since_s.get_or_insert(time_s);
+                    let approach = out_from(placard, normal, APPROACH_M);
+                    let turn_to = |yaw: f64| {
+                        DockStep::Go(vec![LocalWaypoint {
+                            north_m: approach.north_m,
+                            east_m: approach.east_m,
+                            yaw_rad: Some(yaw),
+                        }])
+                    };
                     if alone && time_s - since < ALIGN_WAIT_S {
+                        // Look at where a neighbour would be, one side, then the other.
+                        let side = if time_s - since < ALIGN_WAIT_S / 2.0 {
+                            1.0
+                        } else {
+                            -1.0
+                        };
+                        let place = out_from(
+                            placard,
+                            normal + side * std::f64::consts::FRAC_PI_2,
+                            BAY_PITCH_M,
+                        );
+                        if self.looking_aside.is_none_or(|(_, s)| s != side) {
+                            self.looking_aside = Some((place, side));
+                            return turn_to(bearing(approach, place));
+                        }
                         return DockStep::Keep;
+                    }
+                    if self.looking_aside.take().is_some() {
+                        // Square to the wall again before going in.
+                        return turn_to(facing);
                     }
                     self.phase = DockPhase::Enter;
                     let docked = out_from(placard, normal, DOCKED_M);
@@ -476,6 +559,7 @@ impl DockRun {
                 }
                 self.planned = Some((placard, normal));
                 self.planned_at_s = time_s;
+                self.looking_aside = None;
                 self.phase = DockPhase::Approach;
                 let approach = out_from(placard, normal, APPROACH_M);
                 DockStep::Go(vec![LocalWaypoint {
@@ -595,6 +679,33 @@ mod tests {
         );
     }
 
+    /// Seed 7 with rendered cameras: a misread board seen twice, 4 m in front of the wall,
+    /// pulled the line through all the tracks 34° round. The line most detections agree on
+    /// leaves it out; with only it and the wanted one, it is all there is.
+    #[test]
+    fn a_stray_track_off_the_wall_does_not_turn_it() {
+        let wanted = at(30.0, 0.0);
+        let mut objects = vec![
+            placard(Colour::Blue, Symbol::Cross, wanted, 60),
+            placard(Colour::Red, Symbol::Triangle, at(30.0, -2.0 - 3.0), 2),
+        ];
+        let stray = at(26.0, -3.0);
+        objects.push(placard(Colour::Red, Symbol::Triangle, stray, 2));
+        objects.push(placard(Colour::Green, Symbol::Circle, at(30.2, 5.0), 80));
+        assert_eq!(
+            wall_placards(&objects, wanted),
+            vec![wanted, at(30.2, 5.0), at(30.0, -5.0)]
+        );
+        let n = dock_normal(&objects, wanted, at(10.0, 0.0));
+        assert!(
+            crate::kinematics::wrap_angle(n - std::f64::consts::PI).abs() < 0.05,
+            "{n}"
+        );
+        // Alone with the stray, the stray places it (nothing to outvote it).
+        let two = [objects[0].clone(), objects[2].clone()];
+        assert_eq!(wall_placards(&two, wanted), vec![wanted, stray]);
+    }
+
     /// Lined up with only the wanted placard placing the wall, the vessel holds for a second
     /// one; one found, the approach turns square to the wall; none, it enters after the wait.
     #[test]
@@ -616,7 +727,30 @@ mod tests {
             east_m: points[0].east_m,
             yaw_rad: points[0].yaw_rad.expect("facing"),
         };
-        assert_eq!(run.step(20.0, lined_up, true, &one), DockStep::Keep);
+        // It turns to look where a neighbour would be, a bay to one side, then the other,
+        // and the cameras' attention goes there.
+        let look = |run: &mut DockRun, t: f64, objects: &[TrackedObject]| {
+            let DockStep::Go(p) = run.step(t, lined_up, true, objects) else {
+                panic!("a turn to look aside at {t}");
+            };
+            assert!(distance(at(p[0].north_m, p[0].east_m), lined_up.north_east()) < 1e-9);
+            let place = run.looking_aside().expect("looking aside");
+            let seen_at = p[0].yaw_rad.expect("a heading");
+            assert!((bearing(lined_up.north_east(), place) - seen_at).abs() < 1e-9);
+            place
+        };
+        let first = look(&mut run, 20.0, &one);
+        let turned = Pose2 {
+            yaw_rad: bearing(lined_up.north_east(), first),
+            ..lined_up
+        };
+        assert_eq!(run.step(21.0, turned, true, &one), DockStep::Keep);
+        let second = look(&mut run, 20.0 + ALIGN_WAIT_S / 2.0, &one);
+        // A bay either side of the placard, along the wall as the vessel sees it.
+        for p in [first, second] {
+            assert!((distance(p, wanted) - BAY_PITCH_M).abs() < 1e-9, "{p:?}");
+        }
+        assert!((distance(first, second) - 2.0 * BAY_PITCH_M).abs() < 1e-9);
         assert_eq!(
             run.step(20.0 + ALIGN_WAIT_S - 1.0, lined_up, true, &one),
             DockStep::Keep
@@ -630,14 +764,65 @@ mod tests {
         };
         assert!((points[0].north_m - (30.0 - APPROACH_M)).abs() < 1e-9);
         assert!(points[0].east_m.abs() < 1e-9);
-        // Without one, it goes in when the wait is up.
+        assert_eq!(run.looking_aside(), None);
+        // Without one, it squares up to the placard when the wait is up, then goes in.
         let mut run = DockRun::new(Colour::Blue, Symbol::Triangle);
         run.step(0.0, start, true, &one);
-        assert_eq!(run.step(20.0, lined_up, true, &one), DockStep::Keep);
-        let DockStep::Go(_) = run.step(20.0 + ALIGN_WAIT_S, lined_up, true, &one) else {
+        look(&mut run, 20.0, &one);
+        let DockStep::Go(p) = run.step(20.0 + ALIGN_WAIT_S, turned, true, &one) else {
+            panic!("square up after the wait");
+        };
+        assert_eq!(
+            p[0].yaw_rad,
+            lined_up.yaw_rad.into(),
+            "facing the placard again"
+        );
+        assert_eq!(run.phase(), DockPhase::Approach);
+        let DockStep::Go(_) = run.step(20.0 + ALIGN_WAIT_S + 3.0, lined_up, true, &one) else {
             panic!("in after the wait");
         };
         assert_eq!(run.phase(), DockPhase::Enter);
+    }
+
+    /// Seed 7 with rendered cameras: surveyed from the line to the vessel after an oblique
+    /// approach, the turn at the survey point touched a finger. With a neighbour placing the
+    /// wall, the survey point stands out along the wall's normal; without, on that line.
+    #[test]
+    fn a_placard_is_surveyed_from_in_front_of_the_wall_once_a_neighbour_places_it() {
+        let oblique = Pose2 {
+            north_m: 10.0,
+            east_m: 25.0,
+            yaw_rad: 0.0,
+        };
+        let survey = |objects: &[TrackedObject]| {
+            let mut run = DockRun::new(Colour::Green, Symbol::Cross);
+            run.step(0.0, oblique, true, objects);
+            let DockStep::Go(p) = run.step(LOOK_WAIT_S, oblique, true, objects) else {
+                panic!("a survey point");
+            };
+            (
+                at(p[0].north_m, p[0].east_m),
+                p[0].yaw_rad.expect("a heading"),
+            )
+        };
+        let wall = vec![
+            placard(Colour::Red, Symbol::Circle, at(30.0, 0.0), 6),
+            placard(Colour::Blue, Symbol::Triangle, at(30.0, 5.0), 3),
+        ];
+        // The nearest, the blue triangle, from 12 m south of it, facing north.
+        let (point, yaw) = survey(&wall);
+        assert!(
+            distance(point, at(30.0 - SURVEY_M, 5.0)) < 1e-9,
+            "{point:?}"
+        );
+        assert!(yaw.abs() < 1e-9, "{yaw}");
+        // Alone, from the way the vessel came.
+        let (point, _) = survey(&wall[1..]);
+        let back = bearing(at(30.0, 5.0), oblique.north_east());
+        assert!(
+            distance(point, out_from(at(30.0, 5.0), back, SURVEY_M)) < 1e-9,
+            "{point:?}"
+        );
     }
 
     /// Surveyed and still not read: after the wait the next placard track, then the bays
