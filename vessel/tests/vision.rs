@@ -254,3 +254,61 @@ fn the_lamp_is_read_in_each_of_its_four_colours() {
         }
     }
 }
+
+/// A dock's placard filling the long-focus camera from a few metres runs off the image: its
+/// angular size is of the part in view, so it is not ranged (it was put up to 1.9 m behind
+/// the wall, and a docked hull was driven onto it). Seen whole, it is ranged as before.
+#[test]
+fn a_placard_cut_off_by_the_image_edge_keeps_its_bearing_and_goes_unranged() {
+    use nalgebra::Vector3;
+    use shared::messages::Symbol;
+    use vessel::sim::camera_scenes::{CameraScene, placard};
+    let rig = default_rig();
+    let camera = &rig[0];
+    let renderer = Renderer::new(camera.model());
+    let vision = CameraVision::new(camera, &VisionConfig::default());
+    let ahead = camera.position_m[0];
+    // Camera to board: 3-3.5 m cuts off its top and bottom (under 4 m), 6.5 m not.
+    for (from_camera, whole) in [(9.0, true), (6.5, true), (3.5, false), (3.0, false)] {
+        let north = ahead + from_camera;
+        let scene = CameraScene {
+            objects: vec![placard(Colour::Red, Symbol::Cross, north, 0.0, 180.0)],
+            vessels: Vec::new(),
+            position_ned_m: Vector3::zeros(),
+            rpy_rad: [0.0; 3],
+            time_s: 0.0,
+            lighting: Lighting {
+                time_of_day_h: 12.0,
+                cloud: 0.0,
+            },
+        };
+        let frame = renderer.render(&scene.scene(), &scene.camera_pose(camera), 5);
+        let (u0, v0, u1, v1) = frame.objects[0].bbox.expect("in view");
+        let cut = u0 == 0 || v0 == 0 || u1 + 1 >= camera.width || v1 + 1 >= camera.height;
+        assert_eq!(cut, !whole, "{from_camera} m: {:?}", frame.objects[0].bbox);
+        let mut lut = calibrated_lut(camera);
+        let found: Vec<_> = vision
+            .process(&frame.image, &mut lut, 0.0, 0.0)
+            .detections
+            .into_iter()
+            .filter(|d| d.class == ObjectClass::Placard)
+            .collect();
+        assert!(!found.is_empty(), "{from_camera} m: no placard");
+        for d in &found {
+            assert!(
+                d.bearing_rad.abs() < 0.02,
+                "{from_camera} m: {}",
+                d.bearing_rad
+            );
+            match (&d.range, whole) {
+                (None, false) => {}
+                (Some(r), true) => assert!(
+                    (r.range_m - from_camera).abs() <= 0.05 * from_camera,
+                    "{from_camera} m: ranged {}",
+                    r.range_m
+                ),
+                (r, _) => panic!("{from_camera} m: {r:?}"),
+            }
+        }
+    }
+}

@@ -169,6 +169,10 @@ impl VisionConfig {
     }
 }
 
+/// A detection whose fitted shape comes this near the image's edge, or past it, is cut
+/// short by it and goes unranged, pixels.
+pub const TRUNCATED_MARGIN_PX: f64 = 1.5;
+
 /// One object found in one frame.
 #[derive(Debug, Clone, PartialEq)]
 pub struct VisionDetection {
@@ -1044,7 +1048,20 @@ impl CameraVision {
             attitude_sigma_rad: self.config.attitude_sigma_deg.to_radians(),
         };
         let camera_height = -self.mount.position_m.z;
-        let range = range::fuse(&obs, &self.config.geometries(class), camera_height);
+        // A shape that runs off the image is cut short: its angular size, and the base's
+        // declination, are of the part in view, and ranged on them it lies too far (a dock's
+        // placard filling the long-focus camera from 2-3 m was put 1.9 m behind the wall, and
+        // the track, weighted by those detections' small variances, followed it). Such a
+        // detection keeps its bearing and goes unranged.
+        let (w, h) = (f64::from(self.camera.width), f64::from(self.camera.height));
+        let m = TRUNCATED_MARGIN_PX;
+        let truncated =
+            image_box.0 < m || image_box.1 < m || image_box.2 > w - m || image_box.3 > h - m;
+        let range = if truncated {
+            None
+        } else {
+            range::fuse(&obs, &self.config.geometries(class), camera_height)
+        };
         Some(VisionDetection {
             class,
             colour,
