@@ -29,8 +29,10 @@
 //!   ([`BAY_PITCH_M`]) to one side, then to the other, bringing it into the long-focus
 //!   camera (from 10 m out a neighbour is 27° off the bow, between the long-focus camera's
 //!   field and the bow cameras' edge), and squares up again before it goes in.
-//! - **Enter**: bow first to [`DOCKED_M`] out (the bow 1 m off the placard), with the obstacle
-//!   planner off: the bay's fingers are closer than its open-water margin.
+//! - **Enter**: bow first to [`DOCKED_M`] out (the bow 0.75 m off the placard), with the
+//!   obstacle planner off: the bay's fingers are closer than its open-water margin. In, it
+//!   moves on straight ahead or astern (up to [`MAX_SETTLES`] times) while the docked point
+//!   the placard's firmer track gives is more than [`SETTLE_M`] away along the hull.
 //! - **Docked**: hold for [`DWELL_S`], report, then **leave** astern straight back along the
 //!   hull's axis as far as the approach point is out, keeping the heading (no room to turn),
 //!   and hold there.
@@ -53,6 +55,13 @@ pub const APPROACH_M: f64 = 10.0;
 /// long, so the bow is 0.75 m off the wall and the stern 0.35 m inside 6 m fingers (at 3.5 m
 /// the stern sat on the fingers' line and a few centimetres of tracking error left it out).
 pub const DOCKED_M: f64 = 3.2;
+/// In the bay, the vessel moves on when the docked point the placard's track now gives is
+/// this far ahead or behind, m: the track was placed from afar (ranged 2-3% short or long
+/// at 20 m), and on seeds 5 and 8 with rendered cameras it firmed up 0.45-1.1 m deeper once
+/// the vessel was in: the stern stayed out past the fingers' tips.
+pub const SETTLE_M: f64 = 0.2;
+/// At most this many times.
+pub const MAX_SETTLES: u32 = 2;
 /// How long the vessel stays docked, s.
 pub const DWELL_S: f64 = 10.0;
 /// The approach is replanned when the placard moves this far, m ...
@@ -169,6 +178,8 @@ pub struct DockRun {
     /// While it holds there: the place a neighbour would be that it has turned to look at,
     /// and on which side (+1 clockwise of the normal, -1 anticlockwise).
     looking_aside: Option<(NorthEast, f64)>,
+    /// How many times the vessel has moved on in the bay ([`SETTLE_M`]).
+    settles: u32,
 }
 
 fn distance(a: NorthEast, b: NorthEast) -> f64 {
@@ -330,6 +341,7 @@ impl DockRun {
             sweep_held_since_s: None,
             align_since_s: None,
             looking_aside: None,
+            settles: 0,
         }
     }
 
@@ -569,9 +581,38 @@ impl DockRun {
                 }])
             }
             DockPhase::Enter => {
-                if plan_finished {
-                    self.phase = DockPhase::Docked(time_s);
+                if !plan_finished {
+                    return DockStep::Keep;
                 }
+                // In: the placard's track has firmed up from near sightings. Still
+                // [`SETTLE_M`] short of (or past) the docked point it now gives, along the
+                // hull's axis, the vessel moves that far straight ahead (or astern).
+                let placard = identify(objects, self.colour, self.symbol);
+                let along = match (placard, self.planned) {
+                    (Some(p), Some((_, normal))) => {
+                        let docked = out_from(p, normal, DOCKED_M);
+                        let (dn, de) = (
+                            docked.north_m - position.north_m,
+                            docked.east_m - position.east_m,
+                        );
+                        dn * here.yaw_rad.cos() + de * here.yaw_rad.sin()
+                    }
+                    _ => 0.0,
+                };
+                if along.abs() > SETTLE_M && self.settles < MAX_SETTLES {
+                    self.settles += 1;
+                    let to = out_from(position, here.yaw_rad, along);
+                    return if along > 0.0 {
+                        DockStep::Go(vec![LocalWaypoint {
+                            north_m: to.north_m,
+                            east_m: to.east_m,
+                            yaw_rad: Some(here.yaw_rad),
+                        }])
+                    } else {
+                        DockStep::Astern(to)
+                    };
+                }
+                self.phase = DockPhase::Docked(time_s);
                 DockStep::Keep
             }
             DockPhase::Docked(since) => {
@@ -987,7 +1028,11 @@ mod tests {
         assert!((points[0].north_m - (30.0 - DOCKED_M)).abs() < 1e-9);
         assert_eq!(run.phase(), DockPhase::Enter);
         assert!(!run.route_checks());
-        run.step(30.0, lined_up, true, &objects);
+        let in_bay = Pose2 {
+            north_m: 30.0 - DOCKED_M,
+            ..lined_up
+        };
+        run.step(30.0, in_bay, true, &objects);
         assert_eq!(run.phase(), DockPhase::Docked(30.0));
         assert_eq!(run.step(35.0, lined_up, true, &objects), DockStep::Keep);
         assert_eq!(run.step(40.0, lined_up, true, &objects), DockStep::Report);
@@ -1007,5 +1052,68 @@ mod tests {
         );
         assert!(distance(out, want) < 1e-9, "{out:?}");
         assert_eq!(run.phase(), DockPhase::Done);
+    }
+
+    /// Seeds 5 and 8 with rendered cameras: the placard's track, placed from afar, firmed up
+    /// deeper once the vessel was in, and the stern stayed out past the fingers. In the bay
+    /// the vessel moves on along its axis to the docked point the track now gives, ahead or
+    /// astern, a bounded number of times, and not for a few centimetres.
+    #[test]
+    fn in_the_bay_it_moves_on_to_where_the_firmer_track_puts_the_docked_point() {
+        let enter = |objects: &[TrackedObject]| {
+            let mut run = DockRun::new(Colour::Green, Symbol::Cross);
+            let lined_up = Pose2 {
+                north_m: 30.0 - APPROACH_M,
+                east_m: 5.0,
+                yaw_rad: 0.0,
+            };
+            run.step(0.0, lined_up, true, objects);
+            run.step(1.0, lined_up, true, objects);
+            assert_eq!(run.phase(), DockPhase::Enter);
+            run
+        };
+        let in_bay = Pose2 {
+            north_m: 30.0 - DOCKED_M,
+            east_m: 5.1,
+            yaw_rad: 0.0,
+        };
+        let deeper = |by: f64| {
+            let mut objects = dock();
+            objects[2].position.north_m += by;
+            objects
+        };
+        // 0.45 m deeper: on, straight ahead (not sideways), then docked there.
+        let mut run = enter(&dock());
+        let objects = deeper(0.45);
+        let DockStep::Go(p) = run.step(20.0, in_bay, true, &objects) else {
+            panic!("on into the bay");
+        };
+        assert!((p[0].north_m - (30.45 - DOCKED_M)).abs() < 1e-9, "{p:?}");
+        assert!((p[0].east_m - 5.1).abs() < 1e-9);
+        assert_eq!(p[0].yaw_rad, Some(0.0));
+        let on = Pose2 {
+            north_m: p[0].north_m,
+            ..in_bay
+        };
+        assert_eq!(run.step(25.0, on, true, &objects), DockStep::Keep);
+        assert_eq!(run.phase(), DockPhase::Docked(25.0));
+        // Nearer than planned: astern.
+        let mut run = enter(&dock());
+        let DockStep::Astern(to) = run.step(20.0, in_bay, true, &deeper(-0.3)) else {
+            panic!("back a little");
+        };
+        assert!((to.north_m - (29.7 - DOCKED_M)).abs() < 1e-9, "{to:?}");
+        // Within SETTLE_M: docked where it is.
+        let mut run = enter(&dock());
+        assert_eq!(run.step(20.0, in_bay, true, &deeper(0.15)), DockStep::Keep);
+        assert_eq!(run.phase(), DockPhase::Docked(20.0));
+        // A track that keeps moving: at most MAX_SETTLES moves, then docked.
+        let mut run = enter(&dock());
+        for k in 0..MAX_SETTLES {
+            let step = run.step(20.0 + k as f64, in_bay, true, &deeper(0.5));
+            assert!(matches!(step, DockStep::Go(_)), "{step:?}");
+        }
+        assert_eq!(run.step(30.0, in_bay, true, &deeper(0.5)), DockStep::Keep);
+        assert!(matches!(run.phase(), DockPhase::Docked(_)));
     }
 }
