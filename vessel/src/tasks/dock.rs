@@ -31,8 +31,8 @@
 //!   field and the bow cameras' edge), and squares up again before it goes in.
 //! - **Enter**: bow first to [`DOCKED_M`] out (the bow 0.75 m off the placard), with the
 //!   obstacle planner off: the bay's fingers are closer than its open-water margin. In, it
-//!   moves on straight ahead or astern (up to [`MAX_SETTLES`] times) while the docked point
-//!   the placard's firmer track gives is more than [`SETTLE_M`] away along the hull.
+//!   moves on straight ahead (up to [`MAX_SETTLES`] times) while the docked point the
+//!   placard's firmer track gives is more than [`SETTLE_M`] ahead along the hull.
 //! - **Docked**: hold for [`DWELL_S`], report, then **leave** astern straight back along the
 //!   hull's axis as far as the approach point is out, keeping the heading (no room to turn),
 //!   and hold there.
@@ -56,7 +56,7 @@ pub const APPROACH_M: f64 = 10.0;
 /// the stern sat on the fingers' line and a few centimetres of tracking error left it out).
 pub const DOCKED_M: f64 = 3.2;
 /// In the bay, the vessel moves on when the docked point the placard's track now gives is
-/// this far ahead or behind, m: the track was placed from afar (ranged 2-3% short or long
+/// more than this far ahead, m: the track was placed from afar (ranged 2-3% short or long
 /// at 20 m), and on seeds 5 and 8 with rendered cameras it firmed up 0.45-1.1 m deeper once
 /// the vessel was in: the stern stayed out past the fingers' tips.
 pub const SETTLE_M: f64 = 0.2;
@@ -584,9 +584,11 @@ impl DockRun {
                 if !plan_finished {
                     return DockStep::Keep;
                 }
-                // In: the placard's track has firmed up from near sightings. Still
-                // [`SETTLE_M`] short of (or past) the docked point it now gives, along the
-                // hull's axis, the vessel moves that far straight ahead (or astern).
+                // In: the placard's track has firmed up from near sightings. Still more than
+                // [`SETTLE_M`] short of the docked point it now gives, along the hull's axis,
+                // the vessel moves that far straight ahead. Past it, it stays: the bow has
+                // 0.75 m to the wall, and a short move astern in a crosswind slid the hull
+                // 0.5 m sideways onto a finger (seed 3 in detections mode).
                 let placard = identify(objects, self.colour, self.symbol);
                 let along = match (placard, self.planned) {
                     (Some(p), Some((_, normal))) => {
@@ -599,18 +601,14 @@ impl DockRun {
                     }
                     _ => 0.0,
                 };
-                if along.abs() > SETTLE_M && self.settles < MAX_SETTLES {
+                if along > SETTLE_M && self.settles < MAX_SETTLES {
                     self.settles += 1;
                     let to = out_from(position, here.yaw_rad, along);
-                    return if along > 0.0 {
-                        DockStep::Go(vec![LocalWaypoint {
-                            north_m: to.north_m,
-                            east_m: to.east_m,
-                            yaw_rad: Some(here.yaw_rad),
-                        }])
-                    } else {
-                        DockStep::Astern(to)
-                    };
+                    return DockStep::Go(vec![LocalWaypoint {
+                        north_m: to.north_m,
+                        east_m: to.east_m,
+                        yaw_rad: Some(here.yaw_rad),
+                    }]);
                 }
                 self.phase = DockPhase::Docked(time_s);
                 DockStep::Keep
@@ -1056,8 +1054,8 @@ mod tests {
 
     /// Seeds 5 and 8 with rendered cameras: the placard's track, placed from afar, firmed up
     /// deeper once the vessel was in, and the stern stayed out past the fingers. In the bay
-    /// the vessel moves on along its axis to the docked point the track now gives, ahead or
-    /// astern, a bounded number of times, and not for a few centimetres.
+    /// the vessel moves on along its axis to the docked point the track now gives, if it is
+    /// ahead, a bounded number of times, and not for a few centimetres.
     #[test]
     fn in_the_bay_it_moves_on_to_where_the_firmer_track_puts_the_docked_point() {
         let enter = |objects: &[TrackedObject]| {
@@ -1097,12 +1095,10 @@ mod tests {
         };
         assert_eq!(run.step(25.0, on, true, &objects), DockStep::Keep);
         assert_eq!(run.phase(), DockPhase::Docked(25.0));
-        // Nearer than planned: astern.
+        // Nearer than planned: it stays (a move astern slides in a crosswind).
         let mut run = enter(&dock());
-        let DockStep::Astern(to) = run.step(20.0, in_bay, true, &deeper(-0.3)) else {
-            panic!("back a little");
-        };
-        assert!((to.north_m - (29.7 - DOCKED_M)).abs() < 1e-9, "{to:?}");
+        assert_eq!(run.step(20.0, in_bay, true, &deeper(-0.3)), DockStep::Keep);
+        assert_eq!(run.phase(), DockPhase::Docked(20.0));
         // Within SETTLE_M: docked where it is.
         let mut run = enter(&dock());
         assert_eq!(run.step(20.0, in_bay, true, &deeper(0.15)), DockStep::Keep);
