@@ -218,29 +218,12 @@ fn the_lut_never_takes_open_water_for_an_object_colour() {
 /// the lamp patterns knew only red, green and blue.)
 #[test]
 fn the_lamp_is_read_in_each_of_its_four_colours() {
-    use nalgebra::Vector3;
-    use vessel::sim::camera_scenes::{CameraScene, light_buoy};
-    let rig = default_rig();
-    let camera = &rig[0];
-    let renderer = Renderer::new(camera.model());
-    let vision = CameraVision::new(camera, &VisionConfig::default());
+    use vessel::sim::camera_scenes::light_buoy;
     for lamp in [Colour::Red, Colour::Green, Colour::Blue, Colour::Yellow] {
         for range in [12.0, 24.0] {
-            let scene = CameraScene {
-                objects: vec![light_buoy(vec![lamp, Colour::Red], range, 0.0)],
-                vessels: Vec::new(),
-                position_ned_m: Vector3::zeros(),
-                rpy_rad: [0.0; 3],
-                // The first colour's second.
-                time_s: 0.3,
-                lighting: Lighting {
-                    time_of_day_h: 12.0,
-                    cloud: 0.2,
-                },
-            };
-            let frame = renderer.render(&scene.scene(), &scene.camera_pose(camera), 3);
-            let mut lut = calibrated_lut(camera);
-            let found = vision.process(&frame.image, &mut lut, 0.0, 0.0).detections;
+            // At 0.3 s: the first colour's second.
+            let (_, found) =
+                long_focus_view(light_buoy(vec![lamp, Colour::Red], range, 0.0), 0.3, 0.2, 3);
             assert!(
                 found
                     .iter()
@@ -260,36 +243,18 @@ fn the_lamp_is_read_in_each_of_its_four_colours() {
 /// the wall, and a docked hull was driven onto it). Seen whole, it is ranged as before.
 #[test]
 fn a_placard_cut_off_by_the_image_edge_keeps_its_bearing_and_goes_unranged() {
-    use nalgebra::Vector3;
     use shared::messages::Symbol;
-    use vessel::sim::camera_scenes::{CameraScene, placard};
-    let rig = default_rig();
-    let camera = &rig[0];
-    let renderer = Renderer::new(camera.model());
-    let vision = CameraVision::new(camera, &VisionConfig::default());
+    use vessel::sim::camera_scenes::placard;
+    let camera = &default_rig()[0];
     let ahead = camera.position_m[0];
     // Camera to board: 3-3.5 m cuts off its top and bottom (under 4 m), 6.5 m not.
     for (from_camera, whole) in [(9.0, true), (6.5, true), (3.5, false), (3.0, false)] {
-        let north = ahead + from_camera;
-        let scene = CameraScene {
-            objects: vec![placard(Colour::Red, Symbol::Cross, north, 0.0, 180.0)],
-            vessels: Vec::new(),
-            position_ned_m: Vector3::zeros(),
-            rpy_rad: [0.0; 3],
-            time_s: 0.0,
-            lighting: Lighting {
-                time_of_day_h: 12.0,
-                cloud: 0.0,
-            },
-        };
-        let frame = renderer.render(&scene.scene(), &scene.camera_pose(camera), 5);
+        let board = placard(Colour::Red, Symbol::Cross, ahead + from_camera, 0.0, 180.0);
+        let (frame, found) = long_focus_view(board, 0.0, 0.0, 5);
         let (u0, v0, u1, v1) = frame.objects[0].bbox.expect("in view");
         let cut = u0 == 0 || v0 == 0 || u1 + 1 >= camera.width || v1 + 1 >= camera.height;
         assert_eq!(cut, !whole, "{from_camera} m: {:?}", frame.objects[0].bbox);
-        let mut lut = calibrated_lut(camera);
-        let found: Vec<_> = vision
-            .process(&frame.image, &mut lut, 0.0, 0.0)
-            .detections
+        let found: Vec<_> = found
             .into_iter()
             .filter(|d| d.class == ObjectClass::Placard)
             .collect();
@@ -311,4 +276,39 @@ fn a_placard_cut_off_by_the_image_edge_keeps_its_bearing_and_goes_unranged() {
             }
         }
     }
+}
+
+/// One object alone in front of the vessel at the origin, level, seen by the long-focus
+/// forward camera at noon under `cloud`, at `time_s`: the frame (with its truth) and what the
+/// pipeline found in it.
+fn long_focus_view(
+    object: vessel::sim::world::WorldObject,
+    time_s: f64,
+    cloud: f64,
+    seed: u64,
+) -> (
+    vessel::sim::render::RenderedFrame,
+    Vec<vessel::vision::pipeline::VisionDetection>,
+) {
+    use nalgebra::Vector3;
+    use vessel::sim::camera_scenes::CameraScene;
+    let camera = &default_rig()[0];
+    let scene = CameraScene {
+        objects: vec![object],
+        vessels: Vec::new(),
+        position_ned_m: Vector3::zeros(),
+        rpy_rad: [0.0; 3],
+        time_s,
+        lighting: Lighting {
+            time_of_day_h: 12.0,
+            cloud,
+        },
+    };
+    let frame =
+        Renderer::new(camera.model()).render(&scene.scene(), &scene.camera_pose(camera), seed);
+    let mut lut = calibrated_lut(camera);
+    let found = CameraVision::new(camera, &VisionConfig::default())
+        .process(&frame.image, &mut lut, 0.0, 0.0)
+        .detections;
+    (frame, found)
 }
