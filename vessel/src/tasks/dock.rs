@@ -15,11 +15,11 @@
 //!   vessel searches: with any placard tracked (whatever its label), it closes to
 //!   [`SURVEY_M`] of the nearest, facing it, where the wide cameras can read the symbols
 //!   (out along the wall's normal once a neighbour places the wall, on the way from the
-//!   vessel before), and waits there [`SURVEY_WAIT_S`]; still not identified, it surveys the next placard
-//!   track, and with none left the places a bay to either side of the last one (the wanted
-//!   bay may be one the cameras have not placed at all). With nothing to survey, it turns on
-//!   the spot in steps of [`SWEEP_STEP_RAD`], holding each for [`SWEEP_DWELL_S`], so the
-//!   long-focus camera sweeps the horizon.
+//!   vessel before), and waits there [`SURVEY_WAIT_S`]; still not identified, it surveys
+//!   the next placard track, and with none left the places a bay to either side of the last
+//!   one (the wanted bay may be one the cameras have not placed at all). With nothing to
+//!   survey, it turns on the spot in steps of [`SWEEP_STEP_RAD`], holding each for
+//!   [`SWEEP_DWELL_S`], so the long-focus camera sweeps the horizon.
 //! - **Approach**: to [`APPROACH_M`] out from the placard along the normal, facing it;
 //!   replanned (at most every [`REPLAN_PERIOD_S`]) when the placard moves by
 //!   [`REPLAN_SHIFT_M`] or the normal turns by [`REPLAN_TURN_RAD`]. Arrived with only the one
