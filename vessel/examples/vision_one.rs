@@ -34,36 +34,16 @@ fn main() -> anyhow::Result<()> {
         ),
         // LAMP=yellow shows that colour first (the frame is at 0.2 s).
         "light" => {
-            let first = std::env::var("LAMP").map_or(Colour::Blue, |c| {
-                Colour::ALL
-                    .into_iter()
-                    .find(|x| x.name() == c)
-                    .unwrap_or(Colour::Blue)
-            });
+            let first = env_colour("LAMP", Colour::Blue);
             light_buoy(vec![first, Colour::Red, Colour::Green], range, 0.0)
         }
         // COLOUR=white is a dock's finger post.
         "totem" => totem(
-            std::env::var("COLOUR").map_or(Colour::Yellow, |c| {
-                Colour::ALL
-                    .into_iter()
-                    .find(|x| x.name() == c)
-                    .unwrap_or(Colour::Yellow)
-            }),
+            env_colour("COLOUR", Colour::Yellow),
             range * yaw.cos(),
             range * yaw.sin(),
         ),
-        _ => WorldObject::buoy(
-            std::env::var("COLOUR").map_or(Colour::Blue, |c| {
-                Colour::ALL
-                    .into_iter()
-                    .find(|x| x.name() == c)
-                    .unwrap_or(Colour::Blue)
-            }),
-            range,
-            0.0,
-            0.5,
-        ),
+        _ => WorldObject::buoy(env_colour("COLOUR", Colour::Blue), range, 0.0, 0.5),
     };
     let scene = CameraScene {
         objects: vec![o],
@@ -100,4 +80,12 @@ fn main() -> anyhow::Result<()> {
         }
     }
     Ok(())
+}
+
+/// The colour named by the environment variable `var`, or `default`.
+fn env_colour(var: &str, default: Colour) -> Colour {
+    std::env::var(var)
+        .ok()
+        .and_then(|c| Colour::ALL.into_iter().find(|x| x.name() == c))
+        .unwrap_or(default)
 }

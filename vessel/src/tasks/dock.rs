@@ -198,6 +198,15 @@ fn out_from(p: NorthEast, normal_rad: f64, metres: f64) -> NorthEast {
     }
 }
 
+/// Go to `point` bow first and hold it, heading `yaw_rad`.
+fn go_to(point: NorthEast, yaw_rad: f64) -> DockStep {
+    DockStep::Go(vec![LocalWaypoint {
+        north_m: point.north_m,
+        east_m: point.east_m,
+        yaw_rad: Some(yaw_rad),
+    }])
+}
+
 /// The wanted placard among `objects`, if identified: its position.
 pub fn identify<'a>(
     objects: impl IntoIterator<Item = &'a TrackedObject> + Clone,
@@ -445,11 +454,10 @@ impl DockRun {
             return DockStep::Keep;
         }
         self.sweep_held_since_s = None;
-        DockStep::Go(vec![LocalWaypoint {
-            north_m: position.north_m,
-            east_m: position.east_m,
-            yaw_rad: Some(crate::kinematics::wrap_angle(here.yaw_rad + SWEEP_STEP_RAD)),
-        }])
+        go_to(
+            position,
+            crate::kinematics::wrap_angle(here.yaw_rad + SWEEP_STEP_RAD),
+        )
     }
 
     /// Survey `target`, a placard track (`tracked`) or the place a bay should be: from
@@ -474,12 +482,7 @@ impl DockRun {
             }
             None => position,
         };
-        let towards = bearing(point, target);
-        DockStep::Go(vec![LocalWaypoint {
-            north_m: point.north_m,
-            east_m: point.east_m,
-            yaw_rad: Some(towards),
-        }])
+        go_to(point, bearing(point, target))
     }
 
     /// Where the cameras should look: while holding for a neighbour, where one would be;
@@ -525,17 +528,10 @@ impl DockRun {
                         || crate::kinematics::wrap_angle(n - normal).abs() > REPLAN_TURN_RAD
                 });
                 let facing = crate::kinematics::wrap_angle(normal + std::f64::consts::PI);
+                let approach = out_from(placard, normal, APPROACH_M);
                 if self.phase == DockPhase::Approach && plan_finished && !moved {
                     let alone = wall.len() < 2;
                     let since = *self.align_since_s.get_or_insert(time_s);
-                    let approach = out_from(placard, normal, APPROACH_M);
-                    let turn_to = |yaw: f64| {
-                        DockStep::Go(vec![LocalWaypoint {
-                            north_m: approach.north_m,
-                            east_m: approach.east_m,
-                            yaw_rad: Some(yaw),
-                        }])
-                    };
                     if alone && time_s - since < ALIGN_WAIT_S {
                         // Look at where a neighbour would be, one side, then the other.
                         let side = if time_s - since < ALIGN_WAIT_S / 2.0 {
@@ -550,21 +546,16 @@ impl DockRun {
                         );
                         if self.looking_aside.is_none_or(|(_, s)| s != side) {
                             self.looking_aside = Some((place, side));
-                            return turn_to(bearing(approach, place));
+                            return go_to(approach, bearing(approach, place));
                         }
                         return DockStep::Keep;
                     }
                     if self.looking_aside.take().is_some() {
                         // Square to the wall again before going in.
-                        return turn_to(facing);
+                        return go_to(approach, facing);
                     }
                     self.phase = DockPhase::Enter;
-                    let docked = out_from(placard, normal, DOCKED_M);
-                    return DockStep::Go(vec![LocalWaypoint {
-                        north_m: docked.north_m,
-                        east_m: docked.east_m,
-                        yaw_rad: Some(facing),
-                    }]);
+                    return go_to(out_from(placard, normal, DOCKED_M), facing);
                 }
                 if !moved || time_s - self.planned_at_s < REPLAN_PERIOD_S {
                     return DockStep::Keep;
@@ -573,12 +564,7 @@ impl DockRun {
                 self.planned_at_s = time_s;
                 self.looking_aside = None;
                 self.phase = DockPhase::Approach;
-                let approach = out_from(placard, normal, APPROACH_M);
-                DockStep::Go(vec![LocalWaypoint {
-                    north_m: approach.north_m,
-                    east_m: approach.east_m,
-                    yaw_rad: Some(facing),
-                }])
+                go_to(approach, facing)
             }
             DockPhase::Enter => {
                 if !plan_finished {
@@ -603,12 +589,7 @@ impl DockRun {
                 };
                 if along > SETTLE_M && self.settles < MAX_SETTLES {
                     self.settles += 1;
-                    let to = out_from(position, here.yaw_rad, along);
-                    return DockStep::Go(vec![LocalWaypoint {
-                        north_m: to.north_m,
-                        east_m: to.east_m,
-                        yaw_rad: Some(here.yaw_rad),
-                    }]);
+                    return go_to(out_from(position, here.yaw_rad, along), here.yaw_rad);
                 }
                 self.phase = DockPhase::Docked(time_s);
                 DockStep::Keep
