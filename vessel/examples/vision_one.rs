@@ -1,4 +1,5 @@
-//! Debug one object: `cargo run -p vessel --example vision_one -- KIND RANGE`.
+//! Debug one object: `cargo run -p vessel --example vision_one -- KIND RANGE [FACING ROLL YAW]`.
+//! `HOUR`, `CLOUD` and `SEED` (the renderer's) set the light and the water's noise.
 
 use nalgebra::Vector3;
 use shared::messages::{Colour, Symbol};
@@ -53,11 +54,15 @@ fn main() -> anyhow::Result<()> {
         time_s: 0.2,
         lighting: Lighting {
             time_of_day_h: std::env::var("HOUR").map_or(Ok(12.0), |h| h.parse())?,
-            cloud: 0.0,
+            cloud: std::env::var("CLOUD").map_or(Ok(0.0), |c| c.parse())?,
         },
     };
     let mut lut = calibrated_lut(cam);
-    let frame = Renderer::new(cam.model()).render(&scene.scene(), &scene.camera_pose(cam), 1);
+    let frame = Renderer::new(cam.model()).render(
+        &scene.scene(),
+        &scene.camera_pose(cam),
+        std::env::var("SEED").map_or(Ok(1), |s| s.parse())?,
+    );
     frame.image.save("/tmp/one.png")?;
     println!("truth {:?}", frame.objects);
     let v = CameraVision::new(cam, &VisionConfig::default());
