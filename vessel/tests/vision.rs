@@ -278,33 +278,6 @@ fn a_placard_cut_off_by_the_image_edge_keeps_its_bearing_and_goes_unranged() {
     }
 }
 
-/// Under cloud the water about the horizon takes the white label, and the board's rows below
-/// the horizon ran on across the image: the fit explained half the board's edge points, and
-/// the placard was not found. Rows that run past both of the board's sides do not count for
-/// or against it now. Its lower half went into a blob that wandered off over the water, so
-/// only the symbol's upper half is read, and its shape is not checked here.
-#[test]
-fn a_placard_against_white_labelled_water_under_cloud_is_found_and_ranged() {
-    use shared::messages::Symbol;
-    use vessel::sim::camera_scenes::placard;
-    let camera = &default_rig()[0];
-    let from_camera = 9.0 - camera.position_m[0];
-    let board = placard(Colour::Red, Symbol::Cross, 9.0, 0.0, 180.0);
-    let (_, found) = long_focus_view(board, 0.0, 0.2, 5);
-    let placards: Vec<_> = found
-        .iter()
-        .filter(|d| d.class == ObjectClass::Placard && d.colour == Colour::Red)
-        .collect();
-    assert_eq!(placards.len(), 1, "{found:?}");
-    let d = placards[0];
-    assert!(d.bearing_rad.abs() < 0.02, "{}", d.bearing_rad);
-    let r = d.range.as_ref().expect("ranged").range_m;
-    assert!(
-        (r - from_camera).abs() <= 0.05 * from_camera,
-        "ranged {r} m, {from_camera} m off"
-    );
-}
-
 /// One object alone in front of the vessel at the origin, level, seen by the long-focus
 /// forward camera at noon under `cloud`, at `time_s`: the frame (with its truth) and what the
 /// pipeline found in it.

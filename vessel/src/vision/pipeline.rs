@@ -916,7 +916,7 @@ impl CameraVision {
                 ObjectClass::Placard,
                 colour_of(symbol_label)?,
                 Some(symbol_shape(&symbol_rows)),
-                board_confidence(&fit, &segments, 3.0 * d)?,
+                fit.inlier_fraction(),
                 (m.left, m.right, m.top, m.bottom),
                 Point::new((m.left + m.right) / 2.0, (m.top + m.bottom) / 2.0),
                 m.bottom,
@@ -1190,32 +1190,6 @@ impl CameraVision {
 
 /// How far a scan line runs from its seed each way, pixels.
 const MAX_SCAN_PX: i32 = 600;
-
-/// A board's confidence: the share of its edge points the fitted rectangle explains, not
-/// counting rows that run past both of its sides by more than `margin`. Such a row crossed
-/// water or sky that takes the white label (a cloud's reflection about the horizon): the
-/// board's sides are not seen there, so its ends are neither for nor against the fit. `None`
-/// when over half of the rows ran through, which leaves the board's sides to guesswork.
-fn board_confidence(
-    fit: &ransac::Fit<ransac::Rect>,
-    segments: &[Segment],
-    margin: f64,
-) -> Option<f64> {
-    let m = fit.model;
-    let (mut explained, mut counted, mut rows, mut through) = (0usize, 0usize, 0usize, 0usize);
-    // The fit's points are the segments' two ends, in order.
-    for (s, ends) in segments.iter().zip(fit.inliers.chunks(2)) {
-        let runs_through =
-            s.is_row() && s.a.x.min(s.b.x) < m.left - margin && s.a.x.max(s.b.x) > m.right + margin;
-        rows += usize::from(s.is_row());
-        through += usize::from(runs_through);
-        if !runs_through {
-            counted += ends.len();
-            explained += ends.iter().filter(|i| **i).count();
-        }
-    }
-    (2 * through <= rows && counted > 0).then(|| explained as f64 / counted as f64)
-}
 
 /// The labels a pattern pairs with `target`: white with a symbol's colours and back, a lamp's
 /// colours with the black post and back.
