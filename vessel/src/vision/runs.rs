@@ -10,8 +10,10 @@
 //!   edge jitter and are split between them, unless together they are longer than the noise
 //!   length: then they are texture (speckled water beside a buoy) and become background, so
 //!   that the buoy's edge stays where it is (splitting them moved buoy edges by up to 4 px
-//!   and cost one in twenty buoys its circle fit); short runs at either end join their
-//!   neighbour.
+//!   and cost one in twenty buoys its circle fit), unless one label covers two thirds of
+//!   them and neither neighbour has it: a board's white margin between the water and its
+//!   symbol, a few pixels wide and dotted with pixels no colour owns, stays white; short runs
+//!   at either end join their neighbour.
 //!   Repeated until nothing changes, then adjacent runs of one label merge.
 //! - patterns: on the cleaned string, sequences that mark an object by their arrangement rather
 //!   than one colour: a coloured run between two white runs along a row is a placard's symbol
@@ -60,6 +62,33 @@ pub fn encode(labels: &[Label], offset: u32) -> Vec<Run> {
     }
     out
 }
+
+/// The label of a stretch of short runs (texture): the one that covers at least
+/// `SPECKLED_SHARE` of it, or background. A board's white margin a few pixels wide, dotted with
+/// a pixel or two that no colour owns, is white; speckled water, where glints are a few pixels
+/// in ten, is background.
+fn speckled_label(runs: &[Run]) -> Label {
+    let total: u32 = runs.iter().map(|r| r.len).sum();
+    let mut best = (0, 0u32);
+    for r in runs.iter().filter(|r| r.label != 0) {
+        let n: u32 = runs
+            .iter()
+            .filter(|s| s.label == r.label)
+            .map(|s| s.len)
+            .sum();
+        if n > best.1 {
+            best = (r.label, n);
+        }
+    }
+    if f64::from(best.1) >= SPECKLED_SHARE * f64::from(total) {
+        best.0
+    } else {
+        0
+    }
+}
+
+/// The share of a texture stretch one label must cover for the stretch to take it.
+const SPECKLED_SHARE: f64 = 2.0 / 3.0;
 
 /// What a pattern marks.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -178,11 +207,21 @@ impl RunFilter {
                 let start = runs[i].start;
                 let end = runs[j - 1].end();
                 // Many short runs in a row are texture (speckled water), not an edge's
-                // jitter: they are background, and neither neighbour grows into them.
+                // jitter: they are background, and neither neighbour grows into them. Mostly
+                // one colour that neither neighbour has, they are that colour (a board's
+                // dotted margin between the water and its symbol); a neighbour of that colour
+                // would grow into them, and its edge move out over the speckle.
                 let beside_long = !out.is_empty() || j < runs.len();
                 if beside_long && end - start > TEXTURE_FACTOR * self.noise_len.max(1) {
+                    let speckled = speckled_label(&runs[i..j]);
+                    let beside = |r: Option<&Run>| r.is_some_and(|r| r.label == speckled);
+                    let label = if beside(out.last()) || beside(runs.get(j)) {
+                        0
+                    } else {
+                        speckled
+                    };
                     out.push(Run {
-                        label: 0,
+                        label,
                         start,
                         len: end - start,
                     });
@@ -335,6 +374,48 @@ mod tests {
         ]);
         let clean = RunFilter::new(2).clean(&encode(&labels, 0));
         assert_eq!(shape(&clean), vec![(yellow, 20), (0, 9), (white, 10)]);
+    }
+
+    #[test]
+    fn a_board_margin_dotted_with_unlabelled_pixels_stays_white_around_its_symbol() {
+        let (green, white) = (label_of(Colour::Green), label_of(Colour::White));
+        let f = RunFilter::new(2);
+        // A board 30 m off: 5 px of white either side of the symbol, each dotted with pixels
+        // no colour owns. As texture made background, the row lost its pattern.
+        let labels = line(&[
+            (0, 20),
+            (white, 2),
+            (0, 1),
+            (white, 2),
+            (green, 16),
+            (white, 2),
+            (0, 1),
+            (white, 2),
+            (0, 20),
+        ]);
+        let clean = f.clean(&encode(&labels, 0));
+        assert_eq!(
+            shape(&clean),
+            vec![(0, 20), (white, 5), (green, 16), (white, 5), (0, 20)]
+        );
+        assert_eq!(f.row_patterns(&clean).len(), 1);
+        // Glints on the water, a few pixels in ten, stay background.
+        let water = line(&[
+            (0, 20),
+            (white, 1),
+            (0, 2),
+            (white, 1),
+            (0, 2),
+            (white, 2),
+            (0, 2),
+            (green, 16),
+        ]);
+        let clean = f.clean(&encode(&water, 0));
+        assert_eq!(shape(&clean), vec![(0, 30), (green, 16)]);
+        // Mostly white speckle beside the board's edge is background: the edge stays.
+        let edge = line(&[(0, 20), (white, 20), (0, 1), (white, 2), (0, 1), (white, 2)]);
+        let clean = f.clean(&encode(&edge, 0));
+        assert_eq!(shape(&clean), vec![(0, 20), (white, 20), (0, 6)]);
     }
 
     #[test]
