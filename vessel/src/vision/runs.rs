@@ -68,23 +68,15 @@ pub fn encode(labels: &[Label], offset: u32) -> Vec<Run> {
 /// a pixel or two that no colour owns, is white; speckled water, where glints are a few pixels
 /// in ten, is background.
 fn speckled_label(runs: &[Run]) -> Label {
-    let total: u32 = runs.iter().map(|r| r.len).sum();
-    let mut best = (0, 0u32);
-    for r in runs.iter().filter(|r| r.label != 0) {
-        let n: u32 = runs
-            .iter()
-            .filter(|s| s.label == r.label)
-            .map(|s| s.len)
-            .sum();
-        if n > best.1 {
-            best = (r.label, n);
-        }
+    let mut pixels = [0u32; 256];
+    for r in runs {
+        pixels[usize::from(r.label)] += r.len;
     }
-    if f64::from(best.1) >= SPECKLED_SHARE * f64::from(total) {
-        best.0
-    } else {
-        0
-    }
+    let total: u32 = pixels.iter().sum();
+    // Over half the stretch: at most one label can cover that much.
+    (1..=Label::MAX)
+        .find(|&l| f64::from(pixels[usize::from(l)]) >= SPECKLED_SHARE * f64::from(total))
+        .unwrap_or(0)
 }
 
 /// The share of a texture stretch one label must cover for the stretch to take it.
