@@ -170,13 +170,18 @@ impl RestToRest {
 
 /// A move over `length` that starts at speed `start_speed` (a plan replacing one the vessel
 /// is already moving along) and ends at rest: a sin² acceleration pulse from the start speed
-/// up to the peak, a cruise, and the same pulse down to rest as [`RestToRest`] ends.
+/// up to the peak, a cruise, and a pulse down to rest as [`RestToRest`] ends. No pulse is
+/// shorter than [`MIN_RAMP_S`]: a gain in speed that would take less is not made (the move
+/// holds the speed it has), and a stop from so low a speed decelerates more gently.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct FromSpeed {
     length: f64,
     start_speed: f64,
     peak_speed: f64,
-    accel: f64,
+    /// The up pulse's peak acceleration, m/s².
+    up_accel: f64,
+    /// The down pulse's peak deceleration, m/s².
+    down_accel: f64,
     /// The pulse from the start speed to the peak, s (0 when the start is the peak).
     up_s: f64,
     cruise_s: f64,
@@ -185,27 +190,38 @@ pub struct FromSpeed {
 }
 
 impl FromSpeed {
-    /// The fastest such move with speed ≤ `max_speed` and acceleration ≤ `max_accel`, or
-    /// `None` when `length` is too short to stop in from `start_speed` within the limit.
+    /// The fastest such move with speed ≤ `max_speed`, acceleration ≤ `max_accel` and no
+    /// pulse shorter than [`MIN_RAMP_S`], or `None` when `length` is too short to stop in
+    /// from `start_speed` within the limits.
     pub fn new(length: f64, start_speed: f64, max_speed: f64, max_accel: f64) -> Option<Self> {
         let start_speed = start_speed.clamp(0.0, max_speed);
-        // Up from v0 to v covers (v² − v0²)/A, down from v to rest v²/A.
-        if !(length.is_finite() && length > start_speed * start_speed / max_accel) {
+        // A pulse from v to rest lasts T = max(2v/A, T_min) and covers vT/2.
+        let down_s = |v: f64| (2.0 * v / max_accel).max(MIN_RAMP_S);
+        if !(length.is_finite() && length > start_speed * down_s(start_speed) / 2.0) {
             return None;
         }
-        let peak_speed = max_speed
+        // Up from v0 to v at A covers (v² − v0²)/A, down from v to rest v²/A.
+        let mut peak_speed = max_speed
             .min(((length * max_accel + start_speed * start_speed) / 2.0).sqrt())
             .max(start_speed);
+        let mut up_s = 2.0 * (peak_speed - start_speed) / max_accel;
+        if up_s < MIN_RAMP_S {
+            // A gain of under A·T_min/2: hold the start speed instead. An up pulse exists
+            // only with v ≥ v0 + A·T_min/2, so then the down pulse is 2v/A, at A.
+            (peak_speed, up_s) = (start_speed, 0.0);
+        }
         let up_m = (peak_speed * peak_speed - start_speed * start_speed) / max_accel;
-        let down_m = peak_speed * peak_speed / max_accel;
+        let down_s = down_s(peak_speed);
+        let down_m = peak_speed * down_s / 2.0;
         Some(Self {
             length,
             start_speed,
             peak_speed,
-            accel: max_accel,
-            up_s: 2.0 * (peak_speed - start_speed) / max_accel,
+            up_accel: max_accel,
+            down_accel: 2.0 * peak_speed / down_s,
+            up_s,
             cruise_s: ((length - up_m - down_m) / peak_speed).max(0.0),
-            down_s: 2.0 * peak_speed / max_accel,
+            down_s,
         })
     }
 
@@ -214,9 +230,9 @@ impl FromSpeed {
         self.up_s + self.cruise_s + self.down_s
     }
 
-    /// (s, ṡ, s̈) of a pulse of length `big_t` from speed `v0` at `t` in [0, T].
-    fn pulse(&self, v0: f64, big_t: f64, t: f64) -> (f64, f64, f64) {
-        let a = self.accel;
+    /// (s, ṡ, s̈) of a pulse of length `big_t` and peak acceleration `a` from speed `v0` at
+    /// `t` in [0, T].
+    fn pulse(v0: f64, a: f64, big_t: f64, t: f64) -> (f64, f64, f64) {
         let w = 2.0 * std::f64::consts::PI / big_t;
         let (sin, cos) = (w * t).sin_cos();
         (
@@ -234,9 +250,9 @@ impl FromSpeed {
             return (self.length, 0.0, 0.0);
         }
         if t < self.up_s {
-            return self.pulse(self.start_speed, self.up_s, t);
+            return Self::pulse(self.start_speed, self.up_accel, self.up_s, t);
         }
-        let up_m = (self.peak_speed.powi(2) - self.start_speed.powi(2)) / self.accel;
+        let up_m = (self.peak_speed.powi(2) - self.start_speed.powi(2)) / self.up_accel;
         if t <= self.up_s + self.cruise_s {
             return (
                 up_m + self.peak_speed * (t - self.up_s),
@@ -244,7 +260,7 @@ impl FromSpeed {
                 0.0,
             );
         }
-        let (s, v, a) = self.pulse(0.0, self.down_s, end - t);
+        let (s, v, a) = Self::pulse(0.0, self.down_accel, self.down_s, end - t);
         (self.length - s, v, -a)
     }
 }
@@ -854,6 +870,18 @@ mod tests {
         assert!((short.sample(short.duration_s() - 1e-9).0 - 10.0).abs() < 1e-9);
         // No room to stop from 1.5 m/s in 10 m at 0.2 m/s² (it needs 11.25 m).
         assert_eq!(FromSpeed::new(10.0, 1.5, 1.5, 0.2), None);
+        // Room for a gain of 0.01 m/s only, whose pulse would last 0.1 s: the move holds
+        // 1 m/s for the 0.2 m beyond its 5 m stop instead.
+        let hold = FromSpeed::new(5.2, 1.0, 1.5, 0.2).expect("room to stop");
+        assert_eq!((hold.peak_speed, hold.up_s), (1.0, 0.0));
+        assert!((hold.cruise_s - 0.2).abs() < 1e-9 && hold.down_s == 10.0);
+        // From 5 cm/s the stop would last 0.5 s at 0.2 m/s²: it lasts T_min, at 0.1 m/s²,
+        // over 2.5 cm.
+        let creep = FromSpeed::new(0.03, 0.05, 1.5, 0.2).expect("room to stop");
+        assert_eq!((creep.down_s, creep.up_s), (MIN_RAMP_S, 0.0));
+        assert!((creep.down_accel - 0.1).abs() < 1e-12 && (creep.cruise_s - 0.1).abs() < 1e-9);
+        assert!((creep.sample(creep.duration_s() - 1e-9).0 - 0.03).abs() < 1e-9);
+        assert_eq!(FromSpeed::new(0.02, 0.05, 1.5, 0.2), None);
     }
 
     #[test]
@@ -965,6 +993,9 @@ mod tests {
                 // shortest blends, steps to zero where it ends, which the trapezoid rule sees
                 // as up to J·dt²/8 ≈ 4e-5 in one step.
                 prop_assert!(((r.q_dot - prev.q_dot) - (r.q_ddot + prev.q_ddot) * dt / 2.0).norm() < 5e-5, "q̈ is not dq̇/dt at {time}");
+                // Along the line, jerk at most πA/T_min, as from rest.
+                let jerk = (r.q_ddot - prev.q_ddot).xy().norm() / dt;
+                prop_assert!(jerk <= std::f64::consts::PI * limits.max_accel_mps2 / MIN_RAMP_S * 1.01, "jerk {jerk} at {time}");
                 prev = r;
                 time += dt;
             }
