@@ -290,14 +290,41 @@ fn long_focus_view(
     vessel::sim::render::RenderedFrame,
     Vec<vessel::vision::pipeline::VisionDetection>,
 ) {
+    let camera = &default_rig()[0];
+    camera_view(
+        vec![object],
+        0,
+        0.0,
+        time_s,
+        cloud,
+        seed,
+        calibrated_lut(camera),
+    )
+}
+
+/// `objects` about the vessel at the origin, level, heading `heading_rad`, seen by camera
+/// `index` of the rig at noon under `cloud`, at `time_s`, with `lut`: the frame and what the
+/// pipeline found in it.
+fn camera_view(
+    objects: Vec<vessel::sim::world::WorldObject>,
+    index: usize,
+    heading_rad: f64,
+    time_s: f64,
+    cloud: f64,
+    seed: u64,
+    mut lut: vessel::vision::lut::ColourLut,
+) -> (
+    vessel::sim::render::RenderedFrame,
+    Vec<vessel::vision::pipeline::VisionDetection>,
+) {
     use nalgebra::Vector3;
     use vessel::sim::camera_scenes::CameraScene;
-    let camera = &default_rig()[0];
+    let camera = &default_rig()[index];
     let scene = CameraScene {
-        objects: vec![object],
+        objects,
         vessels: Vec::new(),
         position_ned_m: Vector3::zeros(),
-        rpy_rad: [0.0; 3],
+        rpy_rad: [0.0, 0.0, heading_rad],
         time_s,
         lighting: Lighting {
             time_of_day_h: 12.0,
@@ -306,9 +333,133 @@ fn long_focus_view(
     };
     let frame =
         Renderer::new(camera.model()).render(&scene.scene(), &scene.camera_pose(camera), seed);
-    let mut lut = calibrated_lut(camera);
     let found = CameraVision::new(camera, &VisionConfig::default())
         .process(&frame.image, &mut lut, 0.0, 0.0)
         .detections;
     (frame, found)
+}
+
+/// Camera `index`'s LUT as a vessel's would be after a while on the water: calibrated, then
+/// extended by the pipeline over `frames` random scenes at noon under `cloud` (a calibrated
+/// LUT alone still takes much of the water and the sky by the horizon for white, and finds
+/// neither a board nor a post against them).
+fn seasoned_lut(index: usize, cloud: f64, frames: u64) -> vessel::vision::lut::ColourLut {
+    let camera = &default_rig()[index];
+    let renderer = Renderer::new(camera.model());
+    let vision = CameraVision::new(camera, &VisionConfig::default());
+    let mut lut = calibrated_lut(camera);
+    let lighting = Lighting {
+        time_of_day_h: 12.0,
+        cloud,
+    };
+    for f in 0..frames {
+        let s = random_scene(1000 + f, camera, lighting);
+        let frame = renderer.render(&s.scene(), &s.camera_pose(camera), f);
+        vision.process(&frame.image, &mut lut, s.rpy_rad[0], s.rpy_rad[1]);
+    }
+    lut
+}
+
+/// The dock's finger posts (white, 0.3 m by 1 m, no symbol) are found as white totems and
+/// ranged, from the bay's axis 20 m and 16 m out (the long-focus camera) and from the approach
+/// point 10 m out (the bow cameras), beside the bay's placard, with the sun behind the
+/// vessel, abeam and ahead of it; the placard, where it is found, is still a placard.
+#[test]
+fn a_docks_white_finger_posts_are_found_and_ranged_beside_its_placard() {
+    use shared::messages::Symbol;
+    use vessel::sim::camera_scenes::placard;
+    use vessel::sim::world::{ObjectKind, WorldObject};
+    let rig = default_rig();
+    let mut luts = std::collections::HashMap::new();
+    for heading in [180.0f64, 90.0, 0.0] {
+        let heading_rad = heading.to_radians();
+        // Body frame (ahead, to starboard) to north, east.
+        let world = |(x, y): (f64, f64)| {
+            let (s, c) = heading_rad.sin_cos();
+            (x * c - y * s, x * s + y * c)
+        };
+        let post = |at: (f64, f64)| {
+            let (n, e) = world(at);
+            WorldObject {
+                kind: ObjectKind::Totem,
+                height_m: Some(1.0),
+                ..WorldObject::buoy(Colour::White, n, e, 0.15)
+            }
+        };
+        for (out_m, cloud) in [(20.0, 0.0f64), (20.0, 0.2), (16.0, 0.2), (10.0, 0.2)] {
+            // The wall `out_m` ahead of the vessel, the bay opening towards it; its fingers'
+            // tips 6 m out, 2.5 m either side of the axis.
+            let tips = [(out_m - 6.0, -2.5), (out_m - 6.0, 2.5)];
+            let (n, e) = world((out_m, 0.0));
+            let mut objects = vec![placard(
+                Colour::Green,
+                Symbol::Triangle,
+                n,
+                e,
+                heading + 180.0,
+            )];
+            objects.extend(tips.iter().map(|&at| post(at)));
+            // The long-focus camera sees both from 16 m and more; nearer, each bow camera one.
+            let cameras: Vec<usize> = if out_m >= 16.0 { vec![0] } else { vec![1, 2] };
+            let mut seen = Vec::new();
+            let case = format!("heading {heading}°, {out_m} m, cloud {cloud}");
+            for &index in &cameras {
+                let camera = &rig[index];
+                let lut = luts
+                    .entry((index, cloud.to_bits()))
+                    .or_insert_with(|| seasoned_lut(index, cloud, 12))
+                    .clone();
+                let (_, found) =
+                    camera_view(objects.clone(), index, heading_rad, 0.0, cloud, 7, lut);
+                for d in &found {
+                    eprintln!(
+                        "{case}, camera {index}: {:?} {:?} bearing {:.3} range {:?}",
+                        d.class,
+                        d.colour,
+                        d.bearing_rad,
+                        d.range.as_ref().map(|r| r.range_m)
+                    );
+                }
+                // Bearing and range from the camera, body frame.
+                let from = |(x, y): (f64, f64)| {
+                    let (dx, dy) = (x - camera.position_m[0], y - camera.position_m[1]);
+                    (dy.atan2(dx), dx.hypot(dy))
+                };
+                for &at in &tips {
+                    let (bearing, range) = from(at);
+                    if (bearing - camera.yaw_deg.to_radians()).abs()
+                        > camera.horizontal_fov_deg.to_radians() / 2.0 - 0.05
+                    {
+                        continue;
+                    }
+                    let d = found
+                        .iter()
+                        .find(|d| {
+                            d.class == ObjectClass::Totem && (d.bearing_rad - bearing).abs() < 0.02
+                        })
+                        .unwrap_or_else(|| panic!("{case}: no post at {at:?} ({found:?})"));
+                    assert_eq!(d.colour, Colour::White);
+                    let r = d.range.as_ref().expect("ranged").range_m;
+                    assert!(
+                        (r - range).abs() <= 0.08 * range,
+                        "{case}: post at {range:.2} m ranged {r:.2}"
+                    );
+                    seen.push(at);
+                }
+                // Nothing else is taken for a post, and the placard keeps its class.
+                let posts = found.iter().filter(|d| d.class == ObjectClass::Totem);
+                assert!(posts.count() <= 2, "{case}: {found:?}");
+                assert!(
+                    found
+                        .iter()
+                        .filter(|d| d.class == ObjectClass::Placard)
+                        .all(|d| d.colour == Colour::Green && d.symbol == Some(Symbol::Triangle)),
+                    "{case}: {found:?}"
+                );
+            }
+            seen.sort_by(|a, b| a.1.total_cmp(&b.1));
+            seen.dedup();
+            assert_eq!(seen, tips.to_vec(), "{case}: both posts");
+        }
+    }
 }

@@ -68,6 +68,8 @@ pub struct VisionConfig {
     pub totem_radius_m: f64,
     /// Totem height above the water, m.
     pub totem_height_m: f64,
+    /// A white post's radius, m (the dock's finger posts: white totems, as tall as totems).
+    pub post_radius_m: f64,
     /// Placard half-width, m.
     pub placard_half_width_m: f64,
     /// Placard top edge above the water, m.
@@ -98,6 +100,7 @@ impl Default for VisionConfig {
             buoy_radii_m: vec![0.25, 0.4, 0.5, 0.75],
             totem_radius_m: 0.23,
             totem_height_m: 1.0,
+            post_radius_m: 0.15,
             placard_half_width_m: 0.6,
             placard_top_m: 2.0,
             lamp_radius_m: 0.2,
@@ -122,6 +125,7 @@ impl VisionConfig {
                 ("attitude_sigma_deg", self.attitude_sigma_deg),
                 ("totem_radius_m", self.totem_radius_m),
                 ("totem_height_m", self.totem_height_m),
+                ("post_radius_m", self.post_radius_m),
                 ("placard_half_width_m", self.placard_half_width_m),
                 ("placard_top_m", self.placard_top_m),
                 ("lamp_radius_m", self.lamp_radius_m),
@@ -144,8 +148,12 @@ impl VisionConfig {
         Ok(())
     }
 
-    fn geometries(&self, class: ObjectClass) -> Vec<Geometry> {
+    fn geometries(&self, class: ObjectClass, colour: Colour) -> Vec<Geometry> {
         match class {
+            ObjectClass::Totem if colour == Colour::White => vec![Geometry::Cylinder {
+                radius_m: self.post_radius_m,
+                height_m: self.totem_height_m,
+            }],
             ObjectClass::Buoy => self
                 .buoy_radii_m
                 .iter()
@@ -427,6 +435,146 @@ impl Classifier<'_> {
         self.lut
             .classify(self.image.get_pixel(u as u32, v as u32).0)
     }
+
+    /// How far white goes from (u, v) in steps of (du, dv), up to `limit` pixels, bridging
+    /// gaps of up to [`POST_GAP_PX`]: the last white pixel's distance (0 if none), and how
+    /// many of the pixels up to it are white. It stops early where under [`POST_SOLID`] of
+    /// them are (speckle, not a post).
+    fn white_reach(&self, u: i32, v: i32, (du, dv): (i32, i32), limit: i32) -> (i32, i32) {
+        let (w, h) = (self.image.width() as i32, self.image.height() as i32);
+        let white = label_of(Colour::White);
+        let (mut k, mut last, mut quiet, mut solid) = (0, 0, 0, 0);
+        while quiet <= POST_GAP_PX && k < limit {
+            k += 1;
+            let (x, y) = (u + du * k, v + dv * k);
+            if x < 0 || y < 0 || x >= w || y >= h {
+                break;
+            }
+            if self.at(x, y) == white {
+                (last, quiet, solid) = (k, 0, solid + 1);
+                continue;
+            }
+            quiet += 1;
+            if k >= 2 * POST_MIN_PX && f64::from(solid) < POST_SOLID * f64::from(k) {
+                break;
+            }
+        }
+        (last, solid)
+    }
+
+    /// The white run along row `v` through (u, v), if (u, v) is white and the run solid
+    /// ([`POST_SOLID`]) and at most [`POST_MAX_PX`] wide: its first and last pixel.
+    fn white_run(&self, u: i32, v: i32) -> Option<(i32, i32)> {
+        self.white_extent(u, v)
+            .and_then(|(lo, hi, post)| post.then_some((lo, hi)))
+    }
+
+    /// How far the white along row `v` runs from (u, v), if (u, v) is white: its first and
+    /// last pixel, and whether it is solid ([`POST_SOLID`]) and under [`POST_MAX_PX`] wide.
+    fn white_extent(&self, u: i32, v: i32) -> Option<(i32, i32, bool)> {
+        let w = self.image.width() as i32;
+        if !(0..w).contains(&u) || self.at(u, v) != label_of(Colour::White) {
+            return None;
+        }
+        let (left, a) = self.white_reach(u, v, (-1, 0), POST_MAX_PX);
+        let (right, b) = self.white_reach(u, v, (1, 0), POST_MAX_PX - left);
+        let wide = left + right + 1;
+        let post = wide < POST_MAX_PX && f64::from(a + b + 1) >= POST_SOLID * f64::from(wide);
+        Some((u - left, u + right, post))
+    }
+
+    /// How far solid white goes up and down from (u, v), up to `limit` pixels in all.
+    fn white_height(&self, u: i32, v: i32, limit: i32) -> (i32, i32) {
+        let (up, _) = self.white_reach(u, v, (0, -1), limit);
+        let (down, _) = self.white_reach(u, v, (0, 1), limit - up);
+        (up, down)
+    }
+
+    /// A white post through (u, v), met by a ground row: white at least [`POST_MIN_PX`] and
+    /// under [`POST_MAX_PX`] wide, no symbol colour beside it (that is a board's margin), and
+    /// as tall as [`POST_MIN_ASPECT`] times its width. Its rows go up and down from the seed
+    /// while each overlaps the last and stays within [`POST_SPREAD`] of the seed's width:
+    /// a wider one has run out into speckled water (the board's scan, which bridges wider
+    /// gaps, grew a post's rows 300 px across it), and is skipped, as is a row with no white
+    /// there, up to [`POST_GAP_PX`] of them in a row (a scan that stopped at the first such
+    /// row found the lower half of a post, and another seed its whole, ranged 15% apart).
+    /// Columns at eighths of the seed row.
+    ///
+    /// Not a post: `Err` with the box of white it measured, if it got that far (later seeds
+    /// in it need not be tried: a WAM-V's grey hull holds dozens).
+    fn scan_post(&self, u: i32, v: i32) -> Result<Blob, Option<(i32, i32, i32, i32)>> {
+        let (w, h) = (self.image.width() as i32, self.image.height() as i32);
+        // Cheapest first: the white at the seed is as tall as the shortest post is.
+        let (up, down) = self.white_height(u, v, POST_MIN_TALL_PX);
+        if up + down + 1 < POST_MIN_TALL_PX {
+            return Err(None);
+        }
+        let (lo, hi, post) = self.white_extent(u, v).ok_or(None)?;
+        let measured = Some((lo, v - up, hi, v + down));
+        let wide = hi - lo + 1;
+        if !post || wide < POST_MIN_PX {
+            return Err(measured);
+        }
+        let signal = [Colour::Red, Colour::Green, Colour::Blue].map(label_of);
+        let beside = |x: i32| (0..w).contains(&x) && signal.contains(&self.at(x, v));
+        if (1..=POST_GAP_PX + 1).any(|k| beside(lo - k) || beside(hi + k)) {
+            return Err(measured);
+        }
+        let tall = (POST_MIN_ASPECT * wide).max(POST_MIN_TALL_PX);
+        let (up, down) = self.white_height(u, v, tall);
+        if up + down + 1 < tall {
+            return Err(Some((lo, v - up, hi, v + down)));
+        }
+        let row = |(a, b): (i32, i32), y: i32| Segment {
+            a: Point::new(f64::from(a), f64::from(y) + 0.5),
+            b: Point::new(f64::from(b + 1), f64::from(y) + 0.5),
+        };
+        let mut blob = Blob {
+            label: label_of(Colour::White),
+            rows: vec![row((lo, hi), v)],
+            ..Blob::default()
+        };
+        let widest = f64::from(wide) * POST_SPREAD;
+        for dir in [-1, 1] {
+            let (mut a, mut b) = (lo, hi);
+            let (mut y, mut missed) = (v + dir, 0);
+            // Up to POST_GAP_PX rows in a row may be missing or too wide (run out into
+            // speckle): those are skipped, not the end of the post.
+            while (0..h).contains(&y) && missed <= POST_GAP_PX {
+                let quarter = (b - a) / 4;
+                let run = [(a + b) / 2, a + quarter, b - quarter]
+                    .into_iter()
+                    .find_map(|x| self.white_run(x, y))
+                    .filter(|&(ra, rb)| f64::from(rb - ra + 1) <= widest && rb >= a && ra <= b);
+                y += dir;
+                let Some((ra, rb)) = run else {
+                    missed += 1;
+                    continue;
+                };
+                blob.rows.push(row((ra, rb), y - dir));
+                (a, b, missed) = (ra, rb, 0);
+            }
+        }
+        // Columns no longer than the rows reach, and a few pixels.
+        let (_, top, _, bottom) = blob.bbox();
+        let (above, below) = (v - top as i32 + 3, bottom as i32 - v + 3);
+        for k in 1..8 {
+            let x = lo + wide * k / 8;
+            let (up, _) = self.white_reach(x, v, (0, -1), above);
+            let (down, _) = self.white_reach(x, v, (0, 1), below);
+            if self.at(x, v) == blob.label {
+                blob.columns.push(Segment {
+                    a: Point::new(f64::from(x) + 0.5, f64::from(v - up)),
+                    b: Point::new(f64::from(x) + 0.5, f64::from(v + down + 1)),
+                });
+            }
+        }
+        if post_shaped(&blob) {
+            return Ok(blob);
+        }
+        let (a, t, b, bt) = blob.bbox();
+        Err(Some((a as i32, t as i32, b as i32, bt as i32)))
+    }
 }
 
 /// A camera's vision: its model, mount, sample pattern and run filter.
@@ -501,6 +649,9 @@ impl CameraVision {
                 count: std::cell::Cell::new(0),
             };
             let mut blobs: Vec<Blob> = Vec::new();
+            // Which of them are posts, and the white a post's scan found was none.
+            let mut posts: Vec<usize> = Vec::new();
+            let mut not_posts: Vec<(i32, i32, i32, i32)> = Vec::new();
             let white = label_of(Colour::White);
             for s in &samples {
                 let (u, v) = (s.u as i32, s.v as i32);
@@ -513,7 +664,27 @@ impl CameraVision {
                 // do not look for white: every board in range straddles the board rows
                 // (property-tested), and the white a ground row meets is the sun's glare on
                 // the water.
-                let board_row = self.pattern.rows[usize::from(s.row)].kind == RowKind::Board;
+                // The exception is white that stands up like a post, which has a scan of
+                // its own.
+                let row = &self.pattern.rows[usize::from(s.row)];
+                let board_row = row.kind == RowKind::Board;
+                if !board_row && label == white {
+                    if row.ground_m > POST_ROWS_M {
+                        continue;
+                    }
+                    if not_posts
+                        .iter()
+                        .any(|&(a, t, b, bt)| a <= u && u <= b && t <= v && v <= bt)
+                    {
+                        continue;
+                    }
+                    match c.scan_post(u, v) {
+                        Ok(b) => add_post(&mut blobs, &mut posts, b),
+                        Err(Some(measured)) => not_posts.push(measured),
+                        Err(None) => {}
+                    }
+                    continue;
+                }
                 if board_row != (label == white) {
                     continue;
                 }
@@ -535,6 +706,8 @@ impl CameraVision {
     }
 
     /// The dense baseline: every pixel classified, connected components, the same scan and fit.
+    /// It does not look for white posts (the bench's frames hold none, and looking would only
+    /// add to the baseline's time).
     pub fn process_dense(
         &self,
         image: &RgbImage,
@@ -600,7 +773,10 @@ impl CameraVision {
         if self.config.extend_lut {
             let boxes: Vec<_> = found.iter().map(|(d, _)| d.bbox).collect();
             for (d, b) in &found {
-                if d.confidence >= 0.8 {
+                // White is learnt from boards only. Learning from posts is untried: a post's
+                // shaded side is a grey that, learnt as white, could spread to grey hulls.
+                let post = d.class == ObjectClass::Totem && d.colour == Colour::White;
+                if d.confidence >= 0.8 && !post {
                     let step = self.learn(image, lut, d, b, &boxes);
                     learned.added += step.added;
                     learned.removed += step.removed;
@@ -898,11 +1074,27 @@ impl CameraVision {
         let d = self.config.inlier_px;
         let iters = self.config.ransac_iterations;
         let segments: Vec<Segment> = b.rows.iter().chain(&b.columns).copied().collect();
-        if colour == Colour::White {
-            // A white board only counts with a symbol on it.
-            if b.symbols.len() < 3 {
+        if colour == Colour::White && b.symbols.len() < 3 {
+            // White with no symbol on it: a post, if it stands up like one; a board only
+            // counts with a symbol on it.
+            if !post_shaped(b) {
                 return None;
             }
+            let fit = ransac::fit_rect_segments(&segments, d, iters, rng)?;
+            let m = fit.model;
+            return self.finish_detection(
+                ObjectClass::Totem,
+                colour,
+                None,
+                fit.inlier_fraction(),
+                (m.left, m.right, m.top, m.bottom),
+                Point::new((m.left + m.right) / 2.0, (m.top + m.bottom) / 2.0),
+                m.bottom,
+                r_cl,
+                &up,
+            );
+        }
+        if colour == Colour::White {
             let fit = ransac::fit_rect_segments(&segments, d, iters, rng)?;
             let m = fit.model;
             let symbol_label = majority(b.symbols.iter().map(|s| s.0))?;
@@ -1060,7 +1252,7 @@ impl CameraVision {
         let range = if truncated {
             None
         } else {
-            range::fuse(&obs, &self.config.geometries(class), camera_height)
+            range::fuse(&obs, &self.config.geometries(class, colour), camera_height)
         };
         Some(VisionDetection {
             class,
@@ -1185,6 +1377,89 @@ impl CameraVision {
             added: learned.added + step.added,
             removed: learned.removed + step.removed,
         }
+    }
+}
+
+/// A white post is at least this many times as tall as it is wide (the dock's finger posts:
+/// 0.3 m by 1 m), and this wide at least and narrow at most, pixels (from 5 m the long-focus
+/// camera sees one 110 px wide, a bow camera 40 px).
+const POST_MIN_ASPECT: i32 = 2;
+const POST_MIN_PX: i32 = 6;
+/// ... and at least this tall, pixels (a post 25 m off in a bow camera is 30 px tall; most
+/// of what else passes for one, bits of a WAM-V's grey hull, is shorter).
+const POST_MIN_TALL_PX: i32 = 24;
+const POST_MAX_PX: i32 = 120;
+/// Posts are looked for from ground rows that meet the water within this, m: a row meets a
+/// post's lowest 0.3 m if it meets the water up to a third beyond it, so the pattern's two
+/// rows on any object of the minimum size fall here for posts to 22 m (docking needs them
+/// from 20 m in), and the rows nearer the horizon, which hold most of the samples and most
+/// of the glare, are spared.
+const POST_ROWS_M: f64 = 30.0;
+/// A post's runs are at least this share white.
+const POST_SOLID: f64 = 0.5;
+/// A post's rows bridge gaps of this many pixels (its shaded side is speckled) ...
+const POST_GAP_PX: i32 = 4;
+/// ... and are at most this many times as wide as the row it was seeded on.
+const POST_SPREAD: f64 = 1.5;
+
+/// Whether a white blob stands up like a post: no symbol in it, at least
+/// [`POST_MIN_ASPECT`] times as tall as its median row is wide (a row or two that ran out
+/// into speckled water beside it do not make it wide) and [`POST_MIN_TALL_PX`] tall, and
+/// its rows stacked (its box at most twice the median row wide: rows that wander off
+/// sideways follow a streak of glare).
+fn post_shaped(b: &Blob) -> bool {
+    let mut widths: Vec<f64> = b.rows.iter().map(|s| s.b.x - s.a.x).collect();
+    if widths.is_empty() || !b.symbols.is_empty() {
+        return false;
+    }
+    let (u0, v0, u1, v1) = b.bbox();
+    let middle = widths.len() / 2;
+    let median = *widths.select_nth_unstable_by(middle, f64::total_cmp).1;
+    let tall = v1 - v0;
+    tall >= f64::from(POST_MIN_ASPECT) * median
+        && tall >= f64::from(POST_MIN_TALL_PX)
+        && u1 - u0 <= 2.0 * median
+}
+
+/// Add the post `b` to `blobs`, or join it to a post beside it (one of `posts`, indices into
+/// `blobs`): a post lit from one side can show a band of unlabelled pixels down its length
+/// where the light turns, and its two sides scan as two posts, each ranged off its half.
+fn add_post(blobs: &mut Vec<Blob>, posts: &mut Vec<usize>, b: Blob) {
+    let (u0, v0, u1, v1) = b.bbox();
+    let beside = posts.iter().copied().find(|&k| {
+        let (a0, t0, a1, t1) = blobs[k].bbox();
+        let overlap = v1.min(t1) - v0.max(t0);
+        let gap = u0.max(a0) - u1.min(a1);
+        overlap >= 0.5 * (v1 - v0).min(t1 - t0) && gap <= 0.5 * (u1 - u0).min(a1 - a0)
+    });
+    if let Some(k) = beside {
+        let joined = join_rows(&blobs[k], &b);
+        if post_shaped(&joined) {
+            blobs[k] = joined;
+            return;
+        }
+    }
+    posts.push(blobs.len());
+    blobs.push(b);
+}
+
+/// Two blobs of one label as one: rows on the same line joined end to end, the rest of
+/// both kept.
+fn join_rows(a: &Blob, b: &Blob) -> Blob {
+    let mut rows: std::collections::BTreeMap<i64, Segment> = std::collections::BTreeMap::new();
+    for r in a.rows.iter().chain(&b.rows) {
+        rows.entry(r.a.y.floor() as i64)
+            .and_modify(|s| {
+                s.a.x = s.a.x.min(r.a.x);
+                s.b.x = s.b.x.max(r.b.x);
+            })
+            .or_insert(*r);
+    }
+    Blob {
+        label: a.label,
+        rows: rows.into_values().collect(),
+        columns: a.columns.iter().chain(&b.columns).copied().collect(),
+        ..Blob::default()
     }
 }
 
