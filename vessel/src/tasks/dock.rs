@@ -9,7 +9,10 @@
 //! tracked along it, the normal of the line through them, on the vessel's side; with one, the
 //! direction from it to the vessel. Any placard track of [`WALL_HITS`] detections within
 //! [`WALL_SPAN_M`] of the wanted one counts for the line, whatever its label: a neighbour
-//! seen twice from afar places the wall as well as one read many times.
+//! seen twice from afar places the wall as well as one read many times. The white posts at
+//! the tips of the bay's fingers, tracked as white totems, give the bay's own axis, which
+//! goes first: from their midpoint with both ([`bay_axis`]), and with one, from it and the
+//! normal the placards give, which only has to be right to within 22°.
 //!
 //! - **Look**: hold until the placard is identified. Not identified after [`LOOK_WAIT_S`], the
 //!   vessel searches: with any placard tracked (whatever its label), it closes to
@@ -23,7 +26,7 @@
 //! - **Approach**: to [`APPROACH_M`] out from the placard along the normal, facing it;
 //!   replanned (at most every [`REPLAN_PERIOD_S`]) when the placard moves by
 //!   [`REPLAN_SHIFT_M`] or the normal turns by [`REPLAN_TURN_RAD`]. Arrived with only the one
-//!   placard placing the wall, the vessel holds there up to [`ALIGN_WAIT_S`] for the
+//!   placard placing the wall and no pair of posts, the vessel holds there up to [`ALIGN_WAIT_S`] for the
 //!   cameras to place a neighbour (the normal towards where it came from can be 15° off the
 //!   wall's, enough to put the hull on a finger): it turns to face the place a bay
 //!   ([`BAY_PITCH_M`]) to one side, then to the other, bringing it into the long-focus
@@ -83,6 +86,16 @@ pub const WALL_SPAN_M: f64 = 11.0;
 pub const WALL_LINE_M: f64 = 0.8;
 /// How long the vessel holds at the approach point for a second placard, s.
 pub const ALIGN_WAIT_S: f64 = 12.0;
+
+/// The posts at the tips of the fingers either side of a bay (white totems) are this far
+/// from its placard, m: half a bay across and a finger's length out, 2.5 m and 6 m in the
+/// RobotX dock, 6.5 m; the next bay's are 9.6 m off.
+pub const FLANK_M: std::ops::Range<f64> = 5.0..8.0;
+/// Two posts flank one bay if they are this far apart, m (a bay is 5 m wide) ...
+pub const FLANK_PAIR_M: std::ops::Range<f64> = 3.5..6.5;
+/// ... and the line between them is square to the placard's bearing to their midpoint
+/// within this, rad.
+pub const FLANK_SQUARE_RAD: f64 = 0.26;
 
 /// How long the vessel looks from where it is before it searches, s.
 pub const LOOK_WAIT_S: f64 = 5.0;
@@ -322,6 +335,69 @@ fn wall_normal(points: &[NorthEast], placard: NorthEast, vessel: NorthEast) -> f
     }
 }
 
+/// The white post tracks of [`WALL_HITS`] or more that flank the bay at `placard`
+/// ([`FLANK_M`] from it), nearest first, merged within [`SAME_PLACARD_M`].
+fn flanking_posts<'a>(
+    objects: impl IntoIterator<Item = &'a TrackedObject>,
+    placard: NorthEast,
+) -> Vec<NorthEast> {
+    let mut tracks: Vec<&TrackedObject> = objects
+        .into_iter()
+        .filter(|o| {
+            o.class == ObjectClass::Totem
+                && o.colour == Colour::White
+                && o.hits >= WALL_HITS
+                && FLANK_M.contains(&distance(o.position, placard))
+        })
+        .collect();
+    tracks.sort_by_key(|o| std::cmp::Reverse(o.hits));
+    let mut posts: Vec<NorthEast> = Vec::new();
+    for o in tracks {
+        if posts
+            .iter()
+            .all(|p| distance(*p, o.position) > SAME_PLACARD_M)
+        {
+            posts.push(o.position);
+        }
+    }
+    posts
+}
+
+/// The bay's axis at `placard` from the posts at its fingers' tips ([`flanking_posts`]), rad
+/// from north, out of the bay: with a pair of them [`FLANK_PAIR_M`] apart and square to it,
+/// the bearing from the placard to their midpoint; with one, the bearing to it turned by the
+/// angle half a bay subtends there, to whichever side lies nearer `guess` (the normal the
+/// placards give, right to within that angle). `None` without a post; the flag says whether
+/// a pair gave it.
+fn bay_axis(posts: &[NorthEast], placard: NorthEast, guess: f64) -> Option<(f64, bool)> {
+    let wrap = crate::kinematics::wrap_angle;
+    for (i, a) in posts.iter().enumerate() {
+        for b in &posts[i + 1..] {
+            let mid = NorthEast {
+                north_m: (a.north_m + b.north_m) / 2.0,
+                east_m: (a.east_m + b.east_m) / 2.0,
+            };
+            let axis = bearing(placard, mid);
+            let across = wrap(bearing(*a, *b) - axis);
+            if FLANK_PAIR_M.contains(&distance(*a, *b))
+                && (across.abs() - std::f64::consts::FRAC_PI_2).abs() <= FLANK_SQUARE_RAD
+            {
+                return Some((axis, true));
+            }
+        }
+    }
+    let post = *posts.first()?;
+    let off = (BAY_PITCH_M / 2.0 / distance(placard, post))
+        .min(1.0)
+        .asin();
+    let to_post = bearing(placard, post);
+    [to_post + off, to_post - off]
+        .into_iter()
+        .map(wrap)
+        .min_by(|x, y| wrap(x - guess).abs().total_cmp(&wrap(y - guess).abs()))
+        .map(|axis| (axis, false))
+}
+
 /// Where a placard track at `target` is surveyed from (rad from north, from it): out along
 /// the wall's normal when a neighbour places the wall ([`wall_placards`]); with none, `None`
 /// (on the way from the vessel). A point on the line from the vessel after an oblique
@@ -521,8 +597,12 @@ impl DockRun {
                 let Some(placard) = identify(objects.clone(), self.colour, self.symbol) else {
                     return self.search(time_s, here, plan_finished, objects);
                 };
-                let wall = wall_placards(objects, placard);
+                let wall = wall_placards(objects.clone(), placard);
+                let posts = flanking_posts(objects, placard);
+                // The bay's own posts give its axis; without them the wall's line, or the
+                // way the vessel came.
                 let normal = wall_normal(&wall, placard, position);
+                let (normal, paired) = bay_axis(&posts, placard, normal).unwrap_or((normal, false));
                 let moved = self.planned.is_none_or(|(p, n)| {
                     distance(p, placard) > REPLAN_SHIFT_M
                         || crate::kinematics::wrap_angle(n - normal).abs() > REPLAN_TURN_RAD
@@ -530,7 +610,7 @@ impl DockRun {
                 let facing = crate::kinematics::wrap_angle(normal + std::f64::consts::PI);
                 let approach = out_from(placard, normal, APPROACH_M);
                 if self.phase == DockPhase::Approach && plan_finished && !moved {
-                    let alone = wall.len() < 2;
+                    let alone = wall.len() < 2 && !paired;
                     let since = *self.align_since_s.get_or_insert(time_s);
                     if alone && time_s - since < ALIGN_WAIT_S {
                         // Look at where a neighbour would be, one side, then the other.
@@ -1092,5 +1172,92 @@ mod tests {
         }
         assert_eq!(run.step(30.0, in_bay, true, &deeper(0.5)), DockStep::Keep);
         assert!(matches!(run.phase(), DockPhase::Docked(_)));
+    }
+
+    fn post(p: NorthEast, hits: u32) -> TrackedObject {
+        TrackedObject {
+            class: ObjectClass::Totem,
+            colour: Colour::White,
+            symbol: None,
+            ..placard(Colour::White, Symbol::Circle, p, hits)
+        }
+    }
+
+    /// Seed 1 with rendered cameras: only the wanted placard tracked, the approach lay on the
+    /// line from the vessel, 15.6° off the bay's axis, and the hull touched a finger's post.
+    /// The posts at its fingers' tips give the axis: both, their midpoint; one, with the
+    /// placard's bearing to the vessel to pick the side.
+    #[test]
+    fn the_posts_at_the_fingers_tips_square_the_approach_to_the_bay() {
+        let wanted = at(30.0, 0.0);
+        // The bay opens south; its posts 6 m out, 2.5 m either side; the next bay's 9.6 m off.
+        let (west, east) = (at(24.0, -2.5), at(24.1, 2.5));
+        let mut objects = vec![
+            placard(Colour::Blue, Symbol::Triangle, wanted, 20),
+            post(west, 4),
+            post(east, 3),
+            post(at(24.0, 7.5), 6),
+            post(at(24.0, 2.8), 1),
+        ];
+        let south = std::f64::consts::PI;
+        let wrap = crate::kinematics::wrap_angle;
+        // From 15° off the axis.
+        let start = Pose2 {
+            north_m: 30.0 - 25.0 * 15f64.to_radians().cos(),
+            east_m: -25.0 * 15f64.to_radians().sin(),
+            yaw_rad: 15f64.to_radians(),
+        };
+        let posts = flanking_posts(&objects, wanted);
+        assert_eq!(
+            posts,
+            vec![west, east],
+            "the next bay's and a post seen once left out"
+        );
+        let (axis, paired) =
+            bay_axis(&posts, wanted, bearing(wanted, start.north_east())).expect("an axis");
+        assert!(paired && wrap(axis - south).abs() < 0.01, "{axis}");
+        let mut run = DockRun::new(Colour::Blue, Symbol::Triangle);
+        let DockStep::Go(points) = run.step(0.0, start, true, &objects) else {
+            panic!("an approach");
+        };
+        let approach = out_from(wanted, axis, APPROACH_M);
+        assert!(distance(at(points[0].north_m, points[0].east_m), approach) < 1e-9);
+        // Lined up with a pair of posts, it goes in without holding for a neighbour.
+        let lined_up = Pose2 {
+            north_m: approach.north_m,
+            east_m: approach.east_m,
+            yaw_rad: wrap(axis + std::f64::consts::PI),
+        };
+        let DockStep::Go(points) = run.step(20.0, lined_up, true, &objects) else {
+            panic!("in");
+        };
+        assert_eq!(run.phase(), DockPhase::Enter);
+        assert!(
+            distance(
+                at(points[0].north_m, points[0].east_m),
+                out_from(wanted, axis, DOCKED_M)
+            ) < 1e-9
+        );
+        // One post: the side the vessel's bearing is nearer, from either side of the axis
+        // within 22°.
+        objects.retain(|o| o.position != east);
+        let posts = flanking_posts(&objects, wanted);
+        for off_deg in [-20.0f64, -10.0, 0.0, 10.0, 20.0] {
+            let guess = south + off_deg.to_radians();
+            let (axis, paired) = bay_axis(&posts, wanted, guess).expect("an axis");
+            assert!(
+                !paired && wrap(axis - south).abs() < 1e-9,
+                "{off_deg}: {axis}"
+            );
+        }
+        // Two posts that do not flank one bay (too far apart, or not square to the placard):
+        // the nearer alone.
+        let skew = [west, at(27.0, 4.5)];
+        let guess = south + 0.1;
+        assert_eq!(
+            bay_axis(&skew, wanted, guess),
+            bay_axis(&skew[..1], wanted, guess)
+        );
+        assert_eq!(bay_axis(&[], wanted, guess), None);
     }
 }
