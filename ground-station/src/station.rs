@@ -2,6 +2,7 @@
 //! vessels' liveliness tokens, sends every known vessel its e-stop heartbeat at 10 Hz, and
 //! sends commands as queries that the vessel answers with an ack or a refusal.
 
+use std::collections::HashMap;
 use std::sync::atomic::{AtomicI64, Ordering};
 use std::sync::{Arc, Mutex, MutexGuard};
 use std::time::Duration;
@@ -31,6 +32,13 @@ const UNROUTED_COMMAND_RETRY: Duration = Duration::from_millis(100);
 /// lost). The vessel counts whichever copy arrives first (`vessel::safety::HeartbeatCopies`).
 /// On a session with TCP alone both copies share it.
 pub const HEARTBEAT_COPIES: [Reliability; 2] = [Reliability::BestEffort, Reliability::Reliable];
+
+/// Half a period after each round, the latest heartbeat each vessel was sent goes again, best
+/// effort: a loss burst that takes a heartbeat's two copies, and the TCP retransmission
+/// behind them, has to last through the repeat too (docs/reliability.md: at the
+/// `802.11g-edge` profile 4 false kills in 600 minutes without it, none with it). The
+/// vessel ignores it when a copy already arrived, as it does the second copy.
+pub const HEARTBEAT_REPEAT_AFTER: Duration = Duration::from_millis(50);
 
 /// Ground station settings.
 #[derive(Debug, Clone)]
@@ -77,6 +85,8 @@ pub struct Station {
     session: Option<zenoh::Session>,
     registry: Mutex<FleetRegistry>,
     heartbeat_seq: Mutex<Sequencer>,
+    /// The latest heartbeat sent to each vessel, for its repeat.
+    last_heartbeats: Mutex<HashMap<VesselId, Vec<u8>>>,
     command_seq: Mutex<Sequencer>,
     changes: watch::Sender<u64>,
     recorder: Recorder,
@@ -126,6 +136,7 @@ impl Station {
             config,
             session: Some(session.clone()),
             heartbeat_seq: Mutex::new(Sequencer::default()),
+            last_heartbeats: Mutex::new(HashMap::new()),
             command_seq: Mutex::new(Sequencer::default()),
             changes: watch::channel(0).0,
             replay: None,
@@ -211,6 +222,7 @@ impl Station {
             config,
             session: None,
             heartbeat_seq: Mutex::new(Sequencer::default()),
+            last_heartbeats: Mutex::new(HashMap::new()),
             command_seq: Mutex::new(Sequencer::default()),
             changes: watch::channel(0).0,
             replay: Some(Replay {
@@ -352,6 +364,18 @@ impl Station {
         Ok(())
     }
 
+    /// Send `id` again, best effort, the latest heartbeat it was sent (if any), from a thread
+    /// outside the async runtime ([`HEARTBEAT_REPEAT_AFTER`]).
+    fn repeat_heartbeat_blocking(&self, id: &VesselId) -> anyhow::Result<()> {
+        use zenoh::Wait;
+        let Some(payload) = lock(&self.last_heartbeats).get(id).cloned() else {
+            return Ok(());
+        };
+        self.heartbeat_put(id, payload, Reliability::BestEffort)?
+            .wait()
+            .map_err(|e| anyhow!("{e}"))
+    }
+
     /// Send `id` one heartbeat now.
     pub async fn send_heartbeat(&self, id: &VesselId, kill: bool) -> anyhow::Result<()> {
         let payload = self.heartbeat_payload(id, kill)?;
@@ -386,6 +410,7 @@ impl Station {
             id: id.clone(),
             payload: bytes.clone(),
         });
+        lock(&self.last_heartbeats).insert(id.clone(), bytes.clone());
         Ok(bytes)
     }
 
@@ -513,7 +538,8 @@ impl Station {
 }
 
 /// Every [`HEARTBEAT_PERIOD`], a heartbeat to every live vessel (with the kill flag where
-/// the operator pressed e-stop), until the station is dropped or its session closes.
+/// the operator pressed e-stop), and [`HEARTBEAT_REPEAT_AFTER`] later its repeat, until the
+/// station is dropped or its session closes.
 fn heartbeat_loop(station: std::sync::Weak<Station>) {
     let mut next = std::time::Instant::now();
     loop {
@@ -522,6 +548,7 @@ fn heartbeat_loop(station: std::sync::Weak<Station>) {
         if s.session.as_ref().is_none_or(|session| session.is_closed()) {
             return;
         }
+        let round_start = std::time::Instant::now();
         let targets: Vec<(VesselId, bool)> = {
             let mut reg = s.registry();
             reg.update_backoffs(wall_clock_ns());
@@ -543,6 +570,22 @@ fn heartbeat_loop(station: std::sync::Weak<Station>) {
         let took = round.elapsed();
         if took > HEARTBEAT_PERIOD / 2 {
             tracing::warn!("heartbeats to {n} vessels took {took:?}");
+        }
+        drop(s);
+        let repeat_at = round_start + HEARTBEAT_REPEAT_AFTER;
+        let now = std::time::Instant::now();
+        if repeat_at > now {
+            std::thread::sleep(repeat_at - now);
+        }
+        let Some(s) = station.upgrade() else { return };
+        if s.session.as_ref().is_none_or(|session| session.is_closed()) {
+            return;
+        }
+        let alive = s.registry().alive_ids();
+        for id in alive {
+            if let Err(e) = s.repeat_heartbeat_blocking(&id) {
+                tracing::warn!("heartbeat repeat to {id}: {e}");
+            }
         }
         drop(s);
         // Late (the machine stalled): go on from now rather than sending a burst.

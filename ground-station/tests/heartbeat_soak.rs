@@ -5,17 +5,21 @@
 //! The station sends every heartbeat twice, and the vessel counts the first copy: best effort,
 //! which Zenoh puts on the session's UDP link (lost, or on time), and reliable, on its TCP
 //! link (never lost, but a lost segment is retransmitted after a timeout, a lost
-//! retransmission after twice that, and every heartbeat behind it waits). At 5% loss TCP alone
-//! passes the 0.5 s timeout dozens of times an hour, UDP alone about once in ten hours (four
-//! heartbeats lost in a row); both together must not kill once. The `802.11g-edge` profile's
-//! loss bursts, which take both copies at once, are harder: at most one false kill in 200
-//! minutes. A real outage must kill on every path, or the soak proves nothing.
+//! retransmission after twice that, and every heartbeat behind it waits). Half a period later
+//! it repeats the heartbeat, best effort. At 5% loss TCP alone passes the 0.5 s timeout dozens
+//! of times an hour, UDP alone about once in ten hours (four heartbeats lost in a row); the
+//! station's copies together must not kill once. The `802.11g-edge` profile's loss bursts,
+//! which take both copies at once, are harder: the two copies alone false-kill about once in
+//! 100 minutes, and the repeat is what takes that to none. A real outage must kill on every
+//! path, or the soak proves nothing.
 
 use ground_station::link::{LinkModel, LinkProfile};
 use vessel::safety::{HeartbeatMonitor, SafetyConfig, SafetyState};
 
 const HEARTBEAT_PERIOD_S: f64 = 0.1;
 const TICK_S: f64 = 0.01;
+/// When the station repeats a heartbeat after sending it (`HEARTBEAT_REPEAT_AFTER`), s.
+const REPEAT_AFTER_S: f64 = 0.05;
 /// A heartbeat envelope plus Zenoh and UDP/IP (or TCP/IP) framing.
 const HEARTBEAT_BYTES: usize = 180;
 
@@ -34,8 +38,10 @@ enum Path {
     Datagram,
     /// Zenoh's TCP link alone.
     Stream,
-    /// Each heartbeat on both, the first copy counting: what the station does.
+    /// Each heartbeat on both, the first copy counting, without the repeat.
     Both,
+    /// What the station does: both, and half a period later the datagram again.
+    Station,
 }
 
 #[derive(Debug)]
@@ -67,11 +73,18 @@ fn soak(mut link: LinkModel, path: Path, duration_s: f64, cut: Option<(f64, f64)
                 Some(t) => arrivals.push(t),
                 None => lost += 1,
             },
-            Path::Both => {
+            Path::Both | Path::Station => {
                 let d = link.datagram_at(sent, HEARTBEAT_BYTES);
                 let s = link.deliver_at(sent, HEARTBEAT_BYTES);
                 lost += usize::from(d.is_none());
-                arrivals.push(d.map_or(s, |d| d.min(s)));
+                let mut first = d.map_or(s, |d| d.min(s));
+                if path == Path::Station {
+                    match link.datagram_at(sent + REPEAT_AFTER_S, HEARTBEAT_BYTES) {
+                        Some(r) => first = first.min(r),
+                        None => lost += 1,
+                    }
+                }
+                arrivals.push(first);
             }
         }
         k += 1;
@@ -117,16 +130,21 @@ fn soak(mut link: LinkModel, path: Path, duration_s: f64, cut: Option<(f64, f64)
 #[test]
 fn ten_hours_at_five_percent_loss_give_no_false_kill() {
     for seed in 0..10 {
-        let s = soak(LinkModel::new(lossy_edge(), seed), Path::Both, 3600.0, None);
+        let s = soak(
+            LinkModel::new(lossy_edge(), seed),
+            Path::Station,
+            3600.0,
+            None,
+        );
         eprintln!(
-            "seed {seed}: 1 h at 5% loss, each heartbeat over UDP and TCP: {} datagram copies \
-             lost, longest gap {:.3} s, {} kills",
+            "seed {seed}: 1 h at 5% loss, each heartbeat over UDP and TCP and repeated over UDP: \
+             {} datagram copies lost, longest gap {:.3} s, {} kills",
             s.lost, s.worst_gap_s, s.kills
         );
         assert_eq!(s.kills, 0, "seed {seed}: false kill");
-        // The soak was lossy (about 5% of 36,000 datagrams lost) and the stalls showed.
+        // The soak was lossy (about 5% of 72,000 datagrams lost) and the stalls showed.
         assert!(
-            (1400..2200).contains(&s.lost),
+            (2900..4400).contains(&s.lost),
             "seed {seed}: {} lost",
             s.lost
         );
@@ -144,19 +162,17 @@ fn ten_hours_at_five_percent_loss_give_no_false_kill() {
 }
 
 #[test]
-fn the_edge_profile_itself_rarely_false_kills_with_both_copies() {
+fn the_edge_profile_itself_gives_no_false_kill_with_the_stations_copies() {
     // `802.11g-edge` as shipped: Gilbert-Elliott bursts (1% of segments start one, half of a
     // burst's segments lost), 25 ms with jitter, 1 Mbit/s. Bursts take the datagram and the
     // stream copies together, and a retransmission inside a burst is often lost too, so this
     // is harder than 5% of independent losses: 20 runs of ten minutes on each path.
     let edge = LinkProfile::named("802.11g-edge").expect("built-in profile");
-    let mut kills = [0usize; 3];
-    let mut worst = [0.0f64; 3];
+    let paths = [Path::Station, Path::Both, Path::Datagram, Path::Stream];
+    let mut kills = [0usize; 4];
+    let mut worst = [0.0f64; 4];
     for seed in 0..20 {
-        for (k, path) in [Path::Both, Path::Datagram, Path::Stream]
-            .into_iter()
-            .enumerate()
-        {
+        for (k, path) in paths.into_iter().enumerate() {
             let s = soak(LinkModel::new(edge.clone(), seed), path, 600.0, None);
             assert!(
                 s.lost > 0 || path == Path::Stream,
@@ -167,13 +183,16 @@ fn the_edge_profile_itself_rarely_false_kills_with_both_copies() {
         }
     }
     eprintln!(
-        "edge profile, 200 min per path: false kills with both copies {} (longest gap {:.3} s), \
-         UDP alone {} ({:.3} s), TCP alone {} ({:.3} s)",
-        kills[0], worst[0], kills[1], worst[1], kills[2], worst[2]
+        "edge profile, 200 min per path: false kills with the station's copies and repeat {} \
+         (longest gap {:.3} s), both copies without the repeat {} ({:.3} s), UDP alone {} \
+         ({:.3} s), TCP alone {} ({:.3} s)",
+        kills[0], worst[0], kills[1], worst[1], kills[2], worst[2], kills[3], worst[3]
     );
-    // Both copies together: a few at most, and far fewer than either alone.
-    assert!(kills[0] <= 3, "{kills:?}");
-    assert!(kills[0] * 5 <= kills[1].min(kills[2]), "{kills:?}");
+    assert_eq!(kills[0], 0, "{kills:?}");
+    // The gaps still came near the timeout: the bursts were there.
+    assert!(worst[0] > 0.25, "{worst:?}");
+    // Each copy earns its place: fewer kills with both than with either alone.
+    assert!(kills[1] * 5 <= kills[2].min(kills[3]), "{kills:?}");
 }
 
 #[test]
@@ -214,7 +233,7 @@ fn either_link_alone_would_false_kill_at_five_percent_loss() {
 
 #[test]
 fn the_same_link_cut_for_longer_than_the_timeout_kills_on_every_path() {
-    for path in [Path::Both, Path::Datagram, Path::Stream] {
+    for path in [Path::Station, Path::Both, Path::Datagram, Path::Stream] {
         let s = soak(
             LinkModel::new(lossy_edge(), 0),
             path,
@@ -225,7 +244,7 @@ fn the_same_link_cut_for_longer_than_the_timeout_kills_on_every_path() {
     }
     let s = soak(
         LinkModel::new(lossy_edge(), 0),
-        Path::Both,
+        Path::Station,
         600.0,
         Some((300.0, 0.6)),
     );

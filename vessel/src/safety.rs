@@ -172,9 +172,10 @@ impl HeartbeatMonitor {
 }
 
 /// The shore sends every heartbeat twice, on Zenoh's UDP link (never held behind a TCP
-/// retransmission) and on its TCP link (never lost): the first copy to arrive counts, the
-/// second is recognised by its sender, sequence number and stamp and ignored, so a copy that a
-/// stalled TCP stream delivers late cannot stretch the time to a kill.
+/// retransmission) and on its TCP link (never lost), and half a period later once more on
+/// UDP: the first copy to arrive counts, the others are recognised by their sender, sequence
+/// number and stamp and ignored, so a copy that a stalled TCP stream delivers late cannot
+/// stretch the time to a kill.
 #[derive(Debug, Default, Clone)]
 pub struct HeartbeatCopies {
     recent: std::collections::VecDeque<(String, u64, i64)>,

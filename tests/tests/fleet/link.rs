@@ -47,8 +47,9 @@ async fn over_an_edge_link_heartbeats_hold_and_a_cut_kills_within_600_ms() -> an
     assert!(latency >= 25.0, "the station sees the link's latency: {v}");
     let c = emulator.counters();
     assert!(c.up_bytes > 10_000 && c.down_bytes > 1_000, "{c:?}");
-    // The heartbeats' best-effort copies came over the UDP link: 10 Hz for 15 s, less losses.
-    assert!(c.down_datagrams >= 100, "{c:?}");
+    // The heartbeats' best-effort copies and their repeats came over the UDP link: 10 Hz each
+    // for 15 s (300), less losses.
+    assert!(c.down_datagrams >= 200, "{c:?}");
 
     // Hold the TCP stream for 2 s, four times the heartbeat timeout: still armed.
     emulator.set_stream_stall(true);
