@@ -254,25 +254,11 @@ pub fn wall_placards<'a>(
     objects: impl IntoIterator<Item = &'a TrackedObject>,
     placard: NorthEast,
 ) -> Vec<NorthEast> {
-    let mut tracks: Vec<&TrackedObject> = objects
-        .into_iter()
-        .filter(|o| {
-            o.class == ObjectClass::Placard
-                && o.hits >= WALL_HITS
-                && distance(o.position, placard) <= WALL_SPAN_M
-        })
-        .collect();
-    tracks.sort_by_key(|o| std::cmp::Reverse(o.hits));
-    let mut others: Vec<(NorthEast, u32)> = Vec::new();
-    for o in tracks {
-        if distance(placard, o.position) > SAME_PLACARD_M
-            && others
-                .iter()
-                .all(|(p, _)| distance(*p, o.position) > SAME_PLACARD_M)
-        {
-            others.push((o.position, o.hits));
-        }
-    }
+    let others = distinct_tracks(objects, placard, |o| {
+        o.class == ObjectClass::Placard
+            && o.hits >= WALL_HITS
+            && distance(o.position, placard) <= WALL_SPAN_M
+    });
     // Each line through the placard and one of the others, scored by the detections of the
     // tracks near it; the first (most seen) wins ties.
     let near = |through: NorthEast, p: NorthEast| {
@@ -335,32 +321,44 @@ fn wall_normal(points: &[NorthEast], placard: NorthEast, vessel: NorthEast) -> f
     }
 }
 
+/// The tracks `keep` passes, most seen first, each farther than [`SAME_PLACARD_M`] from
+/// `placard` and from every one before it (a track split in two counts once): positions and
+/// hits.
+fn distinct_tracks<'a>(
+    objects: impl IntoIterator<Item = &'a TrackedObject>,
+    placard: NorthEast,
+    keep: impl Fn(&TrackedObject) -> bool,
+) -> Vec<(NorthEast, u32)> {
+    let mut tracks: Vec<&TrackedObject> = objects.into_iter().filter(|o| keep(o)).collect();
+    tracks.sort_by_key(|o| std::cmp::Reverse(o.hits));
+    let mut kept: Vec<(NorthEast, u32)> = Vec::new();
+    for o in tracks {
+        if distance(placard, o.position) > SAME_PLACARD_M
+            && kept
+                .iter()
+                .all(|(p, _)| distance(*p, o.position) > SAME_PLACARD_M)
+        {
+            kept.push((o.position, o.hits));
+        }
+    }
+    kept
+}
+
 /// The white post tracks of [`WALL_HITS`] or more that flank the bay at `placard`
-/// ([`FLANK_M`] from it), nearest first, merged within [`SAME_PLACARD_M`].
+/// ([`FLANK_M`] from it), most seen first, merged within [`SAME_PLACARD_M`].
 fn flanking_posts<'a>(
     objects: impl IntoIterator<Item = &'a TrackedObject>,
     placard: NorthEast,
 ) -> Vec<NorthEast> {
-    let mut tracks: Vec<&TrackedObject> = objects
-        .into_iter()
-        .filter(|o| {
-            o.class == ObjectClass::Totem
-                && o.colour == Colour::White
-                && o.hits >= WALL_HITS
-                && FLANK_M.contains(&distance(o.position, placard))
-        })
-        .collect();
-    tracks.sort_by_key(|o| std::cmp::Reverse(o.hits));
-    let mut posts: Vec<NorthEast> = Vec::new();
-    for o in tracks {
-        if posts
-            .iter()
-            .all(|p| distance(*p, o.position) > SAME_PLACARD_M)
-        {
-            posts.push(o.position);
-        }
-    }
-    posts
+    distinct_tracks(objects, placard, |o| {
+        o.class == ObjectClass::Totem
+            && o.colour == Colour::White
+            && o.hits >= WALL_HITS
+            && FLANK_M.contains(&distance(o.position, placard))
+    })
+    .into_iter()
+    .map(|(p, _)| p)
+    .collect()
 }
 
 /// The bay's axis at `placard` from the posts at its fingers' tips ([`flanking_posts`]), rad

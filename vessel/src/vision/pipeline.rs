@@ -1074,40 +1074,35 @@ impl CameraVision {
         let d = self.config.inlier_px;
         let iters = self.config.ransac_iterations;
         let segments: Vec<Segment> = b.rows.iter().chain(&b.columns).copied().collect();
-        if colour == Colour::White && b.symbols.len() < 3 {
-            // White with no symbol on it: a post, if it stands up like one; a board only
-            // counts with a symbol on it.
-            if !post_shaped(b) {
+        if colour == Colour::White {
+            // Bare white (under 3 symbol rows) is a post, if it stands up like one; a board
+            // only counts with a symbol on it.
+            let bare = b.symbols.len() < 3;
+            if bare && !post_shaped(b) {
                 return None;
             }
             let fit = ransac::fit_rect_segments(&segments, d, iters, rng)?;
             let m = fit.model;
+            let (class, colour, symbol) = if bare {
+                (ObjectClass::Totem, Colour::White, None)
+            } else {
+                let symbol_label = majority(b.symbols.iter().map(|s| s.0))?;
+                let symbol_rows: Vec<Segment> = b
+                    .symbols
+                    .iter()
+                    .filter(|s| s.0 == symbol_label)
+                    .map(|s| s.1)
+                    .collect();
+                (
+                    ObjectClass::Placard,
+                    colour_of(symbol_label)?,
+                    Some(symbol_shape(&symbol_rows)),
+                )
+            };
             return self.finish_detection(
-                ObjectClass::Totem,
+                class,
                 colour,
-                None,
-                fit.inlier_fraction(),
-                (m.left, m.right, m.top, m.bottom),
-                Point::new((m.left + m.right) / 2.0, (m.top + m.bottom) / 2.0),
-                m.bottom,
-                r_cl,
-                &up,
-            );
-        }
-        if colour == Colour::White {
-            let fit = ransac::fit_rect_segments(&segments, d, iters, rng)?;
-            let m = fit.model;
-            let symbol_label = majority(b.symbols.iter().map(|s| s.0))?;
-            let symbol_rows: Vec<Segment> = b
-                .symbols
-                .iter()
-                .filter(|s| s.0 == symbol_label)
-                .map(|s| s.1)
-                .collect();
-            return self.finish_detection(
-                ObjectClass::Placard,
-                colour_of(symbol_label)?,
-                Some(symbol_shape(&symbol_rows)),
+                symbol,
                 fit.inlier_fraction(),
                 (m.left, m.right, m.top, m.bottom),
                 Point::new((m.left + m.right) / 2.0, (m.top + m.bottom) / 2.0),
