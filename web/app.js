@@ -39,6 +39,8 @@ class LocalNed {
 const COLOURS = ['#3fa7ff', '#f0b429', '#2fbf71', '#e879f9', '#fb7185', '#22d3ee', '#a3e635', '#fdba74'];
 const TRAIL_POINTS = 600;
 const LINK_BUDGET_KBIT_S = 200;
+// A battery under this charge raises the header alarm (a WAM-V needs the rest to get home).
+const BATTERY_ALARM = 0.2;
 const STALE_S = 2.0;
 const vessels = new Map();   // id -> { summary, state, health, mission, path, detections, frame, trail: [[n,e]], colour }
 let origin = null;           // LocalNed
@@ -460,6 +462,7 @@ function renderVesselPanels() {
         <dl>
           <dt>mode</dt><dd class="mode"></dd>
           <dt>heartbeat age</dt><dd class="hb"></dd>
+          <dt>battery</dt><dd class="battery"></dd>
           <dt>speed</dt><dd class="speed"></dd>
           <dt>heading</dt><dd class="heading"></dd>
           <dt>thrust L / R</dt><dd class="thrust"></dd>
@@ -535,12 +538,19 @@ function renderVesselPanels() {
     if (!s.alive) alarms.push(`${id} lost`);
     else if (stale) alarms.push(`${id} telemetry ${s.state_age_s === null ? 'missing' : `${s.state_age_s.toFixed(1)} s old`}`);
     else if (s.heartbeat_age_s !== null && s.heartbeat_age_s > 0.5) alarms.push(`${id} heartbeat ${s.heartbeat_age_s.toFixed(1)} s old`);
+    const bat = s.battery;
+    if (s.alive && bat && bat.charge_fraction < BATTERY_ALARM) alarms.push(`${id} battery ${(100 * bat.charge_fraction).toFixed(0)} %`);
     el.classList.toggle('selected', selected === id);
     el.dataset.armed = s.armed; el.dataset.killed = s.killed; el.dataset.alive = s.alive;
     el.querySelector('.safety').innerHTML = safetyBadge(s) + (s.estop_requested ? ' <span class="badge warn">E-STOP SENT</span>' : '');
     el.querySelector('.mode').textContent = s.mode || '—';
     const hbOld = s.heartbeat_age_s === null || s.heartbeat_age_s > 0.5;
     el.querySelector('.hb').innerHTML = `<span class="${hbOld ? 'alarm' : ''}">${fmt(s.heartbeat_age_s, 2, ' s')}</span>`;
+    const battery = el.querySelector('.battery');
+    battery.textContent = bat
+      ? `${(100 * bat.charge_fraction).toFixed(0)} % · ${bat.voltage_v.toFixed(1)} V · ${(bat.power_w / 1000).toFixed(2)} kW`
+      : '—';
+    battery.classList.toggle('alarm', !!bat && bat.charge_fraction < BATTERY_ALARM);
     el.querySelector('.speed').textContent = fmt(s.speed_mps, 2, ' m/s');
     el.querySelector('.heading').textContent = s.yaw_rad === null ? '—' : `${((deg(s.yaw_rad) + 360) % 360).toFixed(0)}°`;
     el.querySelector('.thrust').textContent = s.thrusters.length === 2

@@ -285,6 +285,8 @@ pub struct VesselSummary {
     pub bulk_backoff: u8,
     /// The back-off the vessel reports applying.
     pub bulk_backoff_applied: u8,
+    /// The vessel's battery, where it reports one.
+    pub battery: Option<shared::messages::BatteryStatus>,
 }
 
 /// The whole fleet.
@@ -624,6 +626,7 @@ impl FleetRegistry {
             mission_aborted: r.mission.as_ref().and_then(|m| m.body.aborted.clone()),
             bulk_backoff: r.backoff.level(),
             bulk_backoff_applied: health.and_then(|h| h.bulk_backoff).unwrap_or(0),
+            battery: health.and_then(|h| h.battery),
         }
     }
 
@@ -737,6 +740,7 @@ mod tests {
                 estimator: None,
                 rejected: None,
                 bulk_backoff: None,
+                battery: None,
             },
         ))
         .expect("encodes")

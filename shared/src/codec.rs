@@ -400,6 +400,11 @@ mod tests {
                 commands: 1,
             }),
             bulk_backoff: Some(2),
+            battery: Some(BatteryStatus {
+                charge_fraction: 0.8,
+                voltage_v: 27.5,
+                power_w: 640.0,
+            }),
         });
         round_trip(CameraFrame {
             camera: 0,

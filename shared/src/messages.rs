@@ -465,6 +465,21 @@ pub struct Health {
     /// [`Heartbeat::bulk_backoff`]), when not 0.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub bulk_backoff: Option<u8>,
+    /// The propulsion battery, where the vessel has a monitor on it (simulated vessels do).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub battery: Option<BatteryStatus>,
+}
+
+/// What a vessel's battery monitor reports.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct BatteryStatus {
+    /// Charge left, 0 (empty) to 1 (full).
+    pub charge_fraction: f64,
+    /// Terminal voltage, V.
+    pub voltage_v: f64,
+    /// Power drawn by the thrusters and the electronics, W.
+    pub power_w: f64,
 }
 
 /// Counts of undecodable samples a vessel received and dropped.

@@ -190,6 +190,8 @@ pub struct VesselStack {
     robotx_reports: Vec<crate::robotx::Report>,
     /// The shore's last bulk-telemetry back-off (`Heartbeat::bulk_backoff`, clamped).
     bulk_backoff: u8,
+    /// The battery monitor's last report.
+    battery: Option<shared::messages::BatteryStatus>,
 }
 
 fn state_name(s: SafetyState) -> &'static str {
@@ -268,6 +270,7 @@ impl VesselStack {
             lamp: None,
             robotx_reports: Vec::new(),
             bulk_backoff: 0,
+            battery: None,
         })
     }
 
@@ -1243,7 +1246,13 @@ impl VesselStack {
             // The node's decoders count these; the shell fills them in.
             rejected: None,
             bulk_backoff: (self.bulk_backoff > 0).then_some(self.bulk_backoff),
+            battery: self.battery,
         }
+    }
+
+    /// The battery monitor's report, for the next `health` message.
+    pub fn on_battery(&mut self, status: shared::messages::BatteryStatus) {
+        self.battery = Some(status);
     }
 }
 

@@ -122,6 +122,8 @@ pub struct VesselConfig {
     pub acoustics: crate::acoustics::AcousticsConfig,
     /// The RobotX Technical Director link.
     pub robotx: crate::robotx::RobotxConfig,
+    /// The simulated vessel's propulsion battery.
+    pub battery: crate::sim::battery::BatteryConfig,
 }
 
 /// What the controller steers by.
@@ -160,6 +162,7 @@ impl Default for VesselConfig {
             slam: BeamConfig::default(),
             acoustics: crate::acoustics::AcousticsConfig::default(),
             robotx: crate::robotx::RobotxConfig::default(),
+            battery: crate::sim::battery::BatteryConfig::default(),
         }
     }
 }
@@ -336,6 +339,7 @@ impl VesselConfig {
         self.slam.check().map_err(ConfigError::Section)?;
         self.acoustics.validate().map_err(ConfigError::Section)?;
         self.robotx.check().map_err(ConfigError::Section)?;
+        self.battery.check().map_err(ConfigError::Section)?;
         let w = &self.tracking;
         positive("tracking.position_weight", w.position_weight)?;
         positive("tracking.heading_weight", w.heading_weight)?;

@@ -15,6 +15,21 @@ use fantoccini::actions::{
     InputSource, MOUSE_BUTTON_LEFT, MOUSE_BUTTON_RIGHT, MouseActions, PointerAction,
 };
 use fleet_tests::{Api, Browser, free_ports, wait_for};
+
+/// Click the element `css` after scrolling it to the middle of its scrolling column: a button
+/// at the bottom edge of the vessels' column is partly clipped, and WebDriver clicks its
+/// centre, which the column then receives.
+async fn click_in_view(browser: &fantoccini::Client, css: &str) -> anyhow::Result<()> {
+    let element = browser.find(Locator::Css(css)).await?;
+    browser
+        .execute(
+            "arguments[0].scrollIntoView({block: 'center'});",
+            vec![serde_json::to_value(&element)?],
+        )
+        .await?;
+    element.click().await?;
+    Ok(())
+}
 use ground_station::cli::start;
 use ground_station::station::StationConfig;
 use shared::bus::ZenohArgs;
@@ -84,6 +99,24 @@ async fn dashboard_shows_the_fleet_and_its_estop_buttons_work() -> anyhow::Resul
             dd.text().await.ok()?.contains("buoy").then_some(())
         })
         .await?;
+        // The simulated battery: nearly full a few seconds in, at a pack's voltage.
+        let battery = wait_for(Duration::from_secs(10), "battery shown", || async {
+            let dd = browser
+                .find(Locator::Css("[data-vessel=\"wamv-1\"] .battery"))
+                .await
+                .ok()?;
+            let text = dd.text().await.ok()?;
+            let mut parts = text.split(" · ");
+            let charge: f64 = parts.next()?.strip_suffix(" %")?.parse().ok()?;
+            let volts: f64 = parts.next()?.strip_suffix(" V")?.parse().ok()?;
+            Some((charge, volts, text))
+        })
+        .await?;
+        assert!(
+            (95.0..=100.0).contains(&battery.0) && (21.0..=29.4).contains(&battery.1),
+            "battery {}",
+            battery.2
+        );
 
         // The start gate's buoys are mapped: the panel counts obstacle cells and the
         // planner's hulls from the map updates, and the station serves the whole grid.
@@ -208,11 +241,7 @@ async fn dashboard_shows_the_fleet_and_its_estop_buttons_work() -> anyhow::Resul
             file.ends_with(".mcap").then_some(file)
         })
         .await?;
-        browser
-            .find(Locator::Css(&button("plan")))
-            .await?
-            .click()
-            .await?;
+        click_in_view(browser, &button("plan")).await?;
         let map = browser.find(Locator::Id("map")).await?;
         for dy in [-80.0, -160.0] {
             let click = MouseActions::new("mouse".into())
@@ -289,11 +318,7 @@ async fn dashboard_shows_the_fleet_and_its_estop_buttons_work() -> anyhow::Resul
         );
         assert_eq!(plan.text().await?, "Planning (2)", "a drag adds nothing");
         // Disarmed: the vessel refuses, and the operator sees why.
-        browser
-            .find(Locator::Css(&button("send-mission")))
-            .await?
-            .click()
-            .await?;
+        click_in_view(browser, &button("send-mission")).await?;
         let toast = browser
             .wait()
             .at_most(Duration::from_secs(10))
@@ -301,21 +326,13 @@ async fn dashboard_shows_the_fleet_and_its_estop_buttons_work() -> anyhow::Resul
             .await?;
         let text = toast.text().await?;
         assert!(text.contains("not armed"), "toast: {text}");
-        browser
-            .find(Locator::Css(&button("arm")))
-            .await?
-            .click()
-            .await?;
+        click_in_view(browser, &button("arm")).await?;
         wait_for(Duration::from_secs(10), "wamv-1 armed", || async {
             let v = api.vessel("wamv-1").await?;
             (v["armed"] == true).then_some(())
         })
         .await?;
-        browser
-            .find(Locator::Css(&button("send-mission")))
-            .await?
-            .click()
-            .await?;
+        click_in_view(browser, &button("send-mission")).await?;
         let v = wait_for(Duration::from_secs(10), "wamv-1 on its mission", || async {
             let v = api.vessel("wamv-1").await?;
             (v["mission"] == "waypoints").then_some(v)

@@ -218,7 +218,10 @@ pub async fn run_fleet(
     let config = options.settings.get().clone();
 
     let sims = (0..options.vessels)
-        .map(|i| SimVessel::new(config.hull, config.thrusters, spec.spawn(i)))
+        .map(|i| {
+            SimVessel::new(config.hull, config.thrusters, spec.spawn(i))
+                .with_battery(config.battery)
+        })
         .collect();
     // Each vessel's sensors and sea motion, seeded per vessel.
     let field = nalgebra::Vector3::from(spec.file().magnetic_field_ned_ut);
@@ -409,6 +412,7 @@ pub async fn run_fleet(
             if step.is_multiple_of(schedule.control_every) {
                 // The truth is used only when the vessel is configured to steer by it.
                 let truth = Some(sim.planar_motion(current));
+                node.stack.on_battery(sim.battery());
                 let out =
                     node.stack
                         .control_step(now_link, time_s, truth, &sim.thruster_readings());

@@ -65,7 +65,7 @@ impl HeadlessVessel {
         )
         .with_landmarks(spec.landmarks());
         let waves = WaveMotion::new(&file.waves, seed);
-        let sim = SimVessel::new(c.hull, c.thrusters, spec.spawn(0));
+        let sim = SimVessel::new(c.hull, c.thrusters, spec.spawn(0)).with_battery(c.battery);
         let every = |period_s: f64| ((period_s / PHYSICS_DT_S).round() as u64).max(1);
         let mut v = Self {
             world: World::with_environment(spec, vec![sim], environment, seed),
@@ -209,6 +209,7 @@ impl HeadlessVessel {
         let t = self.world.time_s();
         let nav = Some(self.navigation());
         let readings = self.world.vessels()[0].thruster_readings();
+        self.stack.on_battery(self.world.vessels()[0].battery());
         let out = self.stack.control_step(t, t, nav, &readings);
         if let Some(sim) = self.world.vessel_mut(0) {
             sim.command(out.demands, out.powered);

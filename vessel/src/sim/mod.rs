@@ -4,6 +4,7 @@
 //! and randomness comes from the world's seeded generator.
 
 pub mod acoustics;
+pub mod battery;
 pub mod camera_scenes;
 pub mod cameras;
 pub mod courses;

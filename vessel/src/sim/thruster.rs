@@ -90,9 +90,22 @@ impl SimThruster {
         }
     }
 
+    /// Power off (the battery went flat) until the next command that powers it.
+    pub fn cut(&mut self) {
+        self.command(self.demand, false);
+    }
+
     /// The last reading.
     pub fn reading(&self) -> ThrusterReading {
         self.reading
+    }
+
+    /// Shaft power, W: the thrust times the propeller's pitch speed ℓ n / 2π
+    /// (`sim::battery`).
+    pub fn shaft_power_w(&self) -> f64 {
+        let pitch_speed =
+            self.reading.speed_radps * self.config.propeller.lead_m_per_rev / std::f64::consts::TAU;
+        (self.reading.force_n * pitch_speed).abs()
     }
 
     /// Advance the actuators by `dt_s` and evaluate thrust at the body's velocity relative to

@@ -8,8 +8,9 @@ use nalgebra::Vector3;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
-use shared::messages::{Colour, GeodeticPosition, NorthEast, ObjectClass, Symbol};
+use shared::messages::{BatteryStatus, Colour, GeodeticPosition, NorthEast, ObjectClass, Symbol};
 
+use super::battery::{BatteryConfig, SimBattery};
 use super::environment::{Environment, EnvironmentConfig};
 use super::hull::{HullConfig, HullModel, PlanarState};
 use super::thruster::{SimThruster, ThrusterConfig};
@@ -605,6 +606,7 @@ pub struct SimVessel {
     hull: HullModel,
     state: PlanarState,
     thrusters: [SimThruster; 2],
+    battery: SimBattery,
 }
 
 impl SimVessel {
@@ -619,11 +621,25 @@ impl SimVessel {
                 ..PlanarState::default()
             },
             thrusters: thrusters.map(SimThruster::new),
+            battery: SimBattery::new(BatteryConfig::default()),
         }
+    }
+
+    /// The same vessel with its battery drawn from `config`.
+    pub fn with_battery(mut self, config: BatteryConfig) -> Self {
+        self.battery = SimBattery::new(config);
+        self
+    }
+
+    /// What its battery monitor reports.
+    pub fn battery(&self) -> BatteryStatus {
+        self.battery.status()
     }
 
     /// Set both thrusters' references and the e-stop contactor.
     pub fn command(&mut self, demands: [ThrusterDemand; 2], powered: bool) {
+        // A flat pack's monitor cuts the thrusters.
+        let powered = powered && !self.battery.flat();
         for (t, d) in self.thrusters.iter_mut().zip(demands) {
             t.command(d, powered);
         }
@@ -692,6 +708,13 @@ impl SimVessel {
         let mut tau = Vector3::zeros();
         for t in &mut self.thrusters {
             tau += t.step(&nu_r, dt_s);
+        }
+        let shaft_w: f64 = self.thrusters.iter().map(SimThruster::shaft_power_w).sum();
+        self.battery.draw(shaft_w, dt_s);
+        if self.battery.flat() {
+            for t in &mut self.thrusters {
+                t.cut();
+            }
         }
         let v = self.velocity(env.current_ned());
         tau += env.wind_force(
@@ -869,6 +892,63 @@ mod tests {
         assert_relative_eq!(thrust, damping, max_relative = 1e-4);
         assert_relative_eq!(v.thruster_readings()[0].axial_inflow_mps, u, epsilon = 1e-6);
         assert!(v.velocity((0.0, 0.0)).sway_mps.abs() < 1e-9 && v.pose().yaw_rad.abs() < 1e-9);
+    }
+
+    #[test]
+    fn the_battery_pays_for_the_shaft_power_and_a_flat_one_cuts_the_thrusters() {
+        let mut world = calm_world(1);
+        let omega = 120.0;
+        let demand = [ThrusterDemand {
+            speed_radps: omega,
+            angle_rad: 0.0,
+        }; 2];
+        let v = world.vessel_mut(0).expect("one vessel");
+        v.command(demand, true);
+        for _ in 0..12_000 {
+            world.step(0.01);
+        }
+        // At steady speed each propeller's shaft power is its thrust times ℓ n / 2π.
+        let v = &world.vessels()[0];
+        let battery = BatteryConfig::default();
+        let pitch_speed =
+            omega * wamv_thrusters()[0].propeller.lead_m_per_rev / std::f64::consts::TAU;
+        let shaft: f64 = v
+            .thruster_readings()
+            .iter()
+            .map(|r| r.force_n * pitch_speed)
+            .sum();
+        let status = v.battery();
+        assert_relative_eq!(
+            status.power_w,
+            battery.hotel_load_w + shaft / battery.motor_efficiency,
+            max_relative = 1e-9
+        );
+        assert!(status.charge_fraction < 1.0 && status.charge_fraction > 0.9);
+
+        // The same demand on a flat pack: no thrust, and the hull coasts down.
+        let v = world.vessel_mut(0).expect("one vessel");
+        *v = SimVessel::new(
+            HullConfig::default(),
+            wamv_thrusters(),
+            Spawn {
+                north_m: 0.0,
+                east_m: 0.0,
+                yaw_deg: 0.0,
+            },
+        )
+        .with_battery(BatteryConfig {
+            initial_charge: 0.0,
+            ..battery
+        });
+        v.command(demand, true);
+        world.step(0.01);
+        let v = &world.vessels()[0];
+        assert!(
+            v.thruster_readings()
+                .iter()
+                .all(|r| r.force_n == 0.0 && r.speed_radps == 0.0)
+        );
+        assert_eq!(v.battery().charge_fraction, 0.0);
     }
 
     #[test]
