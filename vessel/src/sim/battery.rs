@@ -71,11 +71,16 @@ impl BatteryConfig {
                 self.hotel_load_w
             ));
         }
-        if !(self.motor_efficiency <= 1.0 && (0.0..=1.0).contains(&self.initial_charge)) {
+        if self.motor_efficiency > 1.0 {
             return Err(format!(
-                "battery.motor_efficiency ({}) and battery.initial_charge ({}) must be at most 1, \
-                 the charge at least 0",
-                self.motor_efficiency, self.initial_charge
+                "battery.motor_efficiency must be at most 1, got {}",
+                self.motor_efficiency
+            ));
+        }
+        if !(0.0..=1.0).contains(&self.initial_charge) {
+            return Err(format!(
+                "battery.initial_charge must be 0 to 1, got {}",
+                self.initial_charge
             ));
         }
         Ok(())

@@ -560,9 +560,9 @@ impl Classifier<'_> {
         let (above, below) = (v - top as i32 + 3, bottom as i32 - v + 3);
         for k in 1..8 {
             let x = lo + wide * k / 8;
-            let (up, _) = self.white_reach(x, v, (0, -1), above);
-            let (down, _) = self.white_reach(x, v, (0, 1), below);
             if self.at(x, v) == blob.label {
+                let (up, _) = self.white_reach(x, v, (0, -1), above);
+                let (down, _) = self.white_reach(x, v, (0, 1), below);
                 blob.columns.push(Segment {
                     a: Point::new(f64::from(x) + 0.5, f64::from(v - up)),
                     b: Point::new(f64::from(x) + 0.5, f64::from(v + down + 1)),
