@@ -52,7 +52,8 @@ pub struct VisionConfig {
     pub attitude_margin_deg: f64,
     /// Runs this long or shorter are noise, pixels.
     pub noise_run_px: u32,
-    /// RANSAC draws per shape (Algorithm 1 uses 100).
+    /// The most RANSAC draws per shape (Algorithm 1 always makes 100; ours stop sooner on a
+    /// clean blob, see [`ransac::ransac`]).
     pub ransac_iterations: usize,
     /// RANSAC inlier distance d, pixels.
     pub inlier_px: f64,

@@ -1,7 +1,10 @@
 //! RANSAC shape fitting (paper §2.5.4, Algorithm 1) and its constrained variant.
 //!
 //! Algorithm 1 draws a minimal sample, builds a model, scores it over the candidate points and
-//! keeps the best over 100 draws; it returns the model and the points it did not explain. As
+//! keeps the best over 100 draws; it returns the model and the points it did not explain. We
+//! stop drawing sooner when the best model so far says enough draws have been made (adaptive
+//! RANSAC, Hartley and Zisserman §4.7.1): most blobs are clean, and their fits were the
+//! largest share of a frame's time. As
 //! printed, the score sums the distances of the inliers only and keeps the smallest, which a
 //! model explaining nothing (score 0) always wins. We keep the algorithm and score as MSAC does
 //! (Torr and Zisserman, 2000): every point costs min(distance, d), so an outlier costs the full
@@ -121,7 +124,7 @@ impl Shape for Rect {
         } else {
             let dx = (self.left - p.x).max(p.x - self.right).max(0.0);
             let dy = (self.top - p.y).max(p.y - self.bottom).max(0.0);
-            dx.hypot(dy)
+            (dx * dx + dy * dy).sqrt()
         }
     }
 }
@@ -203,33 +206,66 @@ impl<M> Fit<M> {
     }
 }
 
-/// Algorithm 1: `iterations` draws of `n` candidates from `candidates`, each made into a model
-/// by `make` (which may refuse a degenerate draw), scored over `points` with threshold `d`.
-pub fn ransac<C, M: Shape>(
-    candidates: &[C],
-    n: usize,
-    make: impl Fn(&[&C]) -> Option<M>,
+/// The confidence at which [`ransac`] stops drawing: the chance that at least one of its
+/// draws was all inliers.
+pub const CONFIDENCE: f64 = 0.999;
+
+/// How many draws make it `p` likely that one of them fixed its model from inliers only, when
+/// a share `w` of the points are inliers and a draw fixes its model from `s` of them (Hartley
+/// and Zisserman, Multiple View Geometry, §4.7.1: N = log(1 − p) / log(1 − wˢ)).
+pub fn draws_needed(w: f64, s: i32, p: f64) -> f64 {
+    let all_inliers = w.clamp(0.0, 1.0).powi(s);
+    if all_inliers >= 1.0 {
+        1.0
+    } else if all_inliers <= 0.0 {
+        f64::INFINITY
+    } else {
+        ((1.0 - p).ln() / (1.0 - all_inliers).ln()).ceil()
+    }
+}
+
+/// Algorithm 1, adaptive: up to `iterations` models from `draw` (which may refuse a
+/// degenerate draw; refusals count as draws), each scored over `points` with threshold `d`.
+/// Where Algorithm 1 always makes its 100 draws, this stops once the best model's inlier
+/// share says a draw of `s` inliers is [`CONFIDENCE`] likely to have been made
+/// ([`draws_needed`]): a clean blob is fitted in a handful of draws, a cluttered one gets all
+/// of them. A model's cost stops being summed once it exceeds the best one's, which changes
+/// nothing but the time.
+pub fn ransac<M: Shape, R: Rng>(
+    mut draw: impl FnMut(&mut R) -> Option<M>,
+    s: i32,
     points: &[Point],
     d: f64,
     iterations: usize,
-    rng: &mut impl Rng,
+    rng: &mut R,
 ) -> Option<Fit<M>> {
-    if candidates.len() < n || n == 0 {
-        return None;
-    }
     let mut best: Option<(M, f64)> = None;
-    let mut draw: Vec<&C> = Vec::with_capacity(n);
-    for _ in 0..iterations {
-        draw.clear();
-        draw.extend(
-            sample(rng, candidates.len(), n)
-                .iter()
-                .map(|i| &candidates[i]),
-        );
-        let Some(model) = make(&draw) else { continue };
-        let cost: f64 = points.iter().map(|p| model.distance(p).min(d)).sum();
-        if best.as_ref().is_none_or(|(_, c)| cost <= *c) {
+    let mut needed = iterations as f64;
+    let mut drawn = 0;
+    while drawn < iterations && (drawn as f64) < needed {
+        drawn += 1;
+        let Some(model) = draw(rng) else { continue };
+        let bound = best.as_ref().map_or(f64::INFINITY, |(_, c)| *c);
+        let (mut cost, mut inliers) = (0.0, 0usize);
+        for p in points {
+            let e = model.distance(p);
+            if e <= d {
+                cost += e;
+                inliers += 1;
+            } else {
+                cost += d;
+            }
+            if cost > bound {
+                break;
+            }
+        }
+        if cost <= bound {
             best = Some((model, cost));
+            needed = needed.min(draws_needed(
+                inliers as f64 / points.len().max(1) as f64,
+                s,
+                CONFIDENCE,
+            ));
         }
     }
     let (model, cost) = best?;
@@ -247,10 +283,19 @@ pub fn fit_circle_points(
     iterations: usize,
     rng: &mut impl Rng,
 ) -> Option<Fit<Circle>> {
+    if points.len() < 3 {
+        return None;
+    }
     ransac(
-        points,
+        |rng| {
+            let i = sample(rng, points.len(), 3);
+            Circle::through(
+                &points[i.index(0)],
+                &points[i.index(1)],
+                &points[i.index(2)],
+            )
+        },
         3,
-        |s| Circle::through(s[0], s[1], s[2]),
         points,
         d,
         iterations,
@@ -265,12 +310,17 @@ pub fn fit_circle_segments(
     iterations: usize,
     rng: &mut impl Rng,
 ) -> Option<Fit<Circle>> {
-    let rows: Vec<Segment> = segments.iter().filter(|s| s.is_row()).copied().collect();
+    let rows: Vec<&Segment> = segments.iter().filter(|s| s.is_row()).collect();
+    if rows.len() < 2 {
+        return None;
+    }
     let points: Vec<Point> = segments.iter().flat_map(|s| [s.a, s.b]).collect();
     ransac(
-        &rows,
-        2,
-        |s| Circle::from_chords(s[0], s[1], 3.0 * d),
+        |rng| {
+            let i = sample(rng, rows.len(), 2);
+            Circle::from_chords(rows[i.index(0)], rows[i.index(1)], 3.0 * d)
+        },
+        4,
         &points,
         d,
         iterations,
@@ -286,25 +336,19 @@ pub fn fit_rect_segments(
     rng: &mut impl Rng,
 ) -> Option<Fit<Rect>> {
     let points: Vec<Point> = segments.iter().flat_map(|s| [s.a, s.b]).collect();
-    // Candidates are (row, column) pairs drawn as two indices into one list: draw pairs
-    // directly so every draw is a usable pair.
     let rows: Vec<&Segment> = segments.iter().filter(|s| s.is_row()).collect();
     let columns: Vec<&Segment> = segments.iter().filter(|s| !s.is_row()).collect();
     if rows.is_empty() || columns.is_empty() {
         return None;
     }
-    let pairs: Vec<(usize, usize)> = (0..iterations)
-        .map(|_| {
-            (
-                rng.random_range(0..rows.len()),
-                rng.random_range(0..columns.len()),
-            )
-        })
-        .collect();
     ransac(
-        &pairs,
-        1,
-        |p| Rect::from_segments(rows[p[0].0], columns[p[0].1]),
+        |rng| {
+            Rect::from_segments(
+                rows[rng.random_range(0..rows.len())],
+                columns[rng.random_range(0..columns.len())],
+            )
+        },
+        4,
         &points,
         d,
         iterations,
@@ -433,6 +477,58 @@ mod tests {
             );
             assert!(fit.inlier_fraction() > 0.6);
         }
+    }
+
+    #[test]
+    fn the_draws_needed_are_hartley_and_zissermans_table() {
+        // Multiple View Geometry, table 4.3 (p = 0.99): sample size s against the proportion
+        // of outliers 5, 10, 20, 25, 30, 40 and 50 %.
+        let outliers = [0.05, 0.10, 0.20, 0.25, 0.30, 0.40, 0.50];
+        for (s, table) in [
+            (2, [2.0, 3.0, 5.0, 6.0, 7.0, 11.0, 17.0]),
+            (3, [3.0, 4.0, 7.0, 9.0, 11.0, 19.0, 35.0]),
+            (4, [3.0, 5.0, 9.0, 13.0, 17.0, 34.0, 72.0]),
+        ] {
+            for (e, n) in outliers.iter().zip(table) {
+                assert_eq!(draws_needed(1.0 - e, s, 0.99), n, "s {s}, outliers {e}");
+            }
+        }
+        assert_eq!(draws_needed(1.0, 4, 0.99), 1.0);
+        assert!(draws_needed(0.0, 4, 0.99).is_infinite());
+    }
+
+    #[test]
+    fn a_clean_fit_stops_early_and_a_cluttered_one_draws_on() {
+        let truth = Circle {
+            centre: Point::new(300.0, 200.0),
+            radius: 20.0,
+        };
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        let draws = |segs: &[Segment], rng: &mut ChaCha8Rng| {
+            let rows: Vec<&Segment> = segs.iter().filter(|s| s.is_row()).collect();
+            let points: Vec<Point> = segs.iter().flat_map(|s| [s.a, s.b]).collect();
+            let n = std::cell::Cell::new(0);
+            let fit = ransac(
+                |rng: &mut ChaCha8Rng| {
+                    n.set(n.get() + 1);
+                    let i = sample(rng, rows.len(), 2);
+                    Circle::from_chords(rows[i.index(0)], rows[i.index(1)], 4.5)
+                },
+                4,
+                &points,
+                1.5,
+                100,
+                rng,
+            )
+            .expect("fit");
+            (n.get(), fit)
+        };
+        let (clean, fit) = draws(&circle_segments(&truth, 0.0, &mut rng), &mut rng);
+        assert!(clean <= 10, "{clean} draws for a clean circle");
+        assert!((fit.model.centre - truth.centre).norm() < 1.5, "{fit:?}");
+        let (cluttered, fit) = draws(&circle_segments(&truth, 0.45, &mut rng), &mut rng);
+        assert!(cluttered > 30, "{cluttered} draws at 45% outliers");
+        assert!((fit.model.radius - truth.radius).abs() < 2.0, "{fit:?}");
     }
 
     #[test]
