@@ -463,3 +463,67 @@ fn a_docks_white_finger_posts_are_found_and_ranged_beside_its_placard() {
         }
     }
 }
+
+/// A board whose white the table does not hold (here a table that knows only the symbol's
+/// red) is found around its symbol, read and ranged; a red buoy on the water, under the same
+/// table, is not taken for a board. (The table then learns the board's white where its cells
+/// border white ones it holds: this table holds none.)
+#[test]
+fn a_board_the_table_has_no_white_for_is_found_around_its_symbol() {
+    use shared::messages::Symbol;
+    use vessel::sim::camera_scenes::placard;
+    use vessel::sim::world::WorldObject;
+    use vessel::vision::lut::{ColourLut, Hint};
+    let camera = &default_rig()[0];
+    let ahead = camera.position_m[0];
+    // The table: red only, from a box on the symbol of a board 10 m out.
+    let mut lut = ColourLut::new();
+    let (frame, _) = long_focus_view(
+        placard(Colour::Red, Symbol::Cross, ahead + 10.0, 0.0, 180.0),
+        0.0,
+        0.0,
+        3,
+    );
+    let (u0, v0, u1, v1) = frame.objects[0].bbox.expect("in view");
+    let (cu, cv) = ((u0 + u1) / 2, (v0 + v1) / 2);
+    lut.seed(
+        &frame.image,
+        Hint::Box(cu - 2, cv - 2, cu + 2, cv + 2),
+        Colour::Red,
+    );
+    assert_eq!(lut.cells_of(Colour::White), 0);
+    for (from_camera, symbol, facing) in [
+        (10.0, Symbol::Cross, 180.0),
+        (14.0, Symbol::Triangle, 200.0),
+        (20.0, Symbol::Circle, 170.0),
+    ] {
+        let board = placard(Colour::Red, symbol, ahead + from_camera, 0.0, facing);
+        let (_, found) = camera_view(vec![board], 0, 0.0, 0.0, 0.0, 5, lut.clone());
+        let placards: Vec<_> = found
+            .iter()
+            .filter(|d| d.class == ObjectClass::Placard)
+            .collect();
+        assert_eq!(placards.len(), 1, "{from_camera} m: {found:?}");
+        let d = placards[0];
+        assert_eq!((d.colour, d.symbol), (Colour::Red, Some(symbol)));
+        assert!(
+            d.bearing_rad.abs() < 0.02,
+            "{from_camera} m: {}",
+            d.bearing_rad
+        );
+        let r = d.range.as_ref().expect("ranged").range_m;
+        assert!(
+            (r - from_camera).abs() <= 0.05 * from_camera,
+            "{from_camera} m: ranged {r:.2}"
+        );
+    }
+    // A red buoy on the water, its surround the water's colour, is not a board.
+    for from_camera in [8.0, 15.0, 25.0] {
+        let buoy = WorldObject::buoy(Colour::Red, ahead + from_camera, 0.0, 0.5);
+        let (_, found) = camera_view(vec![buoy], 0, 0.0, 0.0, 0.0, 5, lut.clone());
+        assert!(
+            found.iter().all(|d| d.class != ObjectClass::Placard),
+            "{from_camera} m: {found:?}"
+        );
+    }
+}

@@ -29,7 +29,7 @@ use serde::{Deserialize, Serialize};
 use shared::messages::{Colour, ObjectClass, Symbol};
 
 use super::camera::{CameraConfig, CameraMount, PixelPoint, SphericalCamera};
-use super::lut::{ColourLut, Label, Learned, colour_of, label_of};
+use super::lut::{ColourLut, Label, Learned, colour_of, label_of, yuv};
 use super::range::{self, Geometry, Observation, RangeEstimate};
 use super::ransac::{self, Point, Segment};
 use super::runs::{PatternKind, Run, RunFilter, encode};
@@ -285,12 +285,12 @@ struct Blob {
 
 impl Blob {
     fn bbox(&self) -> (f64, f64, f64, f64) {
-        let pts = self
-            .rows
-            .iter()
-            .chain(&self.columns)
-            .flat_map(|s| [s.a, s.b]);
-        pts.fold(
+        Self::extent(self.rows.iter().chain(&self.columns))
+    }
+
+    /// The box around some segments.
+    fn extent<'a>(segments: impl Iterator<Item = &'a Segment>) -> (f64, f64, f64, f64) {
+        segments.flat_map(|s| [s.a, s.b]).fold(
             (
                 f64::INFINITY,
                 f64::INFINITY,
@@ -423,11 +423,55 @@ struct Classifier<'a> {
     lut: &'a ColourLut,
     dense: Option<&'a [Label]>,
     count: std::cell::Cell<usize>,
+    /// While a board is probed for around a symbol: inside the probe's window, the pixels the
+    /// table leaves unlabelled or calls white are white if they are close to the board's
+    /// colour and unlabelled if not (the sky beside a board can be white to the table); the
+    /// window's outside is unlabelled.
+    board: Option<BoardProbe>,
+}
+
+/// The colour a symbol's surround showed, and the window a board around it must lie in.
+#[derive(Debug, Clone, Copy)]
+struct BoardProbe {
+    yuv: [i32; 3],
+    window: (i32, i32, i32, i32),
+}
+
+impl BoardProbe {
+    fn matches(&self, yuv: [u8; 3]) -> bool {
+        yuv.iter()
+            .zip(self.yuv)
+            .zip(BOARD_PROBE_TOLERANCE)
+            .all(|((x, r), t)| (i32::from(*x) - r).abs() <= t)
+    }
 }
 
 impl Classifier<'_> {
     #[inline]
     fn at(&self, u: i32, v: i32) -> Label {
+        let label = self.label_at(u, v);
+        match &self.board {
+            None => label,
+            Some(b) => {
+                let (u0, v0, u1, v1) = b.window;
+                let white = label_of(Colour::White);
+                if u < u0 || u > u1 || v < v0 || v > v1 {
+                    0
+                } else if (label == 0 || label == white)
+                    && b.matches(yuv(self.image.get_pixel(u as u32, v as u32).0))
+                {
+                    white
+                } else if label == white {
+                    0
+                } else {
+                    label
+                }
+            }
+        }
+    }
+
+    #[inline]
+    fn label_at(&self, u: i32, v: i32) -> Label {
         let w = self.image.width() as i32;
         if let Some(d) = self.dense {
             return d[(v * w + u) as usize];
@@ -648,12 +692,16 @@ impl CameraVision {
                 lut,
                 dense: None,
                 count: std::cell::Cell::new(0),
+                board: None,
             };
             let mut blobs: Vec<Blob> = Vec::new();
             // Which of them are posts, and the white a post's scan found was none.
             let mut posts: Vec<usize> = Vec::new();
             let mut not_posts: Vec<(i32, i32, i32, i32)> = Vec::new();
             let white = label_of(Colour::White);
+            let symbol_colours = [Colour::Red, Colour::Green, Colour::Blue].map(label_of);
+            // The symbols a board was probed for.
+            let mut probed: Vec<(f64, f64, f64, f64)> = Vec::new();
             for s in &samples {
                 let (u, v) = (s.u as i32, s.v as i32);
                 let label = c.at(u, v);
@@ -683,6 +731,20 @@ impl CameraVision {
                         Ok(b) => add_post(&mut blobs, &mut posts, b),
                         Err(Some(measured)) => not_posts.push(measured),
                         Err(None) => {}
+                    }
+                    continue;
+                }
+                // A symbol's colour on a board row, with no board found around it, may be on
+                // a board whose white the table does not (yet) hold.
+                if board_row && symbol_colours.contains(&label) {
+                    if !probed.iter().any(|b| near(*b, u, v))
+                        && !on_a_board(&blobs, u, v)
+                        && let Some(symbol) = self.scan_blob(&c, u, v, label)
+                    {
+                        probed.push(symbol.bbox());
+                        if let Some(board) = self.board_around(&c, &symbol) {
+                            blobs.push(board);
+                        }
                     }
                     continue;
                 }
@@ -725,13 +787,22 @@ impl CameraVision {
                 lut,
                 dense: Some(&labels),
                 count: std::cell::Cell::new(0),
+                board: None,
             };
             let mut blobs: Vec<Blob> = Vec::new();
+            let symbol_colours = [Colour::Red, Colour::Green, Colour::Blue].map(label_of);
             for (u, v, label) in seeds {
                 if self.inside_any(&blobs, u, v, label) {
                     continue;
                 }
                 if let Some(b) = self.scan_blob(&c, u, v, label) {
+                    // As the sparse pass: a symbol with no board around it is probed for one.
+                    if symbol_colours.contains(&label)
+                        && !on_a_board(&blobs, u, v)
+                        && let Some(board) = self.board_around(&c, &b)
+                    {
+                        blobs.push(board);
+                    }
                     blobs.push(b);
                 }
             }
@@ -999,6 +1070,90 @@ impl CameraVision {
             }
         }
         Some(blob)
+    }
+
+    /// The board around a symbol blob whose white the table does not hold (the board turned
+    /// from the light, or at the edge of the white cells, where noise speckles it and the run
+    /// filter takes it for texture): the colour of the symbol's surround, where it agrees
+    /// all round, is taken for the board's, and the board is scanned as white with it. It
+    /// counts only if it holds the symbol, shows it on three rows and ends inside a window
+    /// [`BOARD_PROBE_WINDOW`] symbol sizes out on each side (water or sky, the surround of
+    /// anything else, runs on to the window's edge). A board found this way is a placard
+    /// like any other, and the table learns its white from it.
+    fn board_around(&self, c: &Classifier, symbol: &Blob) -> Option<Blob> {
+        let (u0, v0, u1, v1) = symbol.bbox();
+        let size = (u1 - u0).max(v1 - v0);
+        if size < f64::from(BOARD_PROBE_MIN_PX) {
+            return None;
+        }
+        let (w, h) = (c.image.width() as i32, c.image.height() as i32);
+        let m = (0.15 * size).max(2.0);
+        let (du, dv) = ((u1 - u0) / 4.0, (v1 - v0) / 4.0);
+        let (cu, cv) = ((u0 + u1) / 2.0, (v0 + v1) / 2.0);
+        let ring = [
+            (u0 - m, cv),
+            (u1 + m, cv),
+            (u0 - m, v0 + dv),
+            (u0 - m, v1 - dv),
+            (u1 + m, v0 + dv),
+            (u1 + m, v1 - dv),
+            (cu, v0 - m),
+            (cu, v1 + m),
+            (u0 + du, v0 - m),
+            (u1 - du, v0 - m),
+            (u0 + du, v1 + m),
+            (u1 - du, v1 + m),
+        ]
+        .map(|(x, y)| (x.floor() as i32, y.floor() as i32));
+        if ring
+            .iter()
+            .any(|&(x, y)| x < 0 || y < 0 || x >= w || y >= h)
+        {
+            return None;
+        }
+        let colours = ring.map(|(x, y)| yuv(c.image.get_pixel(x as u32, y as u32).0));
+        let median = |k: usize| {
+            let mut v = colours.map(|p| i32::from(p[k]));
+            v.sort_unstable();
+            v[v.len() / 2]
+        };
+        let reach = (BOARD_PROBE_WINDOW * size).ceil() as i32;
+        let probe = BoardProbe {
+            yuv: [median(0), median(1), median(2)],
+            window: (
+                (u0.floor() as i32 - reach).max(0),
+                (v0.floor() as i32 - reach).max(0),
+                (u1.ceil() as i32 + reach).min(w - 1),
+                (v1.ceil() as i32 + reach).min(h - 1),
+            ),
+        };
+        if colours.iter().filter(|p| probe.matches(**p)).count() < BOARD_PROBE_AGREE {
+            return None;
+        }
+        let probing = Classifier {
+            image: c.image,
+            lut: c.lut,
+            dense: c.dense,
+            count: std::cell::Cell::new(0),
+            board: Some(probe),
+        };
+        let white = label_of(Colour::White);
+        let seed = ring[..2]
+            .iter()
+            .copied()
+            .find(|&(x, y)| probing.at(x, y) == white);
+        let board = seed.and_then(|(x, y)| self.scan_blob(&probing, x, y, white));
+        c.count.set(c.count.get() + probing.count.get());
+        let board = board?;
+        let (b0, c0, b1, c1) = board.bbox();
+        let (wu0, wv0, wu1, wv1) = probe.window;
+        let inside = b0 > f64::from(wu0) + 1.0
+            && c0 > f64::from(wv0) + 1.0
+            && b1 < f64::from(wu1)
+            && c1 < f64::from(wv1);
+        let holds = b0 <= u0 + 1.0 && c0 <= v0 + 1.0 && b1 >= u1 - 1.0 && c1 >= v1 - 1.0;
+        let shows = board.symbols.iter().filter(|s| s.0 == symbol.label).count() >= 3;
+        (inside && holds && shows).then_some(board)
     }
 
     /// The lamp on top of a black post blob, scanned as its own blob, with the post's bottom
@@ -1403,6 +1558,23 @@ const POST_SPREAD: f64 = 1.5;
 /// into speckled water beside it do not make it wide) and [`POST_MIN_TALL_PX`] tall, and
 /// its rows stacked (its box at most twice the median row wide: rows that wander off
 /// sideways follow a streak of glare).
+/// Whether (u, v) is within 2 pixels of the box (u0, v0, u1, v1).
+fn near((u0, v0, u1, v1): (f64, f64, f64, f64), u: i32, v: i32) -> bool {
+    let (x, y) = (f64::from(u), f64::from(v));
+    x >= u0 - 2.0 && x <= u1 + 2.0 && y >= v0 - 2.0 && y <= v1 + 2.0
+}
+
+/// Whether a board scanned already has (u, v) among its symbol rows: one scanned through a
+/// symbol has; one that only reached part of its board (speckled white) may not.
+fn on_a_board(blobs: &[Blob], u: i32, v: i32) -> bool {
+    let white = label_of(Colour::White);
+    blobs.iter().any(|b| {
+        b.label == white
+            && b.symbols.len() >= 3
+            && near(Blob::extent(b.symbols.iter().map(|s| &s.1)), u, v)
+    })
+}
+
 fn post_shaped(b: &Blob) -> bool {
     let mut widths: Vec<f64> = b.rows.iter().map(|s| s.b.x - s.a.x).collect();
     if widths.is_empty() || !b.symbols.is_empty() {
@@ -1461,6 +1633,19 @@ fn join_rows(a: &Blob, b: &Blob) -> Blob {
 
 /// How far a scan line runs from its seed each way, pixels.
 const MAX_SCAN_PX: i32 = 600;
+
+/// The smallest symbol a board is probed for around, pixels.
+const BOARD_PROBE_MIN_PX: i32 = 5;
+
+/// How far out from a symbol, in symbol sizes, a board probed for around it may reach (a
+/// board's margin is a third of its symbol's size).
+const BOARD_PROBE_WINDOW: f64 = 0.8;
+
+/// How close (Y, U, V) a pixel must be to a symbol's surround to count as its board.
+const BOARD_PROBE_TOLERANCE: [i32; 3] = [12, 4, 4];
+
+/// How many of the 12 points around a symbol must agree on its surround's colour.
+const BOARD_PROBE_AGREE: usize = 10;
 
 /// The labels a pattern pairs with `target`: white with a symbol's colours and back, a lamp's
 /// colours with the black post and back.
