@@ -10,19 +10,21 @@ use vessel::vision::camera::default_rig;
 use vessel::vision::lut::label_of;
 use vessel::vision::pipeline::{CameraVision, VisionConfig};
 
-/// Forty frames across the four cameras at noon under light cloud. The floors sit below what
-/// the pipeline reaches today (buoys, totems and light buoys all found, placards 21 of 25;
-/// precision 0.98; 2-3% range error at 20 m): the goal is 0.95 per class, which
-/// placards do not yet meet (docs/vision.md).
+/// The measure: 200 frames across the four cameras from 10:00 to 14:00 under cloud
+/// from 0 to 0.4, one table per camera seeded from the noon hints and learning as it goes,
+/// objects counted to 40 m. Every class is found and claimed rightly at least 95% of the time
+/// (on 2026-12-22: buoys 0.98 / 0.98, totems 1.0 / 0.99, light buoys 1.0 / 0.98, placards
+/// 0.96 / 0.98), and ranged within 5% at 20 m (2.1% RMS).
 #[test]
-fn rendered_frames_at_noon_are_detected_and_ranged() {
+fn rendered_frames_by_day_are_detected_and_ranged() {
+    let frames = 200;
     let e = evaluate(
         &default_rig(),
         &VisionConfig::default(),
-        40,
-        |_| Lighting {
-            time_of_day_h: 12.0,
-            cloud: 0.2,
+        frames,
+        |f| Lighting {
+            time_of_day_h: 10.0 + 4.0 * f as f64 / frames as f64,
+            cloud: (f % 5) as f64 * 0.1,
         },
         Lighting::noon(),
         40.0,
@@ -31,18 +33,17 @@ fn rendered_frames_at_noon_are_detected_and_ranged() {
         let (right, claimed) = e.precision.get(class).copied().unwrap_or((0, 0));
         eprintln!("{class}: recall {found}/{of}, precision {right}/{claimed}");
     }
-    let (recall, precision) = (e.overall_recall(), e.overall_precision());
-    eprintln!("recall {recall:.3}, precision {precision:.3}");
-    assert!(recall >= 0.9, "recall {recall:.3}");
-    assert!(precision >= 0.95, "precision {precision:.3}");
-    for (class, floor) in [
-        ("Buoy", 0.85),
-        ("Totem", 0.85),
-        ("LightBuoy", 0.88),
-        ("Placard", 0.7),
-    ] {
+    for class in ["Buoy", "Totem", "LightBuoy", "Placard"] {
         let (found, of) = e.recall[class];
-        assert!(found as f64 >= floor * of as f64, "{class}: {found}/{of}");
+        let (right, claimed) = e.precision[class];
+        assert!(
+            found as f64 >= 0.95 * of as f64,
+            "{class}: recall {found}/{of}"
+        );
+        assert!(
+            right as f64 >= 0.95 * claimed as f64,
+            "{class}: precision {right}/{claimed}"
+        );
     }
     let rms = e.range_rms(17.0..23.0).expect("objects near 20 m");
     assert!(rms <= 0.05, "range error at 20 m: {rms:.3} RMS");
