@@ -528,3 +528,41 @@ fn a_board_the_table_has_no_white_for_is_found_around_its_symbol() {
         );
     }
 }
+
+/// The drift measure: 400 frames from noon to 18:20 (cloud 0-0.4), one table per
+/// camera seeded from the noon hints and carried through. Learning, the table keeps recall at
+/// 0.9 or more in every quarter of the afternoon, dusk included; frozen, it falls below 0.9
+/// (on 2026-12-22: 0.970 / 0.988 / 0.959 / 0.907 learning, 0.881 / 0.929 / 0.903 / 0.851
+/// not).
+#[test]
+fn the_learning_lut_keeps_recall_from_noon_to_dusk_where_a_frozen_one_falls() {
+    let frames = 400;
+    let run = |extend_lut: bool| {
+        evaluate(
+            &default_rig(),
+            &VisionConfig {
+                extend_lut,
+                ..VisionConfig::default()
+            },
+            frames,
+            |f| Lighting {
+                time_of_day_h: 12.0 + (18.33 - 12.0) * f as f64 / frames as f64,
+                cloud: (f % 5) as f64 * 0.1,
+            },
+            Lighting::noon(),
+            40.0,
+        )
+    };
+    let quarters = |e: &vessel::sim::camera_scenes::Evaluation| {
+        let q = e.frames / 4;
+        [0, 1, 2, 3].map(|k| e.recall_over(k * q..if k == 3 { e.frames } else { (k + 1) * q }))
+    };
+    let learning = quarters(&run(true));
+    let frozen = quarters(&run(false));
+    eprintln!("recall by quarter: learning {learning:.3?}, frozen {frozen:.3?}");
+    assert!(
+        learning.iter().all(|r| *r >= 0.9),
+        "learning {learning:.3?}"
+    );
+    assert!(frozen[3] < 0.9, "frozen at dusk {:.3}", frozen[3]);
+}

@@ -164,6 +164,28 @@ impl ColourLut {
         self.labels.iter().filter(|l| **l != 0).count()
     }
 
+    /// Of the cells within `radius` cells of `yuv`'s (in each of Y, U and V) that carry one of
+    /// `labels`, the label of the nearest (Euclidean, in cells).
+    pub fn nearest_of(&self, yuv: [u8; 3], labels: &[Label], radius: i32) -> Option<Label> {
+        let s = 8 - BITS;
+        let centre = yuv.map(|x| i32::from(x >> s));
+        let mut best: Option<(i32, Label)> = None;
+        for dy in -radius..=radius {
+            for du in -radius..=radius {
+                for dv in -radius..=radius {
+                    let c = [centre[0] + dy, centre[1] + du, centre[2] + dv];
+                    let Some(cell) = cell_at(c) else { continue };
+                    let l = self.labels[cell];
+                    let d = dy * dy + du * du + dv * dv;
+                    if labels.contains(&l) && best.is_none_or(|(b, _)| d < b) {
+                        best = Some((d, l));
+                    }
+                }
+            }
+        }
+        best.map(|(_, l)| l)
+    }
+
     /// How many cells carry `colour`.
     pub fn cells_of(&self, colour: Colour) -> usize {
         let l = label_of(colour);

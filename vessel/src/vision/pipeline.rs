@@ -423,26 +423,39 @@ struct Classifier<'a> {
     lut: &'a ColourLut,
     dense: Option<&'a [Label]>,
     count: std::cell::Cell<usize>,
-    /// While a board is probed for around a symbol: inside the probe's window, the pixels the
-    /// table leaves unlabelled or calls white are white if they are close to the board's
-    /// colour and unlabelled if not (the sky beside a board can be white to the table); the
-    /// window's outside is unlabelled.
-    board: Option<BoardProbe>,
+    /// While a board is probed for around a symbol (or a lamp above its post): inside the
+    /// probe's window, the pixels the table leaves unlabelled or gives the probe's label have
+    /// that label if they are close to the probe's colour and are unlabelled if not (the sky
+    /// beside a board can be white to the table); the window's outside is unlabelled.
+    board: Option<ColourProbe>,
 }
 
-/// The colour a symbol's surround showed, and the window a board around it must lie in.
+/// A colour the table does not hold, seen around or above something it does (a board round
+/// its symbol, a lamp on its post), the label it stands for, and the window the object must
+/// lie in.
 #[derive(Debug, Clone, Copy)]
-struct BoardProbe {
+struct ColourProbe {
     yuv: [i32; 3],
+    tolerance: [i32; 3],
+    label: Label,
     window: (i32, i32, i32, i32),
 }
 
-impl BoardProbe {
+impl ColourProbe {
     fn matches(&self, yuv: [u8; 3]) -> bool {
         yuv.iter()
             .zip(self.yuv)
-            .zip(BOARD_PROBE_TOLERANCE)
+            .zip(self.tolerance)
             .all(|((x, r), t)| (i32::from(*x) - r).abs() <= t)
+    }
+
+    /// Whether the object it found ends inside its window.
+    fn holds(&self, (u0, v0, u1, v1): (f64, f64, f64, f64)) -> bool {
+        let (wu0, wv0, wu1, wv1) = self.window;
+        u0 > f64::from(wu0) + 1.0
+            && v0 > f64::from(wv0) + 1.0
+            && u1 < f64::from(wu1)
+            && v1 < f64::from(wv1)
     }
 }
 
@@ -454,14 +467,13 @@ impl Classifier<'_> {
             None => label,
             Some(b) => {
                 let (u0, v0, u1, v1) = b.window;
-                let white = label_of(Colour::White);
                 if u < u0 || u > u1 || v < v0 || v > v1 {
                     0
-                } else if (label == 0 || label == white)
+                } else if (label == 0 || label == b.label)
                     && b.matches(yuv(self.image.get_pixel(u as u32, v as u32).0))
                 {
-                    white
-                } else if label == white {
+                    b.label
+                } else if label == b.label {
                     0
                 } else {
                     label
@@ -1118,8 +1130,10 @@ impl CameraVision {
             v[v.len() / 2]
         };
         let reach = (BOARD_PROBE_WINDOW * size).ceil() as i32;
-        let probe = BoardProbe {
+        let probe = ColourProbe {
             yuv: [median(0), median(1), median(2)],
+            tolerance: BOARD_PROBE_TOLERANCE,
+            label: label_of(Colour::White),
             window: (
                 (u0.floor() as i32 - reach).max(0),
                 (v0.floor() as i32 - reach).max(0),
@@ -1146,11 +1160,7 @@ impl CameraVision {
         c.count.set(c.count.get() + probing.count.get());
         let board = board?;
         let (b0, c0, b1, c1) = board.bbox();
-        let (wu0, wv0, wu1, wv1) = probe.window;
-        let inside = b0 > f64::from(wu0) + 1.0
-            && c0 > f64::from(wv0) + 1.0
-            && b1 < f64::from(wu1)
-            && c1 < f64::from(wv1);
+        let inside = probe.holds(board.bbox());
         let holds = b0 <= u0 + 1.0 && c0 <= v0 + 1.0 && b1 >= u1 - 1.0 && c1 >= v1 - 1.0;
         let shows = board.symbols.iter().filter(|s| s.0 == symbol.label).count() >= 3;
         (inside && holds && shows).then_some(board)
@@ -1170,7 +1180,7 @@ impl CameraVision {
         };
         let lamps = [Colour::Red, Colour::Green, Colour::Blue, Colour::Yellow].map(label_of);
         let w = c.image.width() as i32;
-        for dy in 1..=3 {
+        'rows: for dy in 1..=3 {
             let y = top.a.y.floor() as i32 - dy;
             if y < 0 {
                 break;
@@ -1181,7 +1191,11 @@ impl CameraVision {
                 if !lamps.contains(&l) {
                     continue;
                 }
-                let mut lamp = self.scan_blob(c, x, y, l)?;
+                // A few pixels of a lamp's colour that do not scan as a blob: a lamp the
+                // table barely holds, for the probe below.
+                let Some(mut lamp) = self.scan_blob(c, x, y, l) else {
+                    break 'rows;
+                };
                 let (lu0, _, lu1, _) = lamp.bbox();
                 // A lamp is wider than its post, but not by much.
                 if lu1 - lu0 > 4.0 * width.max(2.0) {
@@ -1192,7 +1206,89 @@ impl CameraVision {
                 return Some(lamp);
             }
         }
-        None
+        self.lamp_probed(c, post, top, width, bottom)
+    }
+
+    /// A lamp above a post whose colour the table does not hold (towards dusk a lamp drifts
+    /// out of its cells, and its post went out as a black totem): the pixels just above the
+    /// post's top row agree on a colour, saturated, within [`LAMP_PROBE_CELLS`] cells of a
+    /// lamp colour the table holds; the lamp is scanned with it inside a window 1.5 post
+    /// widths to either side and 3 above, and counts if it ends inside it and sits on the post.
+    fn lamp_probed(
+        &self,
+        c: &Classifier,
+        post: &Blob,
+        top: &Segment,
+        width: f64,
+        bottom: f64,
+    ) -> Option<Blob> {
+        let (x0, x1) = (top.a.x.ceil() as i32, top.b.x.floor() as i32);
+        let y_top = top.a.y.floor() as i32;
+        let mut colours = Vec::new();
+        for dy in 2..=4 {
+            let y = y_top - dy;
+            if y < 0 {
+                break;
+            }
+            for x in x0.max(0)..x1.min(c.image.width() as i32) {
+                colours.push(yuv(c.image.get_pixel(x as u32, y as u32).0));
+            }
+        }
+        if colours.len() < 6 {
+            return None;
+        }
+        let median = |k: usize| {
+            let mut v: Vec<i32> = colours.iter().map(|p| i32::from(p[k])).collect();
+            v.sort_unstable();
+            v[v.len() / 2]
+        };
+        let reference = [median(0), median(1), median(2)];
+        if (reference[1] - 128).abs().max((reference[2] - 128).abs()) < LAMP_PROBE_CHROMA {
+            return None;
+        }
+        let lamps = [Colour::Red, Colour::Green, Colour::Blue, Colour::Yellow].map(label_of);
+        let label = c.lut.nearest_of(
+            reference.map(|x| x.clamp(0, 255) as u8),
+            &lamps,
+            LAMP_PROBE_CELLS,
+        )?;
+        let reach = (1.5 * width).ceil() as i32;
+        let (w, h) = (c.image.width() as i32, c.image.height() as i32);
+        let probe = ColourProbe {
+            yuv: reference,
+            tolerance: LAMP_PROBE_TOLERANCE,
+            label,
+            window: (
+                (x0 - reach).max(0),
+                (y_top - 2 * reach).max(0),
+                (x1 + reach).min(w - 1),
+                (y_top + 3).min(h - 1),
+            ),
+        };
+        if colours.iter().filter(|p| probe.matches(**p)).count() * 5 < colours.len() * 4 {
+            return None;
+        }
+        let probing = Classifier {
+            image: c.image,
+            lut: c.lut,
+            dense: c.dense,
+            count: std::cell::Cell::new(0),
+            board: Some(probe),
+        };
+        let (sx, sy) = ((x0 + x1) / 2, y_top - 3);
+        let lamp = (probing.at(sx, sy) == label)
+            .then(|| self.scan_blob(&probing, sx, sy, label))
+            .flatten();
+        c.count.set(c.count.get() + probing.count.get());
+        let mut lamp = lamp?;
+        let (lu0, _, lu1, lv1) = lamp.bbox();
+        let sits = (lv1 - top.a.y).abs() <= 3.0 && lu1 - lu0 <= 4.0 * width.max(2.0);
+        if !(probe.holds(lamp.bbox()) && sits) {
+            return None;
+        }
+        lamp.post_bottoms.push(bottom);
+        lamp.covers = Some(post.bbox());
+        Some(lamp)
     }
 
     /// Fit, classify and range a blob.
@@ -1646,6 +1742,17 @@ const BOARD_PROBE_TOLERANCE: [i32; 3] = [12, 4, 4];
 
 /// How many of the 12 points around a symbol must agree on its surround's colour.
 const BOARD_PROBE_AGREE: usize = 10;
+
+/// How close (Y, U, V) a pixel must be to the colour above a post to count as its lamp.
+const LAMP_PROBE_TOLERANCE: [i32; 3] = [24, 8, 8];
+
+/// How saturated (the larger of |U − 128| and |V − 128|) the colour above a post must be to
+/// be probed as a lamp.
+const LAMP_PROBE_CHROMA: i32 = 16;
+
+/// How many table cells (of 4 levels) away, at most, the colour above a post may be from a
+/// lamp colour the table holds.
+const LAMP_PROBE_CELLS: i32 = 3;
 
 /// The labels a pattern pairs with `target`: white with a symbol's colours and back, a lamp's
 /// colours with the black post and back.
