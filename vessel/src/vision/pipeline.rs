@@ -427,7 +427,7 @@ struct Classifier<'a> {
     /// probe's window, the pixels the table leaves unlabelled or gives the probe's label have
     /// that label if they are close to the probe's colour and are unlabelled if not (the sky
     /// beside a board can be white to the table); the window's outside is unlabelled.
-    board: Option<ColourProbe>,
+    probe: Option<ColourProbe>,
 }
 
 /// A colour the table does not hold, seen around or above something it does (a board round
@@ -463,7 +463,7 @@ impl Classifier<'_> {
     #[inline]
     fn at(&self, u: i32, v: i32) -> Label {
         let label = self.label_at(u, v);
-        match &self.board {
+        match &self.probe {
             None => label,
             Some(b) => {
                 let (u0, v0, u1, v1) = b.window;
@@ -479,6 +479,18 @@ impl Classifier<'_> {
                     label
                 }
             }
+        }
+    }
+
+    /// A classifier of the same image and table that applies `probe`; what it classifies is
+    /// added to this one's count by the caller.
+    fn probing(&self, probe: ColourProbe) -> Self {
+        Self {
+            image: self.image,
+            lut: self.lut,
+            dense: self.dense,
+            count: std::cell::Cell::new(0),
+            probe: Some(probe),
         }
     }
 
@@ -704,7 +716,7 @@ impl CameraVision {
                 lut,
                 dense: None,
                 count: std::cell::Cell::new(0),
-                board: None,
+                probe: None,
             };
             let mut blobs: Vec<Blob> = Vec::new();
             // Which of them are posts, and the white a post's scan found was none.
@@ -799,7 +811,7 @@ impl CameraVision {
                 lut,
                 dense: Some(&labels),
                 count: std::cell::Cell::new(0),
-                board: None,
+                probe: None,
             };
             let mut blobs: Vec<Blob> = Vec::new();
             let symbol_colours = [Colour::Red, Colour::Green, Colour::Blue].map(label_of);
@@ -1144,13 +1156,7 @@ impl CameraVision {
         if colours.iter().filter(|p| probe.matches(**p)).count() < BOARD_PROBE_AGREE {
             return None;
         }
-        let probing = Classifier {
-            image: c.image,
-            lut: c.lut,
-            dense: c.dense,
-            count: std::cell::Cell::new(0),
-            board: Some(probe),
-        };
+        let probing = c.probing(probe);
         let white = label_of(Colour::White);
         let seed = ring[..2]
             .iter()
@@ -1268,13 +1274,7 @@ impl CameraVision {
         if colours.iter().filter(|p| probe.matches(**p)).count() * 5 < colours.len() * 4 {
             return None;
         }
-        let probing = Classifier {
-            image: c.image,
-            lut: c.lut,
-            dense: c.dense,
-            count: std::cell::Cell::new(0),
-            board: Some(probe),
-        };
+        let probing = c.probing(probe);
         let (sx, sy) = ((x0 + x1) / 2, y_top - 3);
         let lamp = (probing.at(sx, sy) == label)
             .then(|| self.scan_blob(&probing, sx, sy, label))
