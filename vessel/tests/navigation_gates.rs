@@ -185,6 +185,15 @@ fn a_paused_gates_task_holds_still_and_resumed_finishes_the_course() {
             reported = true;
         }
     }
+    // The vessel reports once it is past the last gate as it estimates it, and holds beyond
+    // it; the referee counts the true gate when the hull's centre crosses it, which can be a
+    // second or two later (with the noise model of 2026-12-22, 1.5 s on this seed). The
+    // course is judged, as a run is, after the vessel has settled beyond it.
+    let settled_by = v.time_s() + 10.0;
+    while v.time_s() < settled_by {
+        v.step();
+        referee.observe(v.time_s(), &v.world().vessels()[0].pose());
+    }
     assert_eq!(referee.gate_order(), [0, 1]);
     assert_eq!(referee.gates_reported, Some((1, 2)));
     assert_eq!(referee.contacts.count, 0);
