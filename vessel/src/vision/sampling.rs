@@ -218,26 +218,32 @@ impl SamplePattern {
         let (w, h) = (camera.width as f32, camera.height as f32);
         let k = camera.fast_scales();
         let [xs, ys, zs] = &self.fast;
-        // Project every ray in one branch-free pass (it vectorises), then keep those that land.
-        let projected: Vec<(f32, f32, bool)> = xs
-            .iter()
-            .zip(ys)
-            .zip(zs)
-            .map(|((&x, &y), &z)| {
-                let c = [
-                    r.m11 * x + r.m12 * y + r.m13 * z,
-                    r.m21 * x + r.m22 * y + r.m23 * z,
-                    r.m31 * x + r.m32 * y + r.m33 * z,
-                ];
-                let (u, v) = project_fast(c, k);
-                (u, v, c[2] > 0.0)
-            })
-            .collect();
-        projected
-            .iter()
+        // Project every ray in one branch-free pass over plain arrays (it vectorises), then
+        // keep those that land; a ray behind the camera is put off the image.
+        let [m11, m12, m13, m21, m22, m23, m31, m32, m33] = [
+            r.m11, r.m12, r.m13, r.m21, r.m22, r.m23, r.m31, r.m32, r.m33,
+        ];
+        let mut us = vec![0f32; xs.len()];
+        let mut vs = vec![0f32; xs.len()];
+        for ((u, v), ((&x, &y), &z)) in us
+            .iter_mut()
+            .zip(vs.iter_mut())
+            .zip(xs.iter().zip(ys).zip(zs))
+        {
+            let c = [
+                m11 * x + m12 * y + m13 * z,
+                m21 * x + m22 * y + m23 * z,
+                m31 * x + m32 * y + m33 * z,
+            ];
+            let (pu, pv) = project_fast(c, k);
+            *u = if c[2] > 0.0 { pu } else { -1.0 };
+            *v = pv;
+        }
+        us.iter()
+            .zip(&vs)
             .zip(&self.rays)
-            .filter(|((u, v, front), _)| *front && *u >= 0.0 && *v >= 0.0 && *u < w && *v < h)
-            .map(|((u, v, _), (_, row))| SamplePixel {
+            .filter(|((u, v), _)| **u >= 0.0 && **v >= 0.0 && **u < w && **v < h)
+            .map(|((u, v), (_, row))| SamplePixel {
                 u: *u as u32,
                 v: *v as u32,
                 row: *row,
