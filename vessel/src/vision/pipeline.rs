@@ -320,12 +320,61 @@ struct LevelFrame {
     /// R_c^L.
     r_cl: Matrix3<f64>,
     pitch_rad: f64,
-    /// The box's centre and half-size the polynomial is written in.
+    /// The box's centre and half-sizes (u, v) the polynomial is written in.
     centre: Point,
-    scale: f64,
+    scale: (f64, f64),
     /// Per output coordinate, the coefficients of the monomials of degree 0 to 4 (1, x, y, x², xy,
     /// y², …, y⁴).
     poly: [[f64; 15]; 2],
+}
+
+/// Chebyshev-Lobatto nodes on [−1, 1] (denser towards the ends): the fit's error is largest at
+/// the box's corners, where equally spaced nodes leave it twice as large.
+const LEVEL_FRAME_NODES: [f64; 5] = [
+    -1.0,
+    -std::f64::consts::FRAC_1_SQRT_2,
+    0.0,
+    std::f64::consts::FRAC_1_SQRT_2,
+    1.0,
+];
+
+/// The least-squares fit of the quartic at the 5 × 5 nodes, (AᵀA)⁻¹Aᵀ: in coordinates
+/// normalised to the box's half-sizes the nodes are the same for every box, so this is worked
+/// out once (inverting AᵀA per blob was a tenth of a frame's time).
+static LEVEL_FRAME_FIT: std::sync::LazyLock<nalgebra::SMatrix<f64, 15, 25>> =
+    std::sync::LazyLock::new(|| {
+        let mut a = nalgebra::SMatrix::<f64, 25, 15>::zeros();
+        for (i, x) in LEVEL_FRAME_NODES.iter().enumerate() {
+            for (j, y) in LEVEL_FRAME_NODES.iter().enumerate() {
+                a.set_row(5 * i + j, &quartic_basis(*x, *y).transpose());
+            }
+        }
+        (a.transpose() * a)
+            .try_inverse()
+            .expect("the quartic is determined by a 5 × 5 grid of nodes")
+            * a.transpose()
+    });
+
+/// The monomials of degree 0 to 4 at (x, y): 1, x, y, x², xy, y², …, y⁴.
+fn quartic_basis(x: f64, y: f64) -> nalgebra::SVector<f64, 15> {
+    let (x2, y2) = (x * x, y * y);
+    nalgebra::SVector::<f64, 15>::from([
+        1.0,
+        x,
+        y,
+        x2,
+        x * y,
+        y2,
+        x2 * x,
+        x2 * y,
+        x * y2,
+        y2 * y,
+        x2 * x2,
+        x2 * x * y,
+        x2 * y2,
+        x * y2 * y,
+        y2 * y2,
+    ])
 }
 
 impl LevelFrame {
@@ -340,55 +389,32 @@ impl LevelFrame {
             r_cl,
             pitch_rad: camera.pitch_rad[0],
             centre: Point::new((u0 + u1) / 2.0, (v0 + v1) / 2.0),
-            scale: ((u1 - u0).max(v1 - v0) / 2.0).max(1.0),
+            scale: (((u1 - u0) / 2.0).max(0.5), ((v1 - v0) / 2.0).max(0.5)),
             poly: [[0.0; 15]; 2],
         };
-        let mut ata = nalgebra::SMatrix::<f64, 15, 15>::zeros();
-        let mut atb = [nalgebra::SVector::<f64, 15>::zeros(); 2];
-        // Chebyshev-Lobatto nodes (denser towards the edges): the fit's error is largest at the
-        // box's corners, where equally spaced nodes leave it twice as large.
-        let node = |k: u32| (1.0 - (std::f64::consts::PI * f64::from(k) / 4.0).cos()) / 2.0;
-        for i in 0..5 {
-            for j in 0..5 {
-                let p = Point::new(u0 + (u1 - u0) * node(i), v0 + (v1 - v0) * node(j));
-                let basis = frame.basis(&p);
-                let exact = frame.exact(&p);
-                ata += basis * basis.transpose();
-                atb[0] += basis * exact.x;
-                atb[1] += basis * exact.y;
+        let mut exact = [nalgebra::SVector::<f64, 25>::zeros(); 2];
+        for (i, x) in LEVEL_FRAME_NODES.iter().enumerate() {
+            for (j, y) in LEVEL_FRAME_NODES.iter().enumerate() {
+                let p = Point::new(
+                    frame.centre.x + frame.scale.0 * x,
+                    frame.centre.y + frame.scale.1 * y,
+                );
+                let e = frame.exact(&p);
+                exact[0][5 * i + j] = e.x;
+                exact[1][5 * i + j] = e.y;
             }
         }
-        if let Some(inverse) = ata.try_inverse() {
-            for (k, rhs) in atb.iter().enumerate() {
-                let c = inverse * rhs;
-                frame.poly[k].copy_from_slice(c.as_slice());
-            }
+        for (poly, values) in frame.poly.iter_mut().zip(&exact) {
+            poly.copy_from_slice((*LEVEL_FRAME_FIT * values).as_slice());
         }
         frame
     }
 
     fn basis(&self, p: &Point) -> nalgebra::SVector<f64, 15> {
-        let (x, y) = (
-            (p.x - self.centre.x) / self.scale,
-            (p.y - self.centre.y) / self.scale,
-        );
-        nalgebra::SVector::<f64, 15>::from([
-            1.0,
-            x,
-            y,
-            x * x,
-            x * y,
-            y * y,
-            x * x * x,
-            x * x * y,
-            x * y * y,
-            y * y * y,
-            x * x * x * x,
-            x * x * x * y,
-            x * x * y * y,
-            x * y * y * y,
-            y * y * y * y,
-        ])
+        quartic_basis(
+            (p.x - self.centre.x) / self.scale.0,
+            (p.y - self.centre.y) / self.scale.1,
+        )
     }
 
     /// Image point to level-frame (azimuth, declination) / pitch, exactly.
