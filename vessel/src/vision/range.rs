@@ -88,13 +88,17 @@ pub struct RangeEstimate {
 const MIN_RANGE_M: f64 = 0.5;
 const MAX_RANGE_M: f64 = 500.0;
 
-/// Solve f(d) = target for d in [MIN, MAX] where f decreases with d.
+/// How closely a cue's distance is solved for, m: far below any range's noise (80 halvings
+/// instead, to the last bit, took a tenth of a frame's time).
+const SOLVED_TO_M: f64 = 1e-6;
+
+/// Solve f(d) = target for d in [MIN, MAX] where f decreases with d, to [`SOLVED_TO_M`].
 fn solve_decreasing(f: impl Fn(f64) -> f64, target: f64) -> Option<f64> {
     let (mut lo, mut hi) = (MIN_RANGE_M, MAX_RANGE_M);
     if !(target.is_finite()) || f(lo) < target || f(hi) > target {
         return None;
     }
-    for _ in 0..80 {
+    while hi - lo > SOLVED_TO_M {
         let mid = 0.5 * (lo + hi);
         if f(mid) > target {
             lo = mid;
