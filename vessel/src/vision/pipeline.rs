@@ -508,6 +508,22 @@ impl Classifier<'_> {
         }
     }
 
+    /// Read one byte of each of `pixels` that is on the image, so their cache lines are on
+    /// their way before they are classified. Loads with nothing waiting on them are in flight
+    /// dozens at a time; the classification that follows, each load feeding a table look-up
+    /// and a branch, keeps only a few. On a frame not in the cache (a camera's frame is not)
+    /// this hides most of the wait.
+    fn touch(&self, pixels: impl Iterator<Item = (i32, i32)>) {
+        let (w, h) = (self.image.width() as i32, self.image.height() as i32);
+        let raw = self.image.as_raw();
+        let sum = pixels
+            .filter(|&(u, v)| u >= 0 && v >= 0 && u < w && v < h)
+            .fold(0u32, |s, (u, v)| {
+                s.wrapping_add(u32::from(raw[3 * (v as usize * w as usize + u as usize)]))
+            });
+        std::hint::black_box(sum);
+    }
+
     /// A classifier of the same image and table that applies `probe`; what it classifies is
     /// added to this one's count by the caller.
     fn probing(&self, probe: ColourProbe) -> Self {
@@ -744,6 +760,7 @@ impl CameraVision {
                 count: std::cell::Cell::new(0),
                 probe: None,
             };
+            c.touch(samples.iter().map(|s| (s.u as i32, s.v as i32)));
             let mut blobs: Vec<Blob> = Vec::new();
             // Which of them are posts, and the white a post's scan found was none.
             let mut posts: Vec<usize> = Vec::new();
@@ -1061,6 +1078,12 @@ impl CameraVision {
             let (mut a, mut b) = (u0, u1);
             let mut y = v + dir;
             while y >= 0 && y < h && blob.rows.len() < 2000 {
+                let ahead = y + TOUCH_AHEAD_ROWS * dir;
+                c.touch(
+                    (a - TOUCH_STEP_PX..b + 2 * TOUCH_STEP_PX)
+                        .step_by(TOUCH_STEP_PX as usize)
+                        .map(|x| (x, ahead)),
+                );
                 let Some(line) = row_at(y, a, b) else { break };
                 (a, b) = push_row(&mut blob, &line, y);
                 y += dir;
@@ -1081,8 +1104,14 @@ impl CameraVision {
         }
         // Columns across the blob, each seeded at the middle of its row extent.
         let black = label_of(Colour::Black);
+        let column_x = |k: i32| (bu0 + (bu1 - bu0) * f64::from(k) / 8.0).floor() as i32;
+        let gap = self.config.noise_run_px as i32 + 2;
+        c.touch(
+            (1..=7)
+                .flat_map(|k| (bv0 as i32 - gap..bv1 as i32 + gap).map(move |y| (column_x(k), y))),
+        );
         for k in 1..=7 {
-            let x = (bu0 + (bu1 - bu0) * f64::from(k) / 8.0).floor() as i32;
+            let x = column_x(k);
             let rows_here: Vec<&Segment> = blob
                 .rows
                 .iter()
@@ -1755,6 +1784,12 @@ fn join_rows(a: &Blob, b: &Blob) -> Blob {
 
 /// How far a scan line runs from its seed each way, pixels.
 const MAX_SCAN_PX: i32 = 600;
+
+/// A blob's rows are scanned one after another; the pixels this many rows ahead are touched
+/// ([`Classifier::touch`]) while a row is scanned, every [`TOUCH_STEP_PX`] across its extent.
+const TOUCH_AHEAD_ROWS: i32 = 4;
+/// Under a cache line of RGB pixels (64 bytes).
+const TOUCH_STEP_PX: i32 = 16;
 
 /// The smallest symbol a board is probed for around, pixels.
 const BOARD_PROBE_MIN_PX: i32 = 5;
