@@ -89,8 +89,11 @@ pub struct SamplePattern {
     pub rows: Vec<SampleRow>,
     /// Every ray in the level frame, with its row index.
     rays: Vec<(Vector3<f64>, u16)>,
-    /// The same rays in single precision, one array per axis, for the per-frame projection.
+    /// The same rays in single precision, one array per axis, for the per-frame projection,
+    /// and each one's row (read apart from `rays`, whose 32-byte entries cost a frame twice
+    /// the memory traffic of the projection).
     fast: [Vec<f32>; 3],
+    fast_rows: Vec<u16>,
     camera_height_m: f64,
     target: TargetSize,
     half_azimuth_rad: f64,
@@ -136,6 +139,7 @@ impl SamplePattern {
             rows: Vec::new(),
             rays: Vec::new(),
             fast: [Vec::new(), Vec::new(), Vec::new()],
+            fast_rows: Vec::new(),
             camera_height_m: h,
             target,
             half_azimuth_rad: (hfov / 2.0 + attitude_margin_rad).min(std::f64::consts::PI),
@@ -187,6 +191,7 @@ impl SamplePattern {
                 axis.push(*v as f32);
             }
             self.rays.push((ray, k));
+            self.fast_rows.push(k);
         }
         self.rows.push(row);
     }
@@ -239,16 +244,17 @@ impl SamplePattern {
             *u = if c[2] > 0.0 { pu } else { -1.0 };
             *v = pv;
         }
-        us.iter()
-            .zip(&vs)
-            .zip(&self.rays)
-            .filter(|((u, v), _)| **u >= 0.0 && **v >= 0.0 && **u < w && **v < h)
-            .map(|((u, v), (_, row))| SamplePixel {
-                u: *u as u32,
-                v: *v as u32,
-                row: *row,
-            })
-            .collect()
+        let mut samples = Vec::with_capacity(us.len());
+        for ((&u, &v), &row) in us.iter().zip(&vs).zip(&self.fast_rows) {
+            if u >= 0.0 && v >= 0.0 && u < w && v < h {
+                samples.push(SamplePixel {
+                    u: u as u32,
+                    v: v as u32,
+                    row,
+                });
+            }
+        }
+        samples
     }
 }
 
