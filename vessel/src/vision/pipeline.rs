@@ -974,25 +974,25 @@ impl CameraVision {
         let goes_on = |l: Label| l == target || partners.contains(&l);
         let mut lo = seed;
         let mut quiet = 0;
-        let mut left: Vec<Label> = Vec::new();
+        // Leftwards from the seed, then reversed and on to the right in the same buffer.
+        let mut labels: Vec<Label> = Vec::with_capacity(128);
         while lo > 0 && quiet < gap && seed - lo < MAX_SCAN_PX {
             lo -= 1;
             let l = at(lo);
             quiet = if goes_on(l) { 0 } else { quiet + 1 };
-            left.push(l);
+            labels.push(l);
         }
+        labels.reverse();
+        labels.push(at(seed));
         let mut hi = seed;
         let mut quiet = 0;
-        let mut right: Vec<Label> = vec![at(seed)];
         while hi < limit - 1 && quiet < gap && hi - seed < MAX_SCAN_PX {
             hi += 1;
             let l = at(hi);
             quiet = if goes_on(l) { 0 } else { quiet + 1 };
-            right.push(l);
+            labels.push(l);
         }
-        left.reverse();
-        left.extend(right);
-        let runs = self.filter.clean(&encode(&left, lo as u32));
+        let runs = self.filter.clean(&encode(&labels, lo as u32));
         let s = seed as u32;
         let idx = runs.iter().position(|r| r.start <= s && s < r.end())?;
         let white = label_of(Colour::White);
@@ -1817,15 +1817,17 @@ const LAMP_PROBE_CELLS: i32 = 3;
 
 /// The labels a pattern pairs with `target`: white with a symbol's colours and back, a lamp's
 /// colours with the black post and back.
-fn partners(target: Label) -> Vec<Label> {
+/// The labels a line through `target` goes on through (see [`CameraVision::scan_line`]),
+/// padded with `target` itself.
+fn partners(target: Label) -> [Label; 3] {
     let signal = [Colour::Red, Colour::Green, Colour::Blue].map(label_of);
     let (white, black) = (label_of(Colour::White), label_of(Colour::Black));
     if target == white || target == black {
-        signal.to_vec()
+        signal
     } else if signal.contains(&target) {
-        vec![white, black]
+        [white, black, target]
     } else {
-        Vec::new()
+        [target; 3]
     }
 }
 

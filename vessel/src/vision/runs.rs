@@ -174,6 +174,10 @@ impl RunFilter {
     /// Remove noise: see the module documentation.
     pub fn clean(&self, runs: &[Run]) -> Vec<Run> {
         let mut runs = merge(runs.to_vec());
+        // No run short enough to be noise: nothing to clean (most lines through a blob).
+        if runs.iter().all(|r| r.len > self.noise_len) {
+            return runs;
+        }
         loop {
             let text = self.spell(&runs);
             // Letters are ASCII: byte offsets are run indices.
