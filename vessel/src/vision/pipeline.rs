@@ -443,6 +443,43 @@ impl LevelFrame {
     }
 }
 
+/// The blobs a frame's scan has found so far, and their boxes: every labelled sample is
+/// looked up in them, and a box measured afresh for each (its blob's every row and column)
+/// was a twentieth of a frame's time.
+#[derive(Default)]
+struct Found {
+    blobs: Vec<Blob>,
+    boxes: Vec<(f64, f64, f64, f64)>,
+}
+
+impl Found {
+    fn push(&mut self, b: Blob) {
+        self.boxes.push(b.bbox());
+        self.blobs.push(b);
+    }
+
+    /// A post, which may join one found before ([`add_post`]).
+    fn push_post(&mut self, posts: &mut Vec<usize>, b: Blob) {
+        add_post(&mut self.blobs, posts, b);
+        self.boxes = self.blobs.iter().map(Blob::bbox).collect();
+    }
+
+    /// Whether a blob of `label` already covers (u, v), or (for black) a lamp's post does: a
+    /// sample of another colour there (a buoy in front of a board, a buoy on speckled water,
+    /// a board behind a red disc that a black buoy below it made a lamp candidate) is still
+    /// scanned.
+    fn inside_any(&self, u: i32, v: i32, label: Label) -> bool {
+        let (u, v) = (f64::from(u), f64::from(v));
+        let within = |(u0, v0, u1, v1): (f64, f64, f64, f64)| {
+            u >= u0 - 2.0 && u <= u1 + 2.0 && v >= v0 - 2.0 && v <= v1 + 2.0
+        };
+        let black = label_of(Colour::Black);
+        self.blobs.iter().zip(&self.boxes).any(|(b, bbox)| {
+            b.label == label && within(*bbox) || label == black && b.covers.is_some_and(within)
+        })
+    }
+}
+
 /// Counts pixel classifications.
 struct Classifier<'a> {
     image: &'a RgbImage,
@@ -761,7 +798,7 @@ impl CameraVision {
                 probe: None,
             };
             c.touch(samples.iter().map(|s| (s.u as i32, s.v as i32)));
-            let mut blobs: Vec<Blob> = Vec::new();
+            let mut found = Found::default();
             // Which of them are posts, and the white a post's scan found was none.
             let mut posts: Vec<usize> = Vec::new();
             let mut not_posts: Vec<(i32, i32, i32, i32)> = Vec::new();
@@ -772,7 +809,7 @@ impl CameraVision {
             for s in &samples {
                 let (u, v) = (s.u as i32, s.v as i32);
                 let label = c.at(u, v);
-                if label == 0 || self.inside_any(&blobs, u, v, label) {
+                if label == 0 || found.inside_any(u, v, label) {
                     continue;
                 }
                 // Board rows look for boards' white; what else they cross (a lamp, the top
@@ -795,7 +832,7 @@ impl CameraVision {
                         continue;
                     }
                     match c.scan_post(u, v) {
-                        Ok(b) => add_post(&mut blobs, &mut posts, b),
+                        Ok(b) => found.push_post(&mut posts, b),
                         Err(Some(measured)) => not_posts.push(measured),
                         Err(None) => {}
                     }
@@ -805,12 +842,12 @@ impl CameraVision {
                 // a board whose white the table does not (yet) hold.
                 if board_row && symbol_colours.contains(&label) {
                     if !probed.iter().any(|b| near(*b, u, v))
-                        && !on_a_board(&blobs, u, v)
+                        && !on_a_board(&found.blobs, u, v)
                         && let Some(symbol) = self.scan_blob(&c, u, v, label)
                     {
                         probed.push(symbol.bbox());
                         if let Some(board) = self.board_around(&c, &symbol) {
-                            blobs.push(board);
+                            found.push(board);
                         }
                     }
                     continue;
@@ -819,10 +856,10 @@ impl CameraVision {
                     continue;
                 }
                 if let Some(b) = self.scan_blob(&c, u, v, label) {
-                    blobs.push(b);
+                    found.push(b);
                 }
             }
-            (blobs, c.count.get())
+            (found.blobs, c.count.get())
         };
         self.finish(
             image,
@@ -856,24 +893,24 @@ impl CameraVision {
                 count: std::cell::Cell::new(0),
                 probe: None,
             };
-            let mut blobs: Vec<Blob> = Vec::new();
+            let mut found = Found::default();
             let symbol_colours = [Colour::Red, Colour::Green, Colour::Blue].map(label_of);
             for (u, v, label) in seeds {
-                if self.inside_any(&blobs, u, v, label) {
+                if found.inside_any(u, v, label) {
                     continue;
                 }
                 if let Some(b) = self.scan_blob(&c, u, v, label) {
                     // As the sparse pass: a symbol with no board around it is probed for one.
                     if symbol_colours.contains(&label)
-                        && !on_a_board(&blobs, u, v)
+                        && !on_a_board(&found.blobs, u, v)
                         && let Some(board) = self.board_around(&c, &b)
                     {
-                        blobs.push(board);
+                        found.push(board);
                     }
-                    blobs.push(b);
+                    found.push(b);
                 }
             }
-            blobs
+            found.blobs
         };
         self.finish(image, lut, blobs, roll_rad, pitch_rad, 0, w * h)
     }
@@ -929,21 +966,6 @@ impl CameraVision {
             lut_cells_added: learned.added,
             lut_cells_removed: learned.removed,
         }
-    }
-
-    /// Whether a blob of `label` already covers (u, v), or (for black) a lamp's post does: a
-    /// sample of another colour there (a buoy in front of a board, a buoy on speckled water,
-    /// a board behind a red disc that a black buoy below it made a lamp candidate) is still
-    /// scanned.
-    fn inside_any(&self, blobs: &[Blob], u: i32, v: i32, label: Label) -> bool {
-        let (u, v) = (f64::from(u), f64::from(v));
-        let within = |(u0, v0, u1, v1): (f64, f64, f64, f64)| {
-            u >= u0 - 2.0 && u <= u1 + 2.0 && v >= v0 - 2.0 && v <= v1 + 2.0
-        };
-        let black = label_of(Colour::Black);
-        blobs.iter().any(|b| {
-            b.label == label && within(b.bbox()) || label == black && b.covers.is_some_and(within)
-        })
     }
 
     /// Scan a line through `seed` (along u for a row, v for a column) until `gap` background
