@@ -113,6 +113,15 @@ fn solve_decreasing(f: impl Fn(f64) -> f64, target: f64) -> Option<f64> {
 /// of distance, decreasing): the variance is σ² / (∂f/∂d)².
 fn cue(f: impl Fn(f64) -> f64, angle: f64, sigma: f64) -> Option<(f64, f64)> {
     let d = solve_decreasing(&f, angle)?;
+    cue_at(f, d, sigma)
+}
+
+/// A cue's distance `d`, solved for in closed form, and its variance: `None` outside
+/// [MIN, MAX], as [`solve_decreasing`] has it.
+fn cue_at(f: impl Fn(f64) -> f64, d: f64, sigma: f64) -> Option<(f64, f64)> {
+    if !(MIN_RANGE_M..=MAX_RANGE_M).contains(&d) {
+        return None;
+    }
     let step = (d * 1e-4).max(1e-4);
     let slope = (f(d + step) - f(d - step)) / (2.0 * step);
     (slope < 0.0).then(|| (d, (sigma / slope).powi(2)))
@@ -145,6 +154,38 @@ impl Geometry {
     /// 1.7-2.7 % (`examples/vision_stats`, 400 frames).
     fn width_is_a_cue(&self) -> bool {
         !matches!(self, Geometry::Board { .. })
+    }
+
+    /// The horizontal distance at which the base's front is seen `declination` below the
+    /// horizon, for a camera `h` up: the inverse of the ground cue's angle
+    /// atan((h − z_b) / max(d − offset, 1 mm)), `None` on its plateau (nearer than 1 mm).
+    fn ground_distance(&self, declination: f64, h: f64) -> Option<f64> {
+        let front = (h - self.base_height()) / declination.tan();
+        (declination > 0.0 && front.is_finite() && front >= 1e-3)
+            .then(|| self.base_offset() + front)
+    }
+
+    /// The horizontal distance at which it looks `angle` wide, for a camera `h` up: the
+    /// inverse of [`Self::width_at`], `None` where that is flat (nearer than its clamp) or
+    /// the angle is none it takes.
+    fn width_distance(&self, angle: f64, h: f64) -> Option<f64> {
+        let half = angle / 2.0;
+        if !(half > 0.0 && half < std::f64::consts::FRAC_PI_2) {
+            return None;
+        }
+        match *self {
+            Geometry::Sphere { radius_m } => {
+                let slant = radius_m / half.sin();
+                let z = h - 0.5 * radius_m;
+                let d2 = slant * slant - z * z;
+                (slant > radius_m * 1.0001 && d2 > 0.0).then(|| d2.sqrt())
+            }
+            Geometry::Cylinder { radius_m, .. } => {
+                let d = radius_m / half.sin();
+                (d > radius_m * 1.0001).then_some(d)
+            }
+            Geometry::Board { half_width_m, .. } => Some(half_width_m / half.tan()),
+        }
     }
 
     /// The angular width at horizontal distance `d` to the axis, for a camera `h` up.
@@ -190,17 +231,24 @@ pub fn fuse(
         let zb = g.base_height();
         if obs.base_declination_rad > 0.0 && h > zb {
             let offset = g.base_offset();
-            if let Some((d, var)) = cue(
-                |d: f64| ((h - zb) / (d - offset).max(1e-3)).atan(),
-                obs.base_declination_rad,
-                sigma_delta,
-            ) {
+            if let Some((d, var)) = g
+                .ground_distance(obs.base_declination_rad, h)
+                .and_then(|d| {
+                    cue_at(
+                        |d: f64| ((h - zb) / (d - offset).max(1e-3)).atan(),
+                        d,
+                        sigma_delta,
+                    )
+                })
+            {
                 cues.push((Cue::Ground, d, var));
             }
         }
         if obs.angular_width_rad > 0.0
             && g.width_is_a_cue()
-            && let Some((d, var)) = cue(|d| g.width_at(d, h), obs.angular_width_rad, sigma_width)
+            && let Some((d, var)) = g
+                .width_distance(obs.angular_width_rad, h)
+                .and_then(|d| cue_at(|d| g.width_at(d, h), d, sigma_width))
         {
             cues.push((Cue::Width, d, var));
         }
@@ -221,7 +269,9 @@ pub fn fuse(
         let mut range = cues.iter().map(|c| c.1 / c.2).sum::<f64>() / weight;
         if !g.width_is_a_cue()
             && obs.angular_width_rad > 0.0
-            && let Some((d, _)) = cue(|d| g.width_at(d, h), obs.angular_width_rad, sigma_width)
+            && let Some((d, _)) = g
+                .width_distance(obs.angular_width_rad, h)
+                .and_then(|d| cue_at(|d| g.width_at(d, h), d, sigma_width))
         {
             range = range.min(d);
         }
@@ -257,6 +307,46 @@ mod tests {
             angular_height_rad: g.height_at(d, H).unwrap_or(0.0),
             edge_sigma_rad: 0.0015,
             attitude_sigma_rad: 0.0017,
+        }
+    }
+
+    #[test]
+    fn the_closed_form_ground_and_width_distances_are_what_bisection_finds() {
+        let shapes = [
+            Geometry::Sphere { radius_m: 0.2 },
+            Geometry::Sphere { radius_m: 0.5 },
+            Geometry::Cylinder {
+                radius_m: 0.15,
+                height_m: 1.0,
+            },
+            Geometry::Board {
+                half_width_m: 0.6,
+                bottom_m: 0.8,
+                top_m: 2.0,
+            },
+        ];
+        for g in &shapes {
+            let (zb, offset) = (g.base_height(), g.base_offset());
+            for k in 1..=400 {
+                let angle = f64::from(k) * 0.004;
+                let ground = |d: f64| ((H - zb) / (d - offset).max(1e-3)).atan();
+                for (closed, bisected) in [
+                    (g.ground_distance(angle, H), solve_decreasing(ground, angle)),
+                    (
+                        g.width_distance(angle, H),
+                        solve_decreasing(|d| g.width_at(d, H), angle),
+                    ),
+                ] {
+                    let closed = closed.filter(|d| (MIN_RANGE_M..=MAX_RANGE_M).contains(d));
+                    match (closed, bisected) {
+                        (Some(a), Some(b)) => {
+                            assert!((a - b).abs() < 1e-5, "{g:?} at {angle}: {a} against {b}")
+                        }
+                        (None, None) => {}
+                        (a, b) => panic!("{g:?} at {angle}: {a:?} against {b:?}"),
+                    }
+                }
+            }
         }
     }
 
