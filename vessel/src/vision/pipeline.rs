@@ -551,6 +551,10 @@ impl Classifier<'_> {
     /// and a branch, keeps only a few. On a frame not in the cache (a camera's frame is not)
     /// this hides most of the wait.
     fn touch(&self, pixels: impl Iterator<Item = (i32, i32)>) {
+        // The dense pass reads its labels, not the image.
+        if self.dense.is_some() {
+            return;
+        }
         let (w, h) = (self.image.width() as i32, self.image.height() as i32);
         let raw = self.image.as_raw();
         let sum = pixels
@@ -663,7 +667,7 @@ impl Classifier<'_> {
         if !post || wide < POST_MIN_PX {
             return Err(measured);
         }
-        let signal = [Colour::Red, Colour::Green, Colour::Blue].map(label_of);
+        let signal = signal_labels();
         let beside = |x: i32| (0..w).contains(&x) && signal.contains(&self.at(x, v));
         if (1..=POST_GAP_PX + 1).any(|k| beside(lo - k) || beside(hi + k)) {
             return Err(measured);
@@ -803,7 +807,7 @@ impl CameraVision {
             let mut posts: Vec<usize> = Vec::new();
             let mut not_posts: Vec<(i32, i32, i32, i32)> = Vec::new();
             let white = label_of(Colour::White);
-            let symbol_colours = [Colour::Red, Colour::Green, Colour::Blue].map(label_of);
+            let symbol_colours = signal_labels();
             // The symbols a board was probed for.
             let mut probed: Vec<(f64, f64, f64, f64)> = Vec::new();
             for s in &samples {
@@ -894,7 +898,7 @@ impl CameraVision {
                 probe: None,
             };
             let mut found = Found::default();
-            let symbol_colours = [Colour::Red, Colour::Green, Colour::Blue].map(label_of);
+            let symbol_colours = signal_labels();
             for (u, v, label) in seeds {
                 if found.inside_any(u, v, label) {
                     continue;
@@ -1213,14 +1217,9 @@ impl CameraVision {
             return None;
         }
         let colours = ring.map(|(x, y)| yuv(c.image.get_pixel(x as u32, y as u32).0));
-        let median = |k: usize| {
-            let mut v = colours.map(|p| i32::from(p[k]));
-            v.sort_unstable();
-            v[v.len() / 2]
-        };
         let reach = (BOARD_PROBE_WINDOW * size).ceil() as i32;
         let probe = ColourProbe {
-            yuv: [median(0), median(1), median(2)],
+            yuv: median_yuv(&colours),
             tolerance: BOARD_PROBE_TOLERANCE,
             label: label_of(Colour::White),
             window: (
@@ -1261,7 +1260,7 @@ impl CameraVision {
             w.sort_by(f64::total_cmp);
             w[w.len() / 2]
         };
-        let lamps = [Colour::Red, Colour::Green, Colour::Blue, Colour::Yellow].map(label_of);
+        let lamps = lamp_labels();
         let w = c.image.width() as i32;
         'rows: for dy in 1..=3 {
             let y = top.a.y.floor() as i32 - dy;
@@ -1320,16 +1319,11 @@ impl CameraVision {
         if colours.len() < 6 {
             return None;
         }
-        let median = |k: usize| {
-            let mut v: Vec<i32> = colours.iter().map(|p| i32::from(p[k])).collect();
-            v.sort_unstable();
-            v[v.len() / 2]
-        };
-        let reference = [median(0), median(1), median(2)];
+        let reference = median_yuv(&colours);
         if (reference[1] - 128).abs().max((reference[2] - 128).abs()) < LAMP_PROBE_CHROMA {
             return None;
         }
-        let lamps = [Colour::Red, Colour::Green, Colour::Blue, Colour::Yellow].map(label_of);
+        let lamps = lamp_labels();
         let label = c.lut.nearest_of(
             reference.map(|x| x.clamp(0, 255) as u8),
             &lamps,
@@ -1837,12 +1831,31 @@ const LAMP_PROBE_CHROMA: i32 = 16;
 /// lamp colour the table holds.
 const LAMP_PROBE_CELLS: i32 = 3;
 
-/// The labels a pattern pairs with `target`: white with a symbol's colours and back, a lamp's
-/// colours with the black post and back.
-/// The labels a line through `target` goes on through (see [`CameraVision::scan_line`]),
-/// padded with `target` itself.
+/// The colours of a placard's symbols (and of a lamp, less yellow).
+fn signal_labels() -> [Label; 3] {
+    [Colour::Red, Colour::Green, Colour::Blue].map(label_of)
+}
+
+/// The colours the light buoy's lamp shows.
+fn lamp_labels() -> [Label; 4] {
+    [Colour::Red, Colour::Green, Colour::Blue, Colour::Yellow].map(label_of)
+}
+
+/// The per-channel median of some YUV colours (none empty).
+fn median_yuv(colours: &[[u8; 3]]) -> [i32; 3] {
+    let median = |k: usize| {
+        let mut v: Vec<i32> = colours.iter().map(|p| i32::from(p[k])).collect();
+        v.sort_unstable();
+        v[v.len() / 2]
+    };
+    [median(0), median(1), median(2)]
+}
+
+/// The labels a pattern pairs with `target`, which a line through `target` goes on through
+/// (see [`CameraVision::scan_line`]): white with a symbol's colours and back, a lamp's
+/// colours with the black post and back; padded with `target` itself.
 fn partners(target: Label) -> [Label; 3] {
-    let signal = [Colour::Red, Colour::Green, Colour::Blue].map(label_of);
+    let signal = signal_labels();
     let (white, black) = (label_of(Colour::White), label_of(Colour::Black));
     if target == white || target == black {
         signal
