@@ -46,7 +46,10 @@ impl Deployment {
             eprintln!("\n*** SKIPPED: openssl not found (apt-get install openssl) ***\n");
             return None;
         }
-        let dir = std::env::temp_dir().join(format!("secure-bus-{}", std::process::id()));
+        // One directory per deployment: the tests of this file run at once in one process.
+        static DEPLOYMENTS: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+        let n = DEPLOYMENTS.fetch_add(1, Ordering::Relaxed);
+        let dir = std::env::temp_dir().join(format!("secure-bus-{}-{n}", std::process::id()));
         let certs = dir.join("certs");
         let made = std::process::Command::new(repo().join("config/zenoh/secure/make-certs.sh"))
             .args(["127.0.0.1", &certs.to_string_lossy()])
@@ -272,4 +275,117 @@ async fn only_the_shore_may_command_and_strangers_cannot_connect() {
     stop.store(true, Ordering::Relaxed);
     fleet.await.expect("fleet task").expect("fleet ran");
     state.station.close().await;
+}
+
+/// The payload of message `seq` in direction `dir`: every byte depends on both, so a message
+/// cut, spliced or delivered twice does not pass for another.
+fn duplex_payload(dir: u8, seq: u32, len: usize) -> Vec<u8> {
+    let mut state = u64::from(seq) << 8 | u64::from(dir);
+    (0..len)
+        .map(|_| {
+            state = state
+                .wrapping_mul(6_364_136_223_846_793_005)
+                .wrapping_add(1_442_695_040_888_963_407);
+            (state >> 56) as u8
+        })
+        .collect()
+}
+
+/// Both directions of one TLS link at once, as every zenoh link runs (its RX task reads while
+/// its TX task writes), with both sides sending as fast as the link takes it (congestion
+/// control `Block`: nothing may drop). Every message must arrive, in order, byte for byte, and
+/// neither direction may stall. The published zenoh-link-tls 1.10.2 let the two directions
+/// race on one rustls connection; against it this test failed in each of 15 runs, a message
+/// lost within the first 150 of one direction or the other (and once, in CI, the race crashed
+/// this binary). Our patched copy (third_party/zenoh-link-tls/PATCHED.md) passes.
+#[tokio::test(flavor = "multi_thread")]
+async fn a_tls_link_carries_both_directions_at_once_intact() {
+    use zenoh::qos::CongestionControl;
+    const MESSAGES: u32 = 600;
+    const LEN: usize = 48 * 1024;
+    let Some(d) = Deployment::new() else { return };
+    let router = zenoh::Config::from_file(d.config_file("shore-router.json5")).expect("router");
+    let shore = shared::bus::open(router).await.expect("router session");
+    let vessel = zenoh::open(d.client(Some(("wamv", "test-vessel-pw")), "tls"))
+        .await
+        .expect("the vessel logs in");
+    let (up, down) = ("duplex-test/up", "duplex-test/down");
+    let shore_hears = shore.declare_subscriber(up).await.expect("subscriber");
+    let vessel_hears = vessel.declare_subscriber(down).await.expect("subscriber");
+    // Each side sends a probe until the other hears one, so the routes exist before the
+    // counted messages go.
+    let start = Instant::now();
+    for (from, key, to) in [(&vessel, up, &shore_hears), (&shore, down, &vessel_hears)] {
+        loop {
+            from.put(key, vec![0xff]).await.expect("probe");
+            if let Ok(Ok(s)) =
+                tokio::time::timeout(Duration::from_millis(200), to.recv_async()).await
+            {
+                assert_eq!(s.payload().to_bytes().as_ref(), [0xff]);
+                break;
+            }
+            assert!(
+                start.elapsed() < Duration::from_secs(20),
+                "no route on {key}"
+            );
+        }
+    }
+    // Drain probes still in flight.
+    tokio::time::sleep(Duration::from_millis(300)).await;
+    while shore_hears.try_recv().ok().flatten().is_some() {}
+    while vessel_hears.try_recv().ok().flatten().is_some() {}
+
+    // A put under `Block` waits, on its thread, for room in the link's queue: the senders run
+    // on threads of their own, or they would hold the runtime's workers that the receivers
+    // need, and the test would deadlock on its own scheduling.
+    let send = |session: zenoh::Session, key: &'static str, dir: u8| {
+        tokio::task::spawn_blocking(move || {
+            use zenoh::Wait;
+            let publisher = session
+                .declare_publisher(key)
+                .congestion_control(CongestionControl::Block)
+                .wait()
+                .expect("publisher");
+            for seq in 0..MESSAGES {
+                publisher
+                    .put(duplex_payload(dir, seq, LEN))
+                    .wait()
+                    .expect("put");
+            }
+        })
+    };
+    let receive = |subscriber: zenoh::pubsub::Subscriber<
+        zenoh::handlers::FifoChannelHandler<zenoh::sample::Sample>,
+    >,
+                   dir: u8| {
+        tokio::spawn(async move {
+            for seq in 0..MESSAGES {
+                let sample = tokio::time::timeout(Duration::from_secs(60), subscriber.recv_async())
+                    .await
+                    .unwrap_or_else(|_| panic!("direction {dir} stalled before message {seq}"))
+                    .expect("sample");
+                let bytes = sample.payload().to_bytes();
+                if bytes.as_ref() != duplex_payload(dir, seq, LEN).as_slice() {
+                    let other = (0..MESSAGES)
+                        .find(|&k| bytes.as_ref() == duplex_payload(dir, k, LEN).as_slice());
+                    panic!(
+                        "direction {dir}: message {seq} is not the one sent: {} bytes, {}",
+                        bytes.len(),
+                        other.map_or("not any message sent".into(), |k| format!("message {k}"))
+                    );
+                }
+            }
+        })
+    };
+    let tasks = [
+        receive(shore_hears, 0),
+        receive(vessel_hears, 1),
+        send(vessel.clone(), up, 0),
+        send(shore.clone(), down, 1),
+    ];
+    for t in tasks {
+        t.await.expect("a direction failed");
+    }
+    vessel.close().await.expect("close");
+    shore.close().await.expect("close");
 }
