@@ -486,6 +486,8 @@ struct Classifier<'a> {
     lut: &'a ColourLut,
     dense: Option<&'a [Label]>,
     count: std::cell::Cell<usize>,
+    /// The labels of the line being scanned, kept from line to line.
+    line: std::cell::RefCell<Vec<Label>>,
     /// While a board is probed for around a symbol (or a lamp above its post): inside the
     /// probe's window, the pixels the table leaves unlabelled or gives the probe's label have
     /// that label if they are close to the probe's colour and are unlabelled if not (the sky
@@ -573,6 +575,7 @@ impl Classifier<'_> {
             lut: self.lut,
             dense: self.dense,
             count: std::cell::Cell::new(0),
+            line: std::cell::RefCell::default(),
             probe: Some(probe),
         }
     }
@@ -799,6 +802,7 @@ impl CameraVision {
                 lut,
                 dense: None,
                 count: std::cell::Cell::new(0),
+                line: std::cell::RefCell::default(),
                 probe: None,
             };
             c.touch(samples.iter().map(|s| (s.u as i32, s.v as i32)));
@@ -895,6 +899,7 @@ impl CameraVision {
                 lut,
                 dense: Some(&labels),
                 count: std::cell::Cell::new(0),
+                line: std::cell::RefCell::default(),
                 probe: None,
             };
             let mut found = Found::default();
@@ -1001,7 +1006,8 @@ impl CameraVision {
         let mut lo = seed;
         let mut quiet = 0;
         // Leftwards from the seed, then reversed and on to the right in the same buffer.
-        let mut labels: Vec<Label> = Vec::with_capacity(128);
+        let mut labels = c.line.borrow_mut();
+        labels.clear();
         while lo > 0 && quiet < gap && seed - lo < MAX_SCAN_PX {
             lo -= 1;
             let l = at(lo);
@@ -1018,7 +1024,8 @@ impl CameraVision {
             quiet = if goes_on(l) { 0 } else { quiet + 1 };
             labels.push(l);
         }
-        let runs = self.filter.clean(&encode(&labels, lo as u32));
+        let runs = self.filter.clean(encode(&labels, lo as u32));
+        drop(labels);
         let s = seed as u32;
         let idx = runs.iter().position(|r| r.start <= s && s < r.end())?;
         let white = label_of(Colour::White);

@@ -172,8 +172,8 @@ impl RunFilter {
     }
 
     /// Remove noise: see the module documentation.
-    pub fn clean(&self, runs: &[Run]) -> Vec<Run> {
-        let mut runs = merge(runs.to_vec());
+    pub fn clean(&self, runs: Vec<Run>) -> Vec<Run> {
+        let mut runs = merge(runs);
         // No run short enough to be noise: nothing to clean (most lines through a blob).
         if runs.iter().all(|r| r.len > self.noise_len) {
             return runs;
@@ -297,15 +297,16 @@ impl RunFilter {
 }
 
 /// Join adjacent runs of one label.
-fn merge(runs: Vec<Run>) -> Vec<Run> {
-    let mut out: Vec<Run> = Vec::with_capacity(runs.len());
-    for r in runs {
-        match out.last_mut() {
-            Some(p) if p.label == r.label && p.end() == r.start => p.len += r.len,
-            _ => out.push(r),
+/// Join neighbouring runs of one label, in place.
+fn merge(mut runs: Vec<Run>) -> Vec<Run> {
+    runs.dedup_by(|r, p| {
+        let joins = p.label == r.label && p.end() == r.start;
+        if joins {
+            p.len += r.len;
         }
-    }
-    out
+        joins
+    });
+    runs
 }
 
 #[cfg(test)]
@@ -335,7 +336,7 @@ mod tests {
             (0, 40),
         ]);
         let f = RunFilter::new(2);
-        let clean = f.clean(&encode(&labels, 100));
+        let clean = f.clean(encode(&labels, 100));
         assert_eq!(shape(&clean), vec![(0, 41), (red, 37), (0, 40)]);
         assert_eq!(clean[1].start, 141);
         // Lengths are conserved and the runs tile the line.
@@ -350,7 +351,7 @@ mod tests {
     fn edge_jitter_between_two_colours_is_split() {
         let (red, white) = (label_of(Colour::Red), label_of(Colour::White));
         let labels = line(&[(white, 10), (0, 1), (3, 1), (red, 10)]);
-        let clean = RunFilter::new(2).clean(&encode(&labels, 0));
+        let clean = RunFilter::new(2).clean(encode(&labels, 0));
         assert_eq!(shape(&clean), vec![(white, 11), (red, 11)]);
     }
 
@@ -368,7 +369,7 @@ mod tests {
             (0, 2),
             (white, 10),
         ]);
-        let clean = RunFilter::new(2).clean(&encode(&labels, 0));
+        let clean = RunFilter::new(2).clean(encode(&labels, 0));
         assert_eq!(shape(&clean), vec![(yellow, 20), (0, 9), (white, 10)]);
     }
 
@@ -389,7 +390,7 @@ mod tests {
             (white, 2),
             (0, 20),
         ]);
-        let clean = f.clean(&encode(&labels, 0));
+        let clean = f.clean(encode(&labels, 0));
         assert_eq!(
             shape(&clean),
             vec![(0, 20), (white, 5), (green, 16), (white, 5), (0, 20)]
@@ -406,18 +407,18 @@ mod tests {
             (0, 2),
             (green, 16),
         ]);
-        let clean = f.clean(&encode(&water, 0));
+        let clean = f.clean(encode(&water, 0));
         assert_eq!(shape(&clean), vec![(0, 30), (green, 16)]);
         // Mostly white speckle beside the board's edge is background: the edge stays.
         let edge = line(&[(0, 20), (white, 20), (0, 1), (white, 2), (0, 1), (white, 2)]);
-        let clean = f.clean(&encode(&edge, 0));
+        let clean = f.clean(encode(&edge, 0));
         assert_eq!(shape(&clean), vec![(0, 20), (white, 20), (0, 6)]);
     }
 
     #[test]
     fn a_line_of_only_noise_is_kept() {
         let labels = line(&[(1, 2), (0, 1), (2, 2)]);
-        let clean = RunFilter::new(2).clean(&encode(&labels, 0));
+        let clean = RunFilter::new(2).clean(encode(&labels, 0));
         assert_eq!(clean.len(), 3);
     }
 
@@ -429,7 +430,7 @@ mod tests {
             label_of(Colour::Black),
         );
         let f = RunFilter::new(2);
-        let row = f.clean(&encode(
+        let row = f.clean(encode(
             &line(&[(0, 20), (w, 8), (b, 12), (w, 8), (0, 20)]),
             0,
         ));
@@ -440,7 +441,7 @@ mod tests {
         // A blurred edge between the board and the symbol is part of the pattern; a wide gap
         // is not.
         for (gap, found) in [(4, true), (8, true), (9, false), (20, false)] {
-            let row = f.clean(&encode(
+            let row = f.clean(encode(
                 &line(&[(0, 20), (w, 8), (0, gap), (b, 12), (0, 3), (w, 8), (0, 20)]),
                 0,
             ));
@@ -451,7 +452,7 @@ mod tests {
                 assert_eq!((m[0].first, m[0].end), (1, 6));
             }
         }
-        let col = f.clean(&encode(
+        let col = f.clean(encode(
             &line(&[(0, 20), (label_of(Colour::Green), 10), (k, 30), (0, 9)]),
             0,
         ));
@@ -459,7 +460,7 @@ mod tests {
         assert_eq!(m.len(), 1);
         assert_eq!(m[0].kind, PatternKind::LampOnPost);
         // A white run alone, or red next to white, is no pattern.
-        let plain = f.clean(&encode(
+        let plain = f.clean(encode(
             &line(&[(0, 20), (w, 8), (label_of(Colour::Red), 8), (0, 9)]),
             0,
         ));
