@@ -587,8 +587,12 @@ impl Classifier<'_> {
             return d[(v * w + u) as usize];
         }
         self.count.set(self.count.get() + 1);
-        self.lut
-            .classify(self.image.get_pixel(u as u32, v as u32).0)
+        debug_assert!(u >= 0 && v >= 0 && u < w && v < self.image.height() as i32);
+        // One bounds check on the raw buffer, where `get_pixel` checks each coordinate and
+        // then the slice (as the dense pass indexes its labels).
+        let i = 3 * (v * w + u) as usize;
+        let p = &self.image.as_raw()[i..i + 3];
+        self.lut.classify([p[0], p[1], p[2]])
     }
 
     /// How far white goes from (u, v) in steps of (du, dv), up to `limit` pixels, bridging
