@@ -296,8 +296,7 @@ impl RunFilter {
     }
 }
 
-/// Join adjacent runs of one label.
-/// Join neighbouring runs of one label, in place.
+/// Join adjacent runs of one label, in place.
 fn merge(mut runs: Vec<Run>) -> Vec<Run> {
     runs.dedup_by(|r, p| {
         let joins = p.label == r.label && p.end() == r.start;
