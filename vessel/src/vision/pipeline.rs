@@ -32,7 +32,7 @@ use super::camera::{CameraConfig, CameraMount, PixelPoint, SphericalCamera};
 use super::lut::{ColourLut, Label, Learned, colour_of, label_of, yuv};
 use super::range::{self, Geometry, Observation, RangeEstimate};
 use super::ransac::{self, Point, Segment};
-use super::runs::{PatternKind, Run, RunFilter, encode};
+use super::runs::{PatternKind, Run, RunFilter};
 use super::sampling::{RowKind, SamplePattern, TargetSize, level_to_camera};
 
 /// Rows of the sample pattern about the horizon for placards' boards.
@@ -480,14 +480,70 @@ impl Found {
     }
 }
 
+/// The runs of `label` (a pixel's label by its place along the line) from `seed` each way,
+/// as [`Classifier::line_runs`] describes, and how many pixels they cover. Generic, so each
+/// kind of classifier gets its own loop with the look-up inlined.
+#[inline(always)]
+fn walk_line(
+    label: impl Fn(i32) -> Label,
+    seed: i32,
+    limit: i32,
+    goes_on: &[bool; 256],
+    gap: i32,
+) -> (Vec<Run>, i32) {
+    let mut runs: Vec<Run> = Vec::with_capacity(16);
+    // Leftwards (upwards) first: the runs come out last first, each growing down.
+    let (mut lo, mut quiet) = (seed, 0);
+    while lo > 0 && quiet < gap && seed - lo < MAX_SCAN_PX {
+        lo -= 1;
+        let l = label(lo);
+        quiet = if goes_on[usize::from(l)] {
+            0
+        } else {
+            quiet + 1
+        };
+        match runs.last_mut() {
+            Some(r) if r.label == l => {
+                r.start -= 1;
+                r.len += 1;
+            }
+            _ => runs.push(Run {
+                label: l,
+                start: lo as u32,
+                len: 1,
+            }),
+        }
+    }
+    runs.reverse();
+    let extend = |runs: &mut Vec<Run>, l: Label, k: i32| match runs.last_mut() {
+        Some(r) if r.label == l => r.len += 1,
+        _ => runs.push(Run {
+            label: l,
+            start: k as u32,
+            len: 1,
+        }),
+    };
+    extend(&mut runs, label(seed), seed);
+    let (mut hi, mut quiet) = (seed, 0);
+    while hi < limit - 1 && quiet < gap && hi - seed < MAX_SCAN_PX {
+        hi += 1;
+        let l = label(hi);
+        quiet = if goes_on[usize::from(l)] {
+            0
+        } else {
+            quiet + 1
+        };
+        extend(&mut runs, l, hi);
+    }
+    (runs, hi - lo + 1)
+}
+
 /// Counts pixel classifications.
 struct Classifier<'a> {
     image: &'a RgbImage,
     lut: &'a ColourLut,
     dense: Option<&'a [Label]>,
     count: std::cell::Cell<usize>,
-    /// The labels of the line being scanned, kept from line to line.
-    line: std::cell::RefCell<Vec<Label>>,
     /// While a board is probed for around a symbol (or a lamp above its post): inside the
     /// probe's window, the pixels the table leaves unlabelled or gives the probe's label have
     /// that label if they are close to the probe's colour and are unlabelled if not (the sky
@@ -525,25 +581,31 @@ impl ColourProbe {
 }
 
 impl Classifier<'_> {
-    #[inline]
+    /// The label of (u, v). Inlined into every scan: a call per pixel cost as much as the
+    /// table look-up; the probe's path is out of line.
+    #[inline(always)]
     fn at(&self, u: i32, v: i32) -> Label {
         let label = self.label_at(u, v);
         match &self.probe {
             None => label,
-            Some(b) => {
-                let (u0, v0, u1, v1) = b.window;
-                if u < u0 || u > u1 || v < v0 || v > v1 {
-                    0
-                } else if (label == 0 || label == b.label)
-                    && b.matches(yuv(self.image.get_pixel(u as u32, v as u32).0))
-                {
-                    b.label
-                } else if label == b.label {
-                    0
-                } else {
-                    label
-                }
-            }
+            Some(probe) => self.probed(probe, u, v, label),
+        }
+    }
+
+    /// The label of (u, v), which the table gives as `label`, under `probe`.
+    #[inline(never)]
+    fn probed(&self, probe: &ColourProbe, u: i32, v: i32, label: Label) -> Label {
+        let (u0, v0, u1, v1) = probe.window;
+        if u < u0 || u > u1 || v < v0 || v > v1 {
+            0
+        } else if (label == 0 || label == probe.label)
+            && probe.matches(yuv(self.image.get_pixel(u as u32, v as u32).0))
+        {
+            probe.label
+        } else if label == probe.label {
+            0
+        } else {
+            label
         }
     }
 
@@ -575,12 +637,11 @@ impl Classifier<'_> {
             lut: self.lut,
             dense: self.dense,
             count: std::cell::Cell::new(0),
-            line: std::cell::RefCell::default(),
             probe: Some(probe),
         }
     }
 
-    #[inline]
+    #[inline(always)]
     fn label_at(&self, u: i32, v: i32) -> Label {
         let w = self.image.width() as i32;
         if let Some(d) = self.dense {
@@ -593,6 +654,65 @@ impl Classifier<'_> {
         let i = 3 * (v * w + u) as usize;
         let p = &self.image.as_raw()[i..i + 3];
         self.lut.classify([p[0], p[1], p[2]])
+    }
+
+    /// The runs of the line through `seed` at `fixed` (along u for a row, v for a column), in
+    /// order: from the seed each way until `gap` pixels in a row whose label `goes_on` does
+    /// not hold, the image's edge, or [`MAX_SCAN_PX`] from the seed. The pixels go straight
+    /// into runs, in one loop per way for each kind of classifier (the table's, the dense
+    /// labels, a probe's), so the loop a pixel takes has no branch but the line's own.
+    fn line_runs(
+        &self,
+        fixed: i32,
+        seed: i32,
+        along_row: bool,
+        goes_on: &[bool; 256],
+        gap: i32,
+    ) -> Vec<Run> {
+        let w = self.image.width() as i32;
+        let limit = if along_row {
+            w
+        } else {
+            self.image.height() as i32
+        };
+        let (base, stride) = if along_row {
+            (fixed * w, 1)
+        } else {
+            (fixed, w)
+        };
+        let (runs, pixels) = match (self.dense, &self.probe) {
+            (Some(d), None) => walk_line(
+                |k| d[(base + k * stride) as usize],
+                seed,
+                limit,
+                goes_on,
+                gap,
+            ),
+            (None, None) => {
+                let (raw, lut) = (self.image.as_raw(), self.lut);
+                let label = |k: i32| {
+                    let i = 3 * (base + k * stride) as usize;
+                    let p = &raw[i..i + 3];
+                    lut.classify([p[0], p[1], p[2]])
+                };
+                walk_line(label, seed, limit, goes_on, gap)
+            }
+            // The probe's labels, pixel by pixel (counted there).
+            (_, Some(_)) => {
+                let label = |k: i32| {
+                    if along_row {
+                        self.at(k, fixed)
+                    } else {
+                        self.at(fixed, k)
+                    }
+                };
+                return walk_line(label, seed, limit, goes_on, gap).0;
+            }
+        };
+        if self.dense.is_none() {
+            self.count.set(self.count.get() + pixels as usize);
+        }
+        runs
     }
 
     /// How far white goes from (u, v) in steps of (du, dv), up to `limit` pixels, bridging
@@ -806,7 +926,6 @@ impl CameraVision {
                 lut,
                 dense: None,
                 count: std::cell::Cell::new(0),
-                line: std::cell::RefCell::default(),
                 probe: None,
             };
             c.touch(samples.iter().map(|s| (s.u as i32, s.v as i32)));
@@ -903,7 +1022,6 @@ impl CameraVision {
                 lut,
                 dense: Some(&labels),
                 count: std::cell::Cell::new(0),
-                line: std::cell::RefCell::default(),
                 probe: None,
             };
             let mut found = Found::default();
@@ -992,44 +1110,17 @@ impl CameraVision {
         along_row: bool,
         target: Label,
     ) -> Option<Line> {
-        let (w, h) = (c.image.width() as i32, c.image.height() as i32);
-        let limit = if along_row { w } else { h };
-        let at = |k: i32| {
-            if along_row {
-                c.at(k, fixed)
-            } else {
-                c.at(fixed, k)
-            }
-        };
         // The line goes on through the target and through what a pattern could pair it with
         // (a symbol on a board, a lamp on its post), and stops after `gap` pixels of anything
         // else, or at MAX_SCAN_PX from the seed.
         let gap = self.config.noise_run_px as i32 + 2;
-        let partners = partners(target);
-        let goes_on = |l: Label| l == target || partners.contains(&l);
-        let mut lo = seed;
-        let mut quiet = 0;
-        // Leftwards from the seed, then reversed and on to the right in the same buffer.
-        let mut labels = c.line.borrow_mut();
-        labels.clear();
-        while lo > 0 && quiet < gap && seed - lo < MAX_SCAN_PX {
-            lo -= 1;
-            let l = at(lo);
-            quiet = if goes_on(l) { 0 } else { quiet + 1 };
-            labels.push(l);
+        let mut goes_on = [false; 256];
+        for l in std::iter::once(target).chain(partners(target)) {
+            goes_on[usize::from(l)] = true;
         }
-        labels.reverse();
-        labels.push(at(seed));
-        let mut hi = seed;
-        let mut quiet = 0;
-        while hi < limit - 1 && quiet < gap && hi - seed < MAX_SCAN_PX {
-            hi += 1;
-            let l = at(hi);
-            quiet = if goes_on(l) { 0 } else { quiet + 1 };
-            labels.push(l);
-        }
-        let runs = self.filter.clean(encode(&labels, lo as u32));
-        drop(labels);
+        let runs = self
+            .filter
+            .clean(c.line_runs(fixed, seed, along_row, &goes_on, gap));
         let s = seed as u32;
         let idx = runs.iter().position(|r| r.start <= s && s < r.end())?;
         let white = label_of(Colour::White);
@@ -2016,7 +2107,95 @@ mod tests {
         assert!(err < 0.1, "{err} px");
     }
 
+    /// A line as [`Classifier::line_runs`] reads it, pixel by pixel through
+    /// [`Classifier::at`], then run-length encoded: the definition the walk must match.
+    fn line_runs_by_pixel(
+        c: &Classifier,
+        fixed: i32,
+        seed: i32,
+        along_row: bool,
+        goes_on: &[bool; 256],
+        gap: i32,
+    ) -> Vec<Run> {
+        let limit = if along_row {
+            c.image.width()
+        } else {
+            c.image.height()
+        } as i32;
+        let at = |k: i32| {
+            if along_row {
+                c.at(k, fixed)
+            } else {
+                c.at(fixed, k)
+            }
+        };
+        let (mut lo, mut quiet, mut left) = (seed, 0, Vec::new());
+        while lo > 0 && quiet < gap && seed - lo < MAX_SCAN_PX {
+            lo -= 1;
+            left.push(at(lo));
+            quiet = if goes_on[usize::from(*left.last().unwrap())] {
+                0
+            } else {
+                quiet + 1
+            };
+        }
+        let mut labels: Vec<Label> = left.into_iter().rev().collect();
+        labels.push(at(seed));
+        let (mut hi, mut quiet) = (seed, 0);
+        while hi < limit - 1 && quiet < gap && hi - seed < MAX_SCAN_PX {
+            hi += 1;
+            labels.push(at(hi));
+            quiet = if goes_on[usize::from(*labels.last().unwrap())] {
+                0
+            } else {
+                quiet + 1
+            };
+        }
+        super::super::runs::encode(&labels, lo as u32)
+    }
+
     proptest! {
+        /// The line walk gives the runs of the pixel-by-pixel definition, and counts the pixels
+        /// it classified, for rows and columns anywhere on an image of speckled colours, with
+        /// the table and with dense labels.
+        #[test]
+        fn the_line_walk_matches_classifying_pixel_by_pixel(
+            palette_index in prop::collection::vec(0usize..5, 160 * 90),
+            fixed in 0i32..160, seed in 0i32..160, along_row: bool,
+            goes in prop::collection::vec(any::<bool>(), 7), gap in 1i32..6,
+        ) {
+            let palette = [[200, 30, 30], [240, 240, 235], [30, 160, 60], [20, 20, 25], [40, 90, 120]];
+            let (w, h) = (160u32, 90u32);
+            let image = RgbImage::from_fn(w, h, |u, v| {
+                image::Rgb(palette[palette_index[(v * w + u) as usize]])
+            });
+            // The first four colours are taught from boxes of them; the fifth (water) is not.
+            let mut lut = ColourLut::new();
+            let teach = RgbImage::from_fn(40, 10, |u, _| image::Rgb(palette[(u / 10) as usize]));
+            for (i, colour) in [Colour::Red, Colour::White, Colour::Green, Colour::Black].into_iter().enumerate() {
+                let u0 = 10 * i as u32;
+                lut.seed(&teach, crate::vision::lut::Hint::Box(u0, 0, u0 + 9, 9), colour);
+            }
+            let (fixed, seed) = if along_row { (fixed % h as i32, seed) } else { (fixed, seed % h as i32) };
+            let mut goes_on = [false; 256];
+            for (l, g) in goes.iter().enumerate() {
+                goes_on[l] = *g;
+            }
+            let labels: Vec<Label> = image.pixels().map(|p| lut.classify(p.0)).collect();
+            let taught: Vec<Label> = palette.iter().map(|p| lut.classify(*p)).collect();
+            prop_assert_eq!(&taught[..], &[1, 2, 3, 4, 0].map(|i: usize| if i == 0 { 0 } else { label_of([Colour::Red, Colour::White, Colour::Green, Colour::Black][i - 1]) })[..]);
+            for dense in [None, Some(labels.as_slice())] {
+                let c = Classifier { image: &image, lut: &lut, dense, count: Default::default(), probe: None };
+                let walked = c.line_runs(fixed, seed, along_row, &goes_on, gap);
+                let walked_count = c.count.replace(0);
+                let by_pixel = line_runs_by_pixel(&c, fixed, seed, along_row, &goes_on, gap);
+                prop_assert_eq!(&walked, &by_pixel);
+                prop_assert_eq!(walked_count, c.count.get());
+                let covered: u32 = walked.iter().map(|r| r.len).sum();
+                prop_assert!(covered > 0 && walked.windows(2).all(|p| p[0].end() == p[1].start && p[0].label != p[1].label));
+            }
+        }
+
         /// Over any blob box up to 320 px, anywhere on a wide or the long-focus camera, at any
         /// attitude within 10°, the quartic is within a tenth of a pixel of the exact map.
         #[test]
