@@ -3,8 +3,9 @@
 //!
 //! A pixel's colour is converted to YUV (BT.601, full range, integer arithmetic) and each
 //! channel quantised to 6 bits; the 18-bit index addresses a 256 KiB table of 8-bit labels:
-//! 0 is "nothing of interest", `1 + i` is [`Colour::ALL`]`[i]`. Classifying a pixel is one table
-//! read.
+//! 0 is "nothing of interest", `1 + i` is [`Colour::ALL`]`[i]`. Classifying a pixel is four
+//! table reads: three 2 KiB tables, one per RGB channel, give its cell with the YUV arithmetic
+//! folded in, and the fourth its label.
 //!
 //! A hint (a box around an object, or one pixel on it) labels every cell its pixels fall in, and
 //! the cells next to those (one step in each of Y, U, V; in Y only for white and black, whose

@@ -2132,8 +2132,9 @@ mod tests {
         let (mut lo, mut quiet, mut left) = (seed, 0, Vec::new());
         while lo > 0 && quiet < gap && seed - lo < MAX_SCAN_PX {
             lo -= 1;
-            left.push(at(lo));
-            quiet = if goes_on[usize::from(*left.last().unwrap())] {
+            let l = at(lo);
+            left.push(l);
+            quiet = if goes_on[usize::from(l)] {
                 0
             } else {
                 quiet + 1
@@ -2144,14 +2145,15 @@ mod tests {
         let (mut hi, mut quiet) = (seed, 0);
         while hi < limit - 1 && quiet < gap && hi - seed < MAX_SCAN_PX {
             hi += 1;
-            labels.push(at(hi));
-            quiet = if goes_on[usize::from(*labels.last().unwrap())] {
+            let l = at(hi);
+            labels.push(l);
+            quiet = if goes_on[usize::from(l)] {
                 0
             } else {
                 quiet + 1
             };
         }
-        super::super::runs::encode(&labels, lo as u32)
+        crate::vision::runs::encode(&labels, lo as u32)
     }
 
     proptest! {
