@@ -65,13 +65,15 @@ pub fn yuv(rgb: [u8; 3]) -> [u8; 3] {
     ]
 }
 
-/// Each of Y, U and V before its final shift, as the sum of one term per RGB channel, packed
-/// into three 21-bit fields of a `u64` so one addition adds all three. Every term is made
-/// non-negative (the U and V biases moved into the terms that would go below zero), so no field
-/// borrows from the next: Y = 77r + 150g + 29b + 128, U = 43(255 - r) + 85(255 - g) + 128b +
-/// 256, V = 128r + 107(255 - g) + 21(255 - b) + 256, which are [`yuv`]'s sums plus 32768 (its
-/// `+ 128` after the shift, moved before it) and so lie in 0..=65536.
+/// Bits of each of Y, U and V's field in a packed channel term.
 const FIELD: u32 = 21;
+
+/// Each of Y, U and V before its final shift, as the sum of one term per RGB channel, packed
+/// into three [`FIELD`]-bit fields of a `u64` so one addition adds all three. Every term is
+/// made non-negative (the U and V biases moved into the terms that would go below zero), so no
+/// field borrows from the next: Y = 77r + 150g + 29b + 128, U = 43(255 - r) + 85(255 - g) +
+/// 128b + 256, V = 128r + 107(255 - g) + 21(255 - b) + 256, which are [`yuv`]'s sums plus 32768
+/// (its `+ 128` after the shift, moved before it) and so lie in 0..=65536.
 const fn channel_terms(channel: usize) -> [u64; 256] {
     let mut terms = [0u64; 256];
     let mut x = 0;

@@ -32,7 +32,7 @@ use super::camera::{CameraConfig, CameraMount, PixelPoint, SphericalCamera};
 use super::lut::{ColourLut, Label, Learned, colour_of, label_of, yuv};
 use super::range::{self, Geometry, Observation, RangeEstimate};
 use super::ransac::{self, Point, Segment};
-use super::runs::{PatternKind, Run, RunFilter};
+use super::runs::{PatternKind, Run, RunFilter, push_pixel};
 use super::sampling::{RowKind, SamplePattern, TargetSize, level_to_camera};
 
 /// Rows of the sample pattern about the horizon for placards' boards.
@@ -515,15 +515,7 @@ fn walk_line(
         }
     }
     runs.reverse();
-    let extend = |runs: &mut Vec<Run>, l: Label, k: i32| match runs.last_mut() {
-        Some(r) if r.label == l => r.len += 1,
-        _ => runs.push(Run {
-            label: l,
-            start: k as u32,
-            len: 1,
-        }),
-    };
-    extend(&mut runs, label(seed), seed);
+    push_pixel(&mut runs, label(seed), seed as u32);
     let (mut hi, mut quiet) = (seed, 0);
     while hi < limit - 1 && quiet < gap && hi - seed < MAX_SCAN_PX {
         hi += 1;
@@ -533,7 +525,7 @@ fn walk_line(
         } else {
             quiet + 1
         };
-        extend(&mut runs, l, hi);
+        push_pixel(&mut runs, l, hi as u32);
     }
     (runs, hi - lo + 1)
 }
@@ -680,14 +672,11 @@ impl Classifier<'_> {
         } else {
             (fixed, w)
         };
-        let (runs, pixels) = match (self.dense, &self.probe) {
-            (Some(d), None) => walk_line(
-                |k| d[(base + k * stride) as usize],
-                seed,
-                limit,
-                goes_on,
-                gap,
-            ),
+        match (self.dense, &self.probe) {
+            (Some(d), None) => {
+                let label = |k: i32| d[(base + k * stride) as usize];
+                walk_line(label, seed, limit, goes_on, gap).0
+            }
             (None, None) => {
                 let (raw, lut) = (self.image.as_raw(), self.lut);
                 let label = |k: i32| {
@@ -695,9 +684,11 @@ impl Classifier<'_> {
                     let p = &raw[i..i + 3];
                     lut.classify([p[0], p[1], p[2]])
                 };
-                walk_line(label, seed, limit, goes_on, gap)
+                let (runs, pixels) = walk_line(label, seed, limit, goes_on, gap);
+                self.count.set(self.count.get() + pixels as usize);
+                runs
             }
-            // The probe's labels, pixel by pixel (counted there).
+            // The probe's labels, pixel by pixel (each counted by `at`).
             (_, Some(_)) => {
                 let label = |k: i32| {
                     if along_row {
@@ -706,13 +697,9 @@ impl Classifier<'_> {
                         self.at(fixed, k)
                     }
                 };
-                return walk_line(label, seed, limit, goes_on, gap).0;
+                walk_line(label, seed, limit, goes_on, gap).0
             }
-        };
-        if self.dense.is_none() {
-            self.count.set(self.count.get() + pixels as usize);
         }
-        runs
     }
 
     /// How far white goes from (u, v) in steps of (du, dv), up to `limit` pixels, bridging

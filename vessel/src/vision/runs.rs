@@ -47,18 +47,24 @@ impl Run {
     }
 }
 
+/// Add the pixel at `at`, of `label`, to the end of `runs`, whose last run ends just before it.
+#[inline]
+pub fn push_pixel(runs: &mut Vec<Run>, label: Label, at: u32) {
+    match runs.last_mut() {
+        Some(r) if r.label == label => r.len += 1,
+        _ => runs.push(Run {
+            label,
+            start: at,
+            len: 1,
+        }),
+    }
+}
+
 /// Run-length encode `labels`, whose first element is at `offset`.
 pub fn encode(labels: &[Label], offset: u32) -> Vec<Run> {
     let mut out: Vec<Run> = Vec::new();
     for (i, &l) in labels.iter().enumerate() {
-        match out.last_mut() {
-            Some(r) if r.label == l => r.len += 1,
-            _ => out.push(Run {
-                label: l,
-                start: offset + i as u32,
-                len: 1,
-            }),
-        }
+        push_pixel(&mut out, l, offset + i as u32);
     }
     out
 }
