@@ -95,7 +95,7 @@ impl SphericalCamera {
     }
 
     /// [`Self::pixel`] for a ray in front of the camera (c_z > 0), in single precision with
-    /// θ = atan(s / c_z) from [`atan_unit`]: within 0.01 px of the exact projection for any
+    /// θ from [`atan_over_t`]: within 0.01 px of the exact projection for any
     /// camera of at least 0.2 mrad per pixel (checked as a property). The sample pattern
     /// projects thousands of rays a frame, and `atan2` and `hypot` were a third of its cost.
     /// `None` behind the camera's plane.
@@ -143,23 +143,30 @@ impl SphericalCamera {
 pub fn project_fast(c: [f32; 3], k: [f32; 4]) -> (f32, f32) {
     let [x, y, z] = c;
     let s = (x * x + y * y).sqrt();
-    // θ = atan2(s, z) for z > 0, from atan of the smaller of s / z and z / s.
-    let (num, den) = if s <= z { (s, z) } else { (z, s) };
-    let a = atan_unit(num / den);
-    let theta = if s <= z {
-        a
+    // θ = atan2(s, z) for z > 0, from atan t of t = min(s, z) / max(s, z): θ = atan t when
+    // s ≤ z, π/2 − atan t otherwise. One division and one polynomial either way (a select of
+    // two arctangents would vectorise as both).
+    // (`min` and `max`: the compiler turns a select between (s, z) and (z, s) into both
+    // divisions and both polynomials.)
+    let (short, long) = (s.min(z), s.max(z));
+    let t = short / long;
+    let p = atan_over_t(t * t);
+    // θ / s, the scale from the ray to the image plane: p / z when s ≤ z (t p / s with
+    // t = s / z, which also holds on the axis, where s = 0), (π/2 − t p) / s otherwise; the
+    // denominator is max(s, z) either way.
+    let theta_times_long_over_s = if s <= z {
+        p
     } else {
-        std::f32::consts::FRAC_PI_2 - a
+        std::f32::consts::FRAC_PI_2 - t * p
     };
-    // θ / s → 1 / z on the axis.
-    let scale = if s > 1e-12 { theta / s } else { 1.0 / z };
+    let scale = theta_times_long_over_s / long;
     (x * scale * k[0] + k[2], y * scale * k[1] + k[3])
 }
 
-/// atan t for t in [0, 1], within 1.7e-6 rad: the odd minimax polynomial of degree 11
-/// (Abramowitz and Stegun 4.4.49 form), evaluated by Horner's rule.
+/// (atan t) / t for t in [0, 1], from t²: t times it is atan t within 1.7e-6 rad, the odd
+/// minimax polynomial of degree 11 (Abramowitz and Stegun 4.4.49 form), by Horner's rule.
 #[inline]
-fn atan_unit(t: f32) -> f32 {
+fn atan_over_t(t2: f32) -> f32 {
     const C: [f32; 6] = [
         0.999_977_26,
         -0.332_623_47,
@@ -168,14 +175,12 @@ fn atan_unit(t: f32) -> f32 {
         0.052_653_32,
         -0.011_721_2,
     ];
-    let t2 = t * t;
     let p = C[5];
     let p = p * t2 + C[4];
     let p = p * t2 + C[3];
     let p = p * t2 + C[2];
     let p = p * t2 + C[1];
-    let p = p * t2 + C[0];
-    t * p
+    p * t2 + C[0]
 }
 
 /// Where a camera sits on the hull: its axes {c} (R_b^c) and its optical centre r_{C/B}^b.
@@ -371,6 +376,11 @@ mod tests {
             let back = c.ray(c.pixel(&r).expect("non-zero"));
             prop_assert!((back - r).norm() < 1e-9);
         }
+    }
+
+    /// atan t for t in [0, 1], as the fast projection evaluates it.
+    fn atan_unit(t: f32) -> f32 {
+        t * atan_over_t(t * t)
     }
 
     #[test]

@@ -1143,6 +1143,9 @@ impl CameraVision {
         let white = label_of(Colour::White);
         let mut blob = Blob {
             label,
+            // A row per pixel of height: room for a buoy at 15 m without growing.
+            rows: Vec::with_capacity(64),
+            columns: Vec::with_capacity(7),
             ..Blob::default()
         };
         let push_row = |blob: &mut Blob, line: &Line, v: i32| -> (i32, i32) {
@@ -1227,20 +1230,16 @@ impl CameraVision {
         );
         for k in 1..=7 {
             let x = column_x(k);
-            let rows_here: Vec<&Segment> = blob
+            // The rows that cross x: the first scanned (the seed's row) and their extent.
+            let mut ys = blob
                 .rows
                 .iter()
                 .filter(|s| s.a.x <= f64::from(x) && s.b.x > f64::from(x))
-                .collect();
-            if rows_here.is_empty() {
-                continue;
-            }
-            let ys: Vec<f64> = rows_here.iter().map(|s| s.a.y).collect();
-            let mid = ((ys.iter().copied().fold(f64::INFINITY, f64::min)
-                + ys.iter().copied().fold(f64::NEG_INFINITY, f64::max))
-                / 2.0)
-                .floor() as i32;
-            let seed_y = [mid, ys[0].floor() as i32]
+                .map(|s| s.a.y);
+            let Some(first_y) = ys.next() else { continue };
+            let (top, bottom) = ys.fold((first_y, first_y), |(t, b), y| (t.min(y), b.max(y)));
+            let mid = ((top + bottom) / 2.0).floor() as i32;
+            let seed_y = [mid, first_y.floor() as i32]
                 .into_iter()
                 .find(|&y| y >= 0 && y < h && c.at(x, y) == label);
             let Some(seed_y) = seed_y else { continue };

@@ -121,8 +121,25 @@ pub struct RunFilter {
     /// Runs this long or shorter are noise candidates.
     pub noise_len: u32,
     same_sides: Regex,
-    row_patterns: Vec<(PatternKind, Regex)>,
-    column_patterns: Vec<(PatternKind, Regex)>,
+    row_patterns: Vec<Pattern>,
+    column_patterns: Vec<Pattern>,
+}
+
+/// A pattern's automaton, and the labels one of whose long runs every match holds (its key's
+/// colours), so a line with none of them is passed over without spelling it out: most lines
+/// through a blob are of one colour.
+#[derive(Debug, Clone)]
+struct Pattern {
+    kind: PatternKind,
+    regex: Regex,
+    key_labels: Vec<Label>,
+}
+
+impl Pattern {
+    fn may_match(&self, runs: &[Run], noise_len: u32) -> bool {
+        runs.iter()
+            .any(|r| r.len > noise_len && self.key_labels.contains(&r.label))
+    }
 }
 
 fn letter(label: Label, long: bool) -> char {
@@ -141,33 +158,35 @@ impl RunFilter {
         let l = |c: Colour| letter(label_of(c), true);
         let (white, black) = (l(Colour::White), l(Colour::Black));
         let gap = letter(0, true);
-        let rgb = format!(
-            "[{}{}{}]",
-            l(Colour::Red),
-            l(Colour::Green),
-            l(Colour::Blue)
-        );
+        let any_of = |colours: &[Colour]| -> String {
+            format!("[{}]", colours.iter().map(|&c| l(c)).collect::<String>())
+        };
+        let symbol = [Colour::Red, Colour::Green, Colour::Blue];
         // The light buoy's lamp shows red, green, blue or yellow.
-        let lamp = format!(
-            "[{}{}{}{}]",
-            l(Colour::Red),
-            l(Colour::Green),
-            l(Colour::Blue),
-            l(Colour::Yellow)
-        );
+        let lamp = [Colour::Red, Colour::Green, Colour::Blue, Colour::Yellow];
         let compile = |p: &str| match Regex::new(p) {
             Ok(r) => r,
             // The patterns are fixed strings built above; failing to compile is a defect.
             Err(e) => panic!("run pattern {p:?}: {e}"),
         };
+        let pattern = |kind, regex: &str, key: &[Colour]| Pattern {
+            kind,
+            regex: compile(regex),
+            key_labels: key.iter().map(|&c| label_of(c)).collect(),
+        };
         Self {
             noise_len,
             same_sides: compile(&same),
-            row_patterns: vec![(
+            row_patterns: vec![pattern(
                 PatternKind::PlacardSymbol,
-                compile(&format!("{white}{gap}?{rgb}{gap}?{white}")),
+                &format!("{white}{gap}?{}{gap}?{white}", any_of(&symbol)),
+                &symbol,
             )],
-            column_patterns: vec![(PatternKind::LampOnPost, compile(&format!("{lamp}{black}")))],
+            column_patterns: vec![pattern(
+                PatternKind::LampOnPost,
+                &format!("{}{black}", any_of(&lamp)),
+                &lamp,
+            )],
         }
     }
 
@@ -257,12 +276,16 @@ impl RunFilter {
         merge(out)
     }
 
-    fn find(&self, runs: &[Run], patterns: &[(PatternKind, Regex)]) -> Vec<PatternMatch> {
-        let text = self.spell(runs);
+    fn find(&self, runs: &[Run], patterns: &[Pattern]) -> Vec<PatternMatch> {
         let mut out = Vec::new();
+        let mut text = None;
         let blur = EDGE_BLUR_NOISE_LENGTHS * self.noise_len.max(1);
-        for (kind, re) in patterns {
-            for m in re.find_iter(&text) {
+        for Pattern { kind, regex, .. } in patterns
+            .iter()
+            .filter(|p| p.may_match(runs, self.noise_len))
+        {
+            let text = text.get_or_insert_with(|| self.spell(runs));
+            for m in regex.find_iter(text) {
                 let (first, end) = (m.start(), m.end());
                 let key = match kind {
                     // The coloured run between the white ones, past any blurred edge.

@@ -223,39 +223,60 @@ impl SamplePattern {
         let (w, h) = (camera.width as f32, camera.height as f32);
         let k = camera.fast_scales();
         let [xs, ys, zs] = &self.fast;
-        // Project every ray in one branch-free pass over plain arrays (it vectorises), then
-        // keep those that land; a ray behind the camera is put off the image.
         let [m11, m12, m13, m21, m22, m23, m31, m32, m33] = [
             r.m11, r.m12, r.m13, r.m21, r.m22, r.m23, r.m31, r.m32, r.m33,
         ];
-        let mut us = vec![0f32; xs.len()];
-        let mut vs = vec![0f32; xs.len()];
-        for ((u, v), ((&x, &y), &z)) in us
-            .iter_mut()
-            .zip(vs.iter_mut())
-            .zip(xs.iter().zip(ys).zip(zs))
+        // Rays go in chunks: each chunk is projected, tested against the image's edges and
+        // rounded to pixels in one branch-free pass over plain arrays (it vectorises), a ray
+        // that misses the image (or is behind the camera) given column -1; then every ray of
+        // the chunk is written to the next free slot, and the slot kept only if it landed.
+        const CHUNK: usize = 64;
+        let mut samples = vec![SamplePixel { u: 0, v: 0, row: 0 }; xs.len()];
+        let mut landed = 0;
+        for (((xs, ys), zs), rows) in xs
+            .chunks(CHUNK)
+            .zip(ys.chunks(CHUNK))
+            .zip(zs.chunks(CHUNK))
+            .zip(self.fast_rows.chunks(CHUNK))
         {
-            let c = [
-                m11 * x + m12 * y + m13 * z,
-                m21 * x + m22 * y + m23 * z,
-                m31 * x + m32 * y + m33 * z,
-            ];
-            let (pu, pv) = project_fast(c, k);
-            *u = if c[2] > 0.0 { pu } else { -1.0 };
-            *v = pv;
-        }
-        let mut samples = Vec::with_capacity(us.len());
-        for ((&u, &v), &row) in us.iter().zip(&vs).zip(&self.fast_rows) {
-            if u >= 0.0 && v >= 0.0 && u < w && v < h {
-                samples.push(SamplePixel {
+            let (mut us, mut vs) = ([0i32; CHUNK], [0i32; CHUNK]);
+            for ((u, v), ((&x, &y), &z)) in us
+                .iter_mut()
+                .zip(vs.iter_mut())
+                .zip(xs.iter().zip(ys).zip(zs))
+            {
+                let c = [
+                    m11 * x + m12 * y + m13 * z,
+                    m21 * x + m22 * y + m23 * z,
+                    m31 * x + m32 * y + m33 * z,
+                ];
+                let (pu, pv) = project_fast(c, k);
+                let lands = (c[2] > 0.0) & (pu >= 0.0) & (pv >= 0.0) & (pu < w) & (pv < h);
+                *u = if lands { floor_on_image(pu) } else { -1 };
+                *v = floor_on_image(pv);
+            }
+            for ((&u, &v), &row) in us.iter().zip(&vs).zip(rows) {
+                samples[landed] = SamplePixel {
                     u: u as u32,
                     v: v as u32,
                     row,
-                });
+                };
+                landed += usize::from(u >= 0);
             }
         }
+        samples.truncate(landed);
         samples
     }
+}
+
+/// ⌊x⌋ for 0 ≤ x < 2²³ (a pixel coordinate on the image), in arithmetic that vectorises: x + 2²³
+/// in single precision is x rounded to the nearest integer, which its mantissa holds, less one
+/// where that rounded up. `x as i32` saturates, which a vector loop does lane by lane.
+#[inline]
+fn floor_on_image(x: f32) -> i32 {
+    const TWO_23: f32 = 8_388_608.0;
+    let nearest = ((x + TWO_23).to_bits() as i32).wrapping_sub(TWO_23.to_bits() as i32);
+    nearest - i32::from(nearest as f32 > x)
 }
 
 /// R_c^L: the camera's level frame into camera axes at attitude (roll, pitch). The level frame
@@ -387,6 +408,19 @@ mod tests {
                     .count();
                 prop_assert!(hits >= 2, "board row {k}: {hits} hits at {range} m");
             }
+        }
+    }
+
+    proptest! {
+        /// The vectorising floor is the floor, pixel centres, edges and whole numbers included.
+        #[test]
+        fn the_floor_of_an_image_coordinate_is_exact(x in 0.0f32..8192.0, whole in 0u32..8192) {
+            prop_assert_eq!(floor_on_image(x), x.floor() as i32);
+            let w = whole as f32;
+            prop_assert_eq!(floor_on_image(w), whole as i32);
+            prop_assert_eq!(floor_on_image(w + 0.5), whole as i32);
+            let below = f32::from_bits(w.to_bits().saturating_sub(1)).max(0.0);
+            prop_assert_eq!(floor_on_image(below), below.floor() as i32);
         }
     }
 
