@@ -1143,7 +1143,8 @@ impl CameraVision {
         let white = label_of(Colour::White);
         let mut blob = Blob {
             label,
-            // A row per pixel of height: room for a buoy at 15 m without growing.
+            // A row per pixel of height: room without growing for a 0.5 m buoy from about 5 m
+            // out (0.0015 rad a pixel on a wide camera).
             rows: Vec::with_capacity(64),
             columns: Vec::with_capacity(7),
             ..Blob::default()
