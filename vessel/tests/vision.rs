@@ -143,8 +143,9 @@ fn the_sparse_pass_finds_what_the_dense_baseline_finds() {
         let found = |d| score(camera, &t, d).found();
         sparse_found += found(&sparse.detections);
         dense_found += found(&dense.detections);
-        // The dense pass classifies every pixel; the sparse one a small share of them.
-        assert_eq!(dense.classified_px, 1280 * 720);
+        // The dense pass classifies every pixel (and again those of any board it probes for
+        // around its symbol); the sparse one a small share of them.
+        assert!(dense.classified_px >= 1280 * 720, "{}", dense.classified_px);
         assert!(
             sparse.classified_px < dense.classified_px / 4,
             "{}",

@@ -1046,11 +1046,20 @@ impl CameraVision {
     ) -> FrameResult {
         let r_cl = level_to_camera(&self.mount, roll_rad, pitch_rad);
         let mut rng = ChaCha8Rng::seed_from_u64(0x5eed);
-        let mut found: Vec<(VisionDetection, Blob)> = blobs
-            .into_iter()
-            .filter_map(|b| self.detect(&b, &r_cl, &mut rng).map(|d| (d, b)))
-            .collect();
+        let (mut found, probed_px) = {
+            // The probe for a board in pieces classifies through the table in either pass.
+            let c = Classifier {
+                image,
+                lut,
+                dense: None,
+                count: std::cell::Cell::new(0),
+                probe: None,
+            };
+            let found = self.detect_blobs(&c, blobs, &r_cl, &mut rng);
+            (found, c.count.get())
+        };
         found.retain(|(d, _)| d.confidence >= self.config.min_confidence);
+        drop_repeated_boards(&mut found);
         // A lit light buoy's post is its own black blob: it belongs to the lamp above it.
         let lamps: Vec<(f64, f64, f64)> = found
             .iter()
@@ -1080,10 +1089,39 @@ impl CameraVision {
         FrameResult {
             detections: found.into_iter().map(|(d, _)| d).collect(),
             sampled_px,
-            classified_px,
+            classified_px: classified_px + probed_px,
             lut_cells_added: learned.added,
             lut_cells_removed: learned.removed,
         }
+    }
+
+    /// The detection of each blob, and the blob it was fitted to. A white blob with a symbol
+    /// whose board fits too poorly is probed for again around its symbol
+    /// ([`Self::board_by_probe`]), and the probed board taken if it fits.
+    fn detect_blobs(
+        &self,
+        c: &Classifier,
+        blobs: Vec<Blob>,
+        r_cl: &Matrix3<f64>,
+        rng: &mut ChaCha8Rng,
+    ) -> Vec<(VisionDetection, Blob)> {
+        let min = self.config.min_confidence;
+        blobs
+            .into_iter()
+            .filter_map(|b| {
+                let d = self.detect(&b, r_cl, rng);
+                if d.as_ref().is_some_and(|d| d.confidence >= min) {
+                    return d.map(|d| (d, b));
+                }
+                self.board_by_probe(c, &b)
+                    .and_then(|board| {
+                        self.detect(&board, r_cl, rng)
+                            .filter(|d| d.confidence >= min)
+                            .map(|d| (d, board))
+                    })
+                    .or_else(|| d.map(|d| (d, b)))
+            })
+            .collect()
     }
 
     /// Scan a line through `seed` (along u for a row, v for a column) until `gap` background
@@ -1240,11 +1278,13 @@ impl CameraVision {
             let Some(first_y) = ys.next() else { continue };
             let (top, bottom) = ys.fold((first_y, first_y), |(t, b), y| (t.min(y), b.max(y)));
             let mid = ((top + bottom) / 2.0).floor() as i32;
-            let seed_y = [mid, first_y.floor() as i32]
+            let eighth = ((bottom - top) / 8.0).floor() as i32;
+            let (t, b) = (top.floor() as i32, bottom.floor() as i32);
+            let Some(line) = [mid, first_y.floor() as i32, t + eighth, b - eighth]
                 .into_iter()
-                .find(|&y| y >= 0 && y < h && c.at(x, y) == label);
-            let Some(seed_y) = seed_y else { continue };
-            let Some(line) = self.scan_line(c, x, seed_y, false, label) else {
+                .filter(|&y| y >= 0 && y < h && c.at(x, y) == label)
+                .find_map(|y| self.scan_line(c, x, y, false, label))
+            else {
                 continue;
             };
             let r = line.runs[line.target];
@@ -1264,6 +1304,33 @@ impl CameraVision {
             }
         }
         Some(blob)
+    }
+
+    /// A white blob with a symbol on it whose board did not fit (the table's white holds the
+    /// board only in pieces: its paint at the edge of the white cells, dotted with holes the
+    /// run filter cannot bridge): the board [`Self::board_around`] finds around its symbol.
+    fn board_by_probe(&self, c: &Classifier, b: &Blob) -> Option<Blob> {
+        if b.label != label_of(Colour::White) || b.symbols.len() < 3 {
+            return None;
+        }
+        let label = majority(b.symbols.iter().map(|s| s.0))?;
+        let mut rows: Vec<&Segment> = b
+            .symbols
+            .iter()
+            .filter(|s| s.0 == label)
+            .map(|s| &s.1)
+            .collect();
+        rows.sort_by(|p, q| p.a.y.total_cmp(&q.a.y));
+        // Seeded on the symbol's middle row, or the rows a quarter from its ends.
+        let n = rows.len();
+        let symbol = [n / 2, n / 4, 3 * n / 4].into_iter().find_map(|k| {
+            let s = rows[k];
+            let (x, y) = (((s.a.x + s.b.x) / 2.0).floor() as i32, s.a.y.floor() as i32);
+            (c.at(x, y) == label)
+                .then(|| self.scan_blob(c, x, y, label))
+                .flatten()
+        })?;
+        self.board_around(c, &symbol)
     }
 
     /// The board around a symbol blob whose white the table does not hold (the board turned
@@ -1809,11 +1876,34 @@ const POST_GAP_PX: i32 = 4;
 /// ... and are at most this many times as wide as the row it was seeded on.
 const POST_SPREAD: f64 = 1.5;
 
-/// Whether a white blob stands up like a post: no symbol in it, at least
-/// [`POST_MIN_ASPECT`] times as tall as its median row is wide (a row or two that ran out
-/// into speckled water beside it do not make it wide) and [`POST_MIN_TALL_PX`] tall, and
-/// its rows stacked (its box at most twice the median row wide: rows that wander off
-/// sideways follow a streak of glare).
+/// One board, one placard: of placards whose boxes hold each other's centres (a board found
+/// in pieces, each piece probed for the same board), the most confident is kept.
+fn drop_repeated_boards(found: &mut Vec<(VisionDetection, Blob)>) {
+    let centre = |d: &VisionDetection| ((d.bbox.0 + d.bbox.2) / 2.0, (d.bbox.1 + d.bbox.3) / 2.0);
+    let boards: Vec<_> = found
+        .iter()
+        .enumerate()
+        .filter(|(_, (d, _))| d.class == ObjectClass::Placard)
+        .map(|(i, (d, _))| (i, d.confidence, d.bbox))
+        .collect();
+    let repeated = |i: usize, d: &VisionDetection| {
+        let (cu, cv) = centre(d);
+        boards.iter().any(|&(j, conf, (u0, v0, u1, v1))| {
+            j != i
+                && (u0..=u1).contains(&cu)
+                && (v0..=v1).contains(&cv)
+                && (conf > d.confidence || (conf == d.confidence && j < i))
+        })
+    };
+    let keep: Vec<bool> = found
+        .iter()
+        .enumerate()
+        .map(|(i, (d, _))| d.class != ObjectClass::Placard || !repeated(i, d))
+        .collect();
+    let mut keep = keep.into_iter();
+    found.retain(|_| keep.next().unwrap_or(true));
+}
+
 /// Whether (u, v) is within 2 pixels of the box (u0, v0, u1, v1).
 fn near((u0, v0, u1, v1): (f64, f64, f64, f64), u: i32, v: i32) -> bool {
     let (x, y) = (f64::from(u), f64::from(v));
@@ -1831,6 +1921,11 @@ fn on_a_board(blobs: &[Blob], u: i32, v: i32) -> bool {
     })
 }
 
+/// Whether a white blob stands up like a post: no symbol in it, at least
+/// [`POST_MIN_ASPECT`] times as tall as its median row is wide (a row or two that ran out
+/// into speckled water beside it do not make it wide) and [`POST_MIN_TALL_PX`] tall, and
+/// its rows stacked (its box at most twice the median row wide: rows that wander off
+/// sideways follow a streak of glare).
 fn post_shaped(b: &Blob) -> bool {
     let mut widths: Vec<f64> = b.rows.iter().map(|s| s.b.x - s.a.x).collect();
     if widths.is_empty() || !b.symbols.is_empty() {
@@ -2073,6 +2168,137 @@ fn components(labels: &[Label], w: usize, h: usize, min_size: usize) -> Vec<(i32
 mod tests {
     use super::*;
     use proptest::prelude::*;
+
+    /// Of two placards on one board the more confident stays; boards apart, and anything not a
+    /// placard, stay.
+    #[test]
+    fn one_board_makes_one_placard() {
+        let det = |class, confidence, bbox| VisionDetection {
+            class,
+            colour: Colour::Red,
+            symbol: None,
+            ray_camera: Vector3::z(),
+            bearing_rad: 0.0,
+            base_declination_rad: 0.0,
+            angular_width_rad: 0.0,
+            angular_height_rad: 0.0,
+            range: None,
+            bbox,
+            confidence,
+        };
+        let mut found: Vec<(VisionDetection, Blob)> = [
+            det(ObjectClass::Placard, 0.7, (100.0, 100.0, 200.0, 200.0)),
+            det(ObjectClass::Buoy, 0.9, (140.0, 140.0, 160.0, 160.0)),
+            det(ObjectClass::Placard, 0.95, (105.0, 98.0, 203.0, 201.0)),
+            det(ObjectClass::Placard, 0.8, (300.0, 100.0, 400.0, 200.0)),
+            det(ObjectClass::Placard, 0.8, (302.0, 101.0, 401.0, 199.0)),
+        ]
+        .into_iter()
+        .map(|d| (d, Blob::default()))
+        .collect();
+        drop_repeated_boards(&mut found);
+        let kept: Vec<(ObjectClass, f64, f64)> = found
+            .iter()
+            .map(|(d, _)| (d.class, d.confidence, d.bbox.0))
+            .collect();
+        assert_eq!(
+            kept,
+            vec![
+                (ObjectClass::Buoy, 0.9, 140.0),
+                (ObjectClass::Placard, 0.95, 105.0),
+                (ObjectClass::Placard, 0.8, 300.0),
+            ]
+        );
+    }
+
+    /// The probe for a board held in pieces: from a white blob whose only sure part is its
+    /// symbol rows (here a scan that reached a few rows of the board), the board around the
+    /// symbol, its box the board's to a pixel or two, fitted as a placard with that symbol.
+    #[test]
+    fn a_board_in_pieces_is_probed_for_around_its_symbol() {
+        use crate::sim::camera_scenes::{CameraScene, calibrated_lut, placard};
+        use crate::sim::render::{Lighting, Renderer};
+        use shared::messages::Symbol;
+        let camera = &crate::vision::camera::default_rig()[0];
+        let scene = CameraScene {
+            objects: vec![placard(
+                Colour::Red,
+                Symbol::Triangle,
+                camera.position_m[0] + 12.0,
+                0.0,
+                190.0,
+            )],
+            vessels: Vec::new(),
+            position_ned_m: Vector3::zeros(),
+            rpy_rad: [0.0; 3],
+            time_s: 0.0,
+            lighting: Lighting::noon(),
+        };
+        let frame =
+            Renderer::new(camera.model()).render(&scene.scene(), &scene.camera_pose(camera), 3);
+        let (u0, v0, u1, v1) = frame.objects[0].bbox.expect("in view");
+        let lut = calibrated_lut(camera);
+        let vision = CameraVision::new(camera, &VisionConfig::default());
+        let c = Classifier {
+            image: &frame.image,
+            lut: &lut,
+            dense: None,
+            count: std::cell::Cell::new(0),
+            probe: None,
+        };
+        // The symbol's middle rows, as a scan through them would have left them, in a blob
+        // holding nothing else of the board.
+        let red = label_of(Colour::Red);
+        let symbol_rows: Vec<(Label, Segment)> = (v0..=v1)
+            .map(|v| v as i32)
+            .filter_map(|v| {
+                let reds: Vec<i32> = (u0 as i32..=u1 as i32)
+                    .filter(|&u| c.at(u, v) == red)
+                    .collect();
+                let (a, b) = (*reds.first()?, *reds.last()?);
+                let y = f64::from(v) + 0.5;
+                Some((
+                    red,
+                    Segment {
+                        a: Point::new(f64::from(a), y),
+                        b: Point::new(f64::from(b + 1), y),
+                    },
+                ))
+            })
+            .collect();
+        assert!(symbol_rows.len() > 10, "{} symbol rows", symbol_rows.len());
+        let pieces = Blob {
+            label: label_of(Colour::White),
+            rows: symbol_rows.iter().map(|s| s.1).take(3).collect(),
+            symbols: symbol_rows,
+            ..Blob::default()
+        };
+        let board = vision.board_by_probe(&c, &pieces).expect("a board");
+        let (b0, c0, b1, c1) = board.bbox();
+        for (got, want) in [(b0, u0), (c0, v0), (b1, u1 + 1), (c1, v1 + 1)] {
+            assert!(
+                (got - f64::from(want)).abs() <= 2.0,
+                "board {:?} against {:?}",
+                board.bbox(),
+                (u0, v0, u1, v1)
+            );
+        }
+        let r_cl = level_to_camera(&vision.mount, 0.0, 0.0);
+        let d = vision
+            .detect(&board, &r_cl, &mut ChaCha8Rng::seed_from_u64(1))
+            .expect("a detection");
+        assert_eq!(
+            (d.class, d.colour, d.symbol),
+            (ObjectClass::Placard, Colour::Red, Some(Symbol::Triangle))
+        );
+        assert!(d.confidence >= 0.9, "{}", d.confidence);
+        // Nothing white with no symbol on it is probed.
+        let bare = Blob {
+            symbols: Vec::new(),
+            ..pieces.clone()
+        };
+        assert!(vision.board_by_probe(&c, &bare).is_none());
+    }
 
     #[test]
     fn the_level_frame_polynomial_holds_in_the_image_corner_at_full_roll_and_pitch() {
