@@ -481,17 +481,18 @@ impl Found {
 }
 
 /// The runs of `label` (a pixel's label by its place along the line) from `seed` each way,
-/// as [`Classifier::line_runs`] describes, and how many pixels they cover. Generic, so each
-/// kind of classifier gets its own loop with the look-up inlined.
+/// as [`Classifier::line_runs`] describes, into `runs` (emptied first); how many pixels they
+/// cover. Generic, so each kind of classifier gets its own loop with the look-up inlined.
 #[inline(always)]
 fn walk_line(
+    runs: &mut Vec<Run>,
     label: impl Fn(i32) -> Label,
     seed: i32,
     limit: i32,
     goes_on: &[bool; 256],
     gap: i32,
-) -> (Vec<Run>, i32) {
-    let mut runs: Vec<Run> = Vec::with_capacity(16);
+) -> i32 {
+    runs.clear();
     // Leftwards (upwards) first: the runs come out last first, each growing down.
     let (mut lo, mut quiet) = (seed, 0);
     while lo > 0 && quiet < gap && seed - lo < MAX_SCAN_PX {
@@ -515,7 +516,7 @@ fn walk_line(
         }
     }
     runs.reverse();
-    push_pixel(&mut runs, label(seed), seed as u32);
+    push_pixel(runs, label(seed), seed as u32);
     let (mut hi, mut quiet) = (seed, 0);
     while hi < limit - 1 && quiet < gap && hi - seed < MAX_SCAN_PX {
         hi += 1;
@@ -525,9 +526,9 @@ fn walk_line(
         } else {
             quiet + 1
         };
-        push_pixel(&mut runs, l, hi as u32);
+        push_pixel(runs, l, hi as u32);
     }
-    (runs, hi - lo + 1)
+    hi - lo + 1
 }
 
 /// Counts pixel classifications.
@@ -541,6 +542,8 @@ struct Classifier<'a> {
     /// that label if they are close to the probe's colour and are unlabelled if not (the sky
     /// beside a board can be white to the table); the window's outside is unlabelled.
     probe: Option<ColourProbe>,
+    /// The buffer a scanned line's runs go into, lent to one line at a time.
+    runs: std::cell::Cell<Vec<Run>>,
 }
 
 /// A colour the table does not hold, seen around or above something it does (a board round
@@ -572,7 +575,19 @@ impl ColourProbe {
     }
 }
 
-impl Classifier<'_> {
+impl<'a> Classifier<'a> {
+    /// A classifier of `image` through `lut` (or, in the dense pass, its labels).
+    fn new(image: &'a RgbImage, lut: &'a ColourLut, dense: Option<&'a [Label]>) -> Self {
+        Self {
+            image,
+            lut,
+            dense,
+            count: std::cell::Cell::new(0),
+            probe: None,
+            runs: Default::default(),
+        }
+    }
+
     /// The label of (u, v). Inlined into every scan: a call per pixel cost as much as the
     /// table look-up; the probe's path is out of line.
     #[inline(always)]
@@ -630,6 +645,7 @@ impl Classifier<'_> {
             dense: self.dense,
             count: std::cell::Cell::new(0),
             probe: Some(probe),
+            runs: Default::default(),
         }
     }
 
@@ -649,18 +665,19 @@ impl Classifier<'_> {
     }
 
     /// The runs of the line through `seed` at `fixed` (along u for a row, v for a column), in
-    /// order: from the seed each way until `gap` pixels in a row whose label `goes_on` does
+    /// order, into `runs`: from the seed each way until `gap` pixels in a row whose label `goes_on` does
     /// not hold, the image's edge, or [`MAX_SCAN_PX`] from the seed. The pixels go straight
     /// into runs, in one loop per way for each kind of classifier (the table's, the dense
     /// labels, a probe's), so the loop a pixel takes has no branch but the line's own.
     fn line_runs(
         &self,
+        runs: &mut Vec<Run>,
         fixed: i32,
         seed: i32,
         along_row: bool,
         goes_on: &[bool; 256],
         gap: i32,
-    ) -> Vec<Run> {
+    ) {
         let w = self.image.width() as i32;
         let limit = if along_row {
             w
@@ -675,7 +692,7 @@ impl Classifier<'_> {
         match (self.dense, &self.probe) {
             (Some(d), None) => {
                 let label = |k: i32| d[(base + k * stride) as usize];
-                walk_line(label, seed, limit, goes_on, gap).0
+                walk_line(runs, label, seed, limit, goes_on, gap);
             }
             (None, None) => {
                 let (raw, lut) = (self.image.as_raw(), self.lut);
@@ -684,9 +701,8 @@ impl Classifier<'_> {
                     let p = &raw[i..i + 3];
                     lut.classify([p[0], p[1], p[2]])
                 };
-                let (runs, pixels) = walk_line(label, seed, limit, goes_on, gap);
+                let pixels = walk_line(runs, label, seed, limit, goes_on, gap);
                 self.count.set(self.count.get() + pixels as usize);
-                runs
             }
             // The probe's labels, pixel by pixel (each counted by `at`).
             (_, Some(_)) => {
@@ -697,7 +713,7 @@ impl Classifier<'_> {
                         self.at(fixed, k)
                     }
                 };
-                walk_line(label, seed, limit, goes_on, gap).0
+                walk_line(runs, label, seed, limit, goes_on, gap);
             }
         }
     }
@@ -857,10 +873,14 @@ pub struct CameraVision {
     mount_yaw_rad: f64,
 }
 
-/// A scanned line: the cleaned runs, which one is the target, and the line's geometry.
+/// What a scanned line says about its target: the run through the seed (for white, the whole
+/// board where a symbol is on it), and what the patterns found beside it.
 struct Line {
-    runs: Vec<Run>,
-    target: usize,
+    target: Run,
+    /// Along a board's white: the symbol run on it.
+    symbol: Option<Run>,
+    /// Down a lamp's column: where the black post below it ends.
+    post_bottom: Option<u32>,
 }
 
 impl CameraVision {
@@ -908,13 +928,7 @@ impl CameraVision {
             .pattern
             .pixels(&self.camera, &self.mount, roll_rad, pitch_rad);
         let (blobs, classified) = {
-            let c = Classifier {
-                image,
-                lut,
-                dense: None,
-                count: std::cell::Cell::new(0),
-                probe: None,
-            };
+            let c = Classifier::new(image, lut, None);
             c.touch(samples.iter().map(|s| (s.u as i32, s.v as i32)));
             let mut found = Found::default();
             // Which of them are posts, and the white a post's scan found was none.
@@ -1004,13 +1018,7 @@ impl CameraVision {
         let labels: Vec<Label> = image.pixels().map(|p| lut.classify(p.0)).collect();
         let seeds = components(&labels, w, h, self.config.min_blob_px as usize);
         let blobs = {
-            let c = Classifier {
-                image,
-                lut,
-                dense: Some(&labels),
-                count: std::cell::Cell::new(0),
-                probe: None,
-            };
+            let c = Classifier::new(image, lut, Some(&labels));
             let mut found = Found::default();
             let symbol_colours = signal_labels();
             for (u, v, label) in seeds {
@@ -1048,13 +1056,7 @@ impl CameraVision {
         let mut rng = ChaCha8Rng::seed_from_u64(0x5eed);
         let (mut found, probed_px) = {
             // The probe for a board in pieces classifies through the table in either pass.
-            let c = Classifier {
-                image,
-                lut,
-                dense: None,
-                count: std::cell::Cell::new(0),
-                probe: None,
-            };
+            let c = Classifier::new(image, lut, None);
             let found = self.detect_blobs(&c, blobs, &r_cl, &mut rng);
             (found, c.count.get())
         };
@@ -1143,36 +1145,61 @@ impl CameraVision {
         for l in std::iter::once(target).chain(partners(target)) {
             goes_on[usize::from(l)] = true;
         }
-        let runs = self
-            .filter
-            .clean(c.line_runs(fixed, seed, along_row, &goes_on, gap));
-        let s = seed as u32;
-        let idx = runs.iter().position(|r| r.start <= s && s < r.end())?;
+        // The runs go into the classifier's buffer, which is handed back when the line has
+        // been read: no allocation a line (the run filter allocates only for a noisy one).
+        let mut buffer = c.runs.take();
+        c.line_runs(&mut buffer, fixed, seed, along_row, &goes_on, gap);
+        let runs = self.filter.clean(buffer);
+        let line = self.read_line(&runs, seed as u32, along_row, target);
+        c.runs.set(runs);
+        line
+    }
+
+    /// The target's run through `seed` among a line's cleaned `runs`, and what is beside it.
+    fn read_line(&self, runs: &[Run], seed: u32, along_row: bool, target: Label) -> Option<Line> {
+        let idx = runs
+            .iter()
+            .position(|r| r.start <= seed && seed < r.end())?;
         let white = label_of(Colour::White);
         if target == white {
             // A symbol between white runs makes one board run.
-            for m in self.filter.row_patterns(&runs) {
-                if m.kind == PatternKind::PlacardSymbol && (m.first..m.end).contains(&idx) {
-                    let mut merged = runs[..m.first].to_vec();
-                    let board = Run {
+            if let Some(m) =
+                self.filter.row_patterns(runs).into_iter().find(|m| {
+                    m.kind == PatternKind::PlacardSymbol && (m.first..m.end).contains(&idx)
+                })
+            {
+                let start = runs[m.first].start;
+                return Some(Line {
+                    target: Run {
                         label: white,
-                        start: runs[m.first].start,
-                        len: runs[m.end - 1].end() - runs[m.first].start,
-                    };
-                    merged.push(board);
-                    // Keep the symbol run after the board so callers can read it.
-                    let symbol = runs[m.key];
-                    merged.extend_from_slice(&runs[m.end..]);
-                    let target = m.first;
-                    merged.push(symbol);
-                    return Some(Line {
-                        runs: merged,
-                        target,
-                    });
-                }
+                        start,
+                        len: runs[m.end - 1].end() - start,
+                    },
+                    symbol: Some(runs[m.key]),
+                    post_bottom: None,
+                });
             }
         }
-        (runs[idx].label == target).then_some(Line { runs, target: idx })
+        if runs[idx].label != target {
+            return None;
+        }
+        // A lamp's column: the post is the black run right below it.
+        let black = label_of(Colour::Black);
+        let post_bottom = (!along_row)
+            .then(|| {
+                self.filter.column_patterns(runs).into_iter().find(|m| {
+                    m.kind == PatternKind::LampOnPost
+                        && m.key == idx
+                        && runs.get(idx + 1).is_some_and(|r| r.label == black)
+                })
+            })
+            .flatten()
+            .map(|_| runs[idx + 1].end());
+        Some(Line {
+            target: runs[idx],
+            symbol: None,
+            post_bottom,
+        })
     }
 
     /// Grow a blob of `label` from (u, v): rows up and down, then columns across.
@@ -1188,15 +1215,14 @@ impl CameraVision {
             ..Blob::default()
         };
         let push_row = |blob: &mut Blob, line: &Line, v: i32| -> (i32, i32) {
-            let r = line.runs[line.target];
+            let r = line.target;
             let y = f64::from(v) + 0.5;
             blob.rows.push(Segment {
                 a: Point::new(f64::from(r.start), y),
                 b: Point::new(f64::from(r.end()), y),
             });
             if label == white
-                && let Some(sym) = line.runs.last()
-                && sym.label != white
+                && let Some(sym) = line.symbol
                 && sym.start > r.start
                 && sym.end() < r.end()
             {
@@ -1225,7 +1251,7 @@ impl CameraVision {
                         .then(|| self.scan_line(c, y, x, true, label))
                         .flatten()
                 })?;
-            let r = line.runs[line.target];
+            let r = line.target;
             ((r.end() as i32) > a && (r.start as i32) < b).then_some(line)
         };
         // Every row: scanning every k-th row of wide blobs (with single rows where the stride
@@ -1260,7 +1286,6 @@ impl CameraVision {
             return Some(lamp);
         }
         // Columns across the blob, each seeded at the middle of its row extent.
-        let black = label_of(Colour::Black);
         let column_x = |k: i32| (bu0 + (bu1 - bu0) * f64::from(k) / 8.0).floor() as i32;
         let gap = self.config.noise_run_px as i32 + 2;
         c.touch(
@@ -1287,20 +1312,14 @@ impl CameraVision {
             else {
                 continue;
             };
-            let r = line.runs[line.target];
+            let r = line.target;
             let xm = f64::from(x) + 0.5;
             blob.columns.push(Segment {
                 a: Point::new(xm, f64::from(r.start)),
                 b: Point::new(xm, f64::from(r.end())),
             });
-            for m in self.filter.column_patterns(&line.runs) {
-                if m.kind != PatternKind::LampOnPost {
-                    continue;
-                }
-                if m.key == line.target && line.runs[m.key + 1].label == black {
-                    blob.post_bottoms
-                        .push(f64::from(line.runs[m.key + 1].end()));
-                }
+            if let Some(bottom) = line.post_bottom {
+                blob.post_bottoms.push(f64::from(bottom));
             }
         }
         Some(blob)
@@ -2239,13 +2258,7 @@ mod tests {
         let (u0, v0, u1, v1) = frame.objects[0].bbox.expect("in view");
         let lut = calibrated_lut(camera);
         let vision = CameraVision::new(camera, &VisionConfig::default());
-        let c = Classifier {
-            image: &frame.image,
-            lut: &lut,
-            dense: None,
-            count: std::cell::Cell::new(0),
-            probe: None,
-        };
+        let c = Classifier::new(&frame.image, &lut, None);
         // The symbol's middle rows, as a scan through them would have left them, in a blob
         // holding nothing else of the board.
         let red = label_of(Colour::Red);
@@ -2400,8 +2413,10 @@ mod tests {
             let taught: Vec<Label> = palette.iter().map(|p| lut.classify(*p)).collect();
             prop_assert_eq!(&taught[..], &[1, 2, 3, 4, 0].map(|i: usize| if i == 0 { 0 } else { label_of([Colour::Red, Colour::White, Colour::Green, Colour::Black][i - 1]) })[..]);
             for dense in [None, Some(labels.as_slice())] {
-                let c = Classifier { image: &image, lut: &lut, dense, count: Default::default(), probe: None };
-                let walked = c.line_runs(fixed, seed, along_row, &goes_on, gap);
+                let c = Classifier::new(&image, &lut, dense);
+                // A buffer that held a longer line before.
+                let mut walked = vec![Run { label: 9, start: 0, len: 1 }; 40];
+                c.line_runs(&mut walked, fixed, seed, along_row, &goes_on, gap);
                 let walked_count = c.count.replace(0);
                 let by_pixel = line_runs_by_pixel(&c, fixed, seed, along_row, &goes_on, gap);
                 prop_assert_eq!(&walked, &by_pixel);
