@@ -11,22 +11,15 @@
 //! paper calls assuming the ray meets the object's base conservative.
 //!
 //! Rows start at the lowest declination the camera can see (the bottom of the image, plus the
-//! attitude margin) and step up by the angular height of a target based at the *next* row,
-//! δ_{k+1} = δ_k − η(δ_{k+1}) (solved by fixed-point iteration; η shrinks with distance, so
-//! stepping by the farther row's height is the conservative choice). An object based between
-//! two rows then reaches the row above its base: its angular height is at least the step. Along
-//! row k the azimuth step is atan(w / 2 d_k), half the width of a target at that row's
-//! distance, the paper's "sample rate of half the angular width ... ensuring multiple
-//! intersections"; every object the row crosses is based nearer and is at least that wide, so
-//! the row meets it at least twice. Rows continue one beyond the maximum range. That is the
-//! guarantee (checked as a property): every target of the chosen size within range and in view
-//! is sampled at least twice.
-//!
-//! Half-height row steps (four hits on every target) were the pattern until 2026-12-24. They
-//! took 60 % more rays (6,613 against 4,169 for a wide camera) and, on frames not in the
-//! cache, a fifth to a third more time per frame; over 600 rendered frames the two find the
-//! same objects (placards 348 and 346 of 358, buoys 960 and 961 of 970): a sample on an object
-//! only says where its dense scan starts.
+//! attitude margin) and step up by half the angular height of a target based at the *next*
+//! row, δ_{k+1} = δ_k − η(δ_{k+1}) / 2 (solved by fixed-point iteration; η shrinks with
+//! distance, so stepping by the farther row's height is the conservative choice). An object
+//! based between two rows then spans at least the two rows above its base: its angular height
+//! exceeds the sum of two half-steps. Along row k the azimuth step is atan(w / 2 d_k), half the
+//! width of a target at that row's distance; every object the row crosses is based nearer and is
+//! at least that wide, so each row meets it at least twice. Rows continue two beyond the maximum
+//! range. That is the guarantee (checked as a property): every target of the chosen size within
+//! range and in view is sampled at least four times.
 //!
 //! A dock placard is not standing on the water: its board floats from `bottom` to `top` above
 //! it, and a camera mounted between the two sees every board straddle the horizon. The ground
@@ -124,7 +117,7 @@ impl SamplePattern {
         let mut rows = Vec::new();
         let mut delta = (vfov / 2.0 + attitude_margin_rad).min(80f64.to_radians());
         let mut beyond = 0;
-        while beyond < 1 && delta > 1e-4 {
+        while beyond < 2 && delta > 1e-4 {
             let d = ground(delta);
             rows.push(SampleRow {
                 kind: RowKind::Ground,
@@ -135,10 +128,10 @@ impl SamplePattern {
             if delta < far {
                 beyond += 1;
             }
-            // δ' = δ − η(δ'), by fixed-point iteration from δ' = δ.
+            // δ' = δ − η(δ')/2, by fixed-point iteration from δ' = δ.
             let mut next = delta;
             for _ in 0..20 {
-                next = delta - eta(next);
+                next = delta - eta(next) / 2.0;
             }
             delta = next;
         }
@@ -351,9 +344,9 @@ mod tests {
 
     proptest! {
         /// A target-sized box standing on the water anywhere in range and in view, at any
-        /// attitude within the margin, is hit by at least two sampled pixels.
+        /// attitude within the margin, is hit by at least four sampled pixels.
         #[test]
-        fn every_target_in_view_is_sampled_at_least_twice(
+        fn every_target_in_view_is_sampled_at_least_four_times(
             range in 2.5f64..40.0,
             azimuth_share in -1.0f64..1.0,
             roll_deg in -10.0f64..10.0,
@@ -380,7 +373,7 @@ mod tests {
                     (a - az).abs() <= half_az && d <= bottom && d >= top && on_image(a, d)
                 })
                 .count();
-            prop_assert!(hits >= 2, "{hits} hits at {range} m");
+            prop_assert!(hits >= 4, "{hits} hits at {range} m");
         }
 
         /// A placard's board (1.2 m wide, 0.8-2.0 m above the water) anywhere in range and in
