@@ -137,7 +137,8 @@ pub enum Hint {
 /// The look-up table, with the evidence it learns from.
 #[derive(Clone)]
 pub struct ColourLut {
-    labels: Vec<Label>,
+    /// A fixed-size array, so that [`Self::classify`]'s masked index needs no bounds check.
+    labels: Box<[Label; CELLS]>,
     /// Per cell: pixels seen inside fitted shapes (and in hints), aged.
     object: Vec<u16>,
     /// Per cell: pixels seen just outside fitted shapes, where only background can be, aged.
@@ -186,7 +187,10 @@ impl ColourLut {
     /// An empty table: nothing is of interest.
     pub fn new() -> Self {
         Self {
-            labels: vec![0; CELLS],
+            labels: vec![0; CELLS]
+                .into_boxed_slice()
+                .try_into()
+                .expect("CELLS labels"),
             object: vec![0; CELLS],
             background: vec![0; CELLS],
             since_aged: 0,
@@ -196,7 +200,8 @@ impl ColourLut {
     /// The label of a pixel.
     #[inline]
     pub fn classify(&self, rgb: [u8; 3]) -> Label {
-        self.labels[cell_of(rgb)]
+        // Every cell is below CELLS (tested exhaustively): the mask only tells the compiler so.
+        self.labels[cell_of(rgb) & (CELLS - 1)]
     }
 
     /// How many cells carry a label.

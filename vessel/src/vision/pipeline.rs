@@ -32,7 +32,7 @@ use super::camera::{CameraConfig, CameraMount, PixelPoint, SphericalCamera};
 use super::lut::{ColourLut, Label, Learned, colour_of, label_of, yuv};
 use super::range::{self, Geometry, Observation, RangeEstimate};
 use super::ransac::{self, Point, Segment};
-use super::runs::{PatternKind, Run, RunFilter, push_pixel};
+use super::runs::{PatternKind, Run, RunFilter};
 use super::sampling::{RowKind, SamplePattern, TargetSize, level_to_camera};
 
 /// Rows of the sample pattern about the horizon for placards' boards.
@@ -493,9 +493,17 @@ fn walk_line(
     gap: i32,
 ) -> i32 {
     runs.clear();
+    // The run being grown is kept apart and pushed when the label changes: a pixel of the
+    // same label touches nothing but it.
+    let mut run = Run {
+        label: label(seed),
+        start: seed as u32,
+        len: 1,
+    };
     // Leftwards (upwards) first: the runs come out last first, each growing down.
+    let first = (seed - MAX_SCAN_PX).max(0);
     let (mut lo, mut quiet) = (seed, 0);
-    while lo > 0 && quiet < gap && seed - lo < MAX_SCAN_PX {
+    while lo > first && quiet < gap {
         lo -= 1;
         let l = label(lo);
         quiet = if goes_on[usize::from(l)] {
@@ -503,22 +511,25 @@ fn walk_line(
         } else {
             quiet + 1
         };
-        match runs.last_mut() {
-            Some(r) if r.label == l => {
-                r.start -= 1;
-                r.len += 1;
-            }
-            _ => runs.push(Run {
+        if l == run.label {
+            run.start -= 1;
+            run.len += 1;
+        } else {
+            runs.push(run);
+            run = Run {
                 label: l,
                 start: lo as u32,
                 len: 1,
-            }),
+            };
         }
     }
+    runs.push(run);
     runs.reverse();
-    push_pixel(runs, label(seed), seed as u32);
+    // Then rightwards (downwards), growing the seed's run, now the last.
+    let mut run = runs.pop().expect("the seed's run");
+    let last = (seed + MAX_SCAN_PX).min(limit - 1);
     let (mut hi, mut quiet) = (seed, 0);
-    while hi < limit - 1 && quiet < gap && hi - seed < MAX_SCAN_PX {
+    while hi < last && quiet < gap {
         hi += 1;
         let l = label(hi);
         quiet = if goes_on[usize::from(l)] {
@@ -526,8 +537,18 @@ fn walk_line(
         } else {
             quiet + 1
         };
-        push_pixel(runs, l, hi as u32);
+        if l == run.label {
+            run.len += 1;
+        } else {
+            runs.push(run);
+            run = Run {
+                label: l,
+                start: hi as u32,
+                len: 1,
+            };
+        }
     }
+    runs.push(run);
     hi - lo + 1
 }
 
