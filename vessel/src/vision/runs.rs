@@ -196,6 +196,19 @@ impl RunFilter {
             .collect()
     }
 
+    /// Whether two runs longer than the noise length spell the same letter.
+    fn long_letter_repeats(&self, runs: &[Run]) -> bool {
+        let mut seen = 0u32;
+        for r in runs.iter().filter(|r| r.len > self.noise_len) {
+            let bit = 1u32 << r.label.min(25);
+            if seen & bit != 0 {
+                return true;
+            }
+            seen |= bit;
+        }
+        false
+    }
+
     /// Remove noise: see the module documentation.
     pub fn clean(&self, runs: Vec<Run>) -> Vec<Run> {
         let mut runs = merge(runs);
@@ -203,7 +216,9 @@ impl RunFilter {
         if runs.iter().all(|r| r.len > self.noise_len) {
             return runs;
         }
-        loop {
+        // `X[a-z]+X` needs two long runs of one letter: a line without them (most noisy
+        // lines: speckle at their ends) is not spelt out for the automaton at all.
+        while self.long_letter_repeats(&runs) {
             let text = self.spell(&runs);
             // Letters are ASCII: byte offsets are run indices.
             let Some(m) = self.same_sides.find(&text) else {
@@ -216,14 +231,14 @@ impl RunFilter {
             runs = merge(runs);
         }
         // Short runs between different long runs: split the gap between the neighbours.
-        let text = self.spell(&runs);
-        let bytes = text.as_bytes();
+        // (Read off the lengths, not a spelt string: a long run only ever grows below.)
+        let short = |r: &Run| r.len <= self.noise_len;
         let mut i = 0;
         let mut out: Vec<Run> = Vec::with_capacity(runs.len());
         while i < runs.len() {
-            if bytes[i].is_ascii_lowercase() {
+            if short(&runs[i]) {
                 let j = (i..runs.len())
-                    .find(|&k| bytes[k].is_ascii_uppercase())
+                    .find(|&k| !short(&runs[k]))
                     .unwrap_or(runs.len());
                 let start = runs[i].start;
                 let end = runs[j - 1].end();
