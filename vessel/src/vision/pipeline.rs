@@ -511,17 +511,7 @@ fn walk_line(
         } else {
             quiet + 1
         };
-        if l == run.label {
-            run.start -= 1;
-            run.len += 1;
-        } else {
-            runs.push(run);
-            run = Run {
-                label: l,
-                start: lo as u32,
-                len: 1,
-            };
-        }
+        grow(runs, &mut run, l, lo, true);
     }
     runs.push(run);
     runs.reverse();
@@ -537,19 +527,29 @@ fn walk_line(
         } else {
             quiet + 1
         };
-        if l == run.label {
-            run.len += 1;
-        } else {
-            runs.push(run);
-            run = Run {
-                label: l,
-                start: hi as u32,
-                len: 1,
-            };
-        }
+        grow(runs, &mut run, l, hi, false);
     }
     runs.push(run);
     hi - lo + 1
+}
+
+/// The pixel at `at`, of label `l`, added to the run being grown, which it adjoins on the left
+/// (above) when `leftward`: a new label pushes the grown run to `runs` and starts another.
+#[inline(always)]
+fn grow(runs: &mut Vec<Run>, run: &mut Run, l: Label, at: i32, leftward: bool) {
+    if l == run.label {
+        run.len += 1;
+        if leftward {
+            run.start -= 1;
+        }
+    } else {
+        runs.push(*run);
+        *run = Run {
+            label: l,
+            start: at as u32,
+            len: 1,
+        };
+    }
 }
 
 /// Counts pixel classifications.
