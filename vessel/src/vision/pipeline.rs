@@ -661,12 +661,8 @@ impl<'a> Classifier<'a> {
     /// added to this one's count by the caller.
     fn probing(&self, probe: ColourProbe) -> Self {
         Self {
-            image: self.image,
-            lut: self.lut,
-            dense: self.dense,
-            count: std::cell::Cell::new(0),
             probe: Some(probe),
-            runs: Default::default(),
+            ..Self::new(self.image, self.lut, self.dense)
         }
     }
 

@@ -200,7 +200,7 @@ impl RunFilter {
     fn long_letter_repeats(&self, runs: &[Run]) -> bool {
         let mut seen = 0u32;
         for r in runs.iter().filter(|r| r.len > self.noise_len) {
-            let bit = 1u32 << r.label.min(25);
+            let bit = 1u32 << (letter(r.label, true) as u32 - u32::from(b'A'));
             if seen & bit != 0 {
                 return true;
             }
