@@ -34,6 +34,22 @@
 //! followed by a backtracking line search on φ (Nocedal & Wright 2006, §18.3 with φ as the
 //! merit function): halve the step until φ falls. Points between two feasible points are
 //! feasible, since the bounds are a box.
+//!
+//! Each step's SQP is local, and its steering moves at most one slew step from where it was:
+//! under a demand the thrusters cannot meet, it follows φ's slope at hand, which can lead the
+//! long way round to the best steering or back and forth. Docked in a beam wind, the loop
+//! asked 200-600 N of sway (the thrusters have about 86 N of pure sway) and step-by-step SQP
+//! swung both thrusters across their range every 3 s and gave 10-30 N of it; the hull slid
+//! onto the bay's fingers. So when the steering at hand leaves [`TARGET_MIN_N`] or more unmet,
+//! the allocator also searches the whole steering box ([`ThrustAllocator::best_steering`]: for
+//! each steering, the best thrusts held at it, an exact two-variable box QP
+//! ([`ThrustAllocator::static_cost`])), and when that steering leaves [`TARGET_MIN_N`] less
+//! unmet, it slews straight there, one slew step a control step, the SQP choosing the
+//! thrusts (and only the thrusts) on the way. From seed 49's docked demand, this reaches the
+//! best steering in 42 steps where step-by-step SQP took 88 (a test checks it). The search
+//! runs only while the reference is at rest ([`ThrustAllocator::set_holding`]); with it the
+//! detections-mode docking task docked 197 of 200 seeds, against 193 (docs/scores.md).
+//! `steering_search = false` gives eq. 13 alone from step to step.
 
 #![allow(non_snake_case)]
 
@@ -92,6 +108,10 @@ pub struct AllocationConfig {
     pub max_iterations: u32,
     /// Stop when the step is below this (N and rad).
     pub step_tolerance: f64,
+    /// When the steering at hand leaves much of the demand unmet, search the whole steering
+    /// box and slew straight to the best steering found (see the module docs); off, each
+    /// step is eq. 13 alone from the step before.
+    pub steering_search: bool,
 }
 
 impl Default for AllocationConfig {
@@ -104,6 +124,7 @@ impl Default for AllocationConfig {
             // this one's solution (the demand moves slowly between steps).
             max_iterations: 2,
             step_tolerance: 1e-4,
+            steering_search: true,
         }
     }
 }
@@ -184,6 +205,15 @@ const fn a_index(col: usize, row: usize) -> usize {
 /// An SQP iterate (f, α).
 type Iterate = (Vector2<f64>, Vector2<f64>);
 
+/// Where each steering angle may end a control step, (lowest, highest), rad.
+type Window = [(f64, f64); 2];
+
+/// A steering target is taken when its best thrusts leave this much less force unmet than
+/// the best thrusts at the present steering, N.
+pub const TARGET_MIN_N: f64 = 20.0;
+/// Angles a side in the search of the steering box (every 5° of ±45°).
+pub const SEARCH_STEPS: usize = 19;
+
 /// What one QP step gave: the accepted next iterate (`None` if no step lowered φ) and the
 /// interior-point iterations, or (as `Err`) the iterations spent on a QP that failed.
 type QpStep = Result<(Option<Iterate>, u32), u32>;
@@ -200,6 +230,11 @@ pub struct ThrustAllocator {
     angles_rad: [f64; 2],
     /// F_s: forces and slacks are divided by this in the QP.
     force_scale_n: f64,
+    /// Steering the allocator is slewing to, from the search over the whole steering box
+    /// ([`ThrustAllocator::best_steering`]), while it is much better than where it is.
+    steering_target: Option<[f64; 2]>,
+    /// Whether the caller allows the search this step ([`ThrustAllocator::set_holding`]).
+    search_now: bool,
 }
 
 impl std::fmt::Debug for ThrustAllocator {
@@ -293,6 +328,8 @@ impl ThrustAllocator {
             forces_n: [0.0; 2],
             angles_rad: [0.0; 2],
             force_scale_n,
+            steering_target: None,
+            search_now: true,
         })
     }
 
@@ -305,6 +342,23 @@ impl ThrustAllocator {
     pub fn reset(&mut self, forces_n: [f64; 2], angles_rad: [f64; 2]) {
         self.forces_n = forces_n;
         self.angles_rad = angles_rad;
+        self.steering_target = None;
+    }
+
+    /// Allow the search of the steering box (when `steering_search` is on) only while
+    /// `holding`: the reference at rest. Moving, a demand the thrusters cannot meet is the
+    /// trajectory's own turn or acceleration, which the step at hand follows; slewing
+    /// straight to each step's best there made the turns sharper than the navigator's motion
+    /// model follows: the average NEES over 20 runs at a square's first corner rose from 32
+    /// to 46 with the search at any speed, and to 45 with it below 0.5 m/s
+    /// (`vessel/tests/estimation.rs` allows 41).
+    pub fn set_holding(&mut self, holding: bool) {
+        self.search_now = holding;
+    }
+
+    /// The steering the allocator is slewing to, if any (see the module docs).
+    pub fn steering_target(&self) -> Option<[f64; 2]> {
+        self.steering_target
     }
 
     /// The last solution.
@@ -319,13 +373,17 @@ impl ThrustAllocator {
         if !tau.iter().all(|t| t.is_finite()) {
             return self.hold(tau_v, 0, 0);
         }
+        let window = self.steering_window(&tau_v, &f0, &a0);
         let mut f = Vector2::from(f0);
-        let mut a = Vector2::from(a0);
+        let mut a = Vector2::new(
+            a0[0].clamp(window[0].0, window[0].1),
+            a0[1].clamp(window[1].0, window[1].1),
+        );
         let mut iterations = 0;
         let mut qp_iterations = 0;
         for _ in 0..self.config.max_iterations {
             iterations += 1;
-            let mut step = match self.qp_step(&tau_v, &f, &a, &a0, f) {
+            let mut step = match self.qp_step(&tau_v, &f, &a, &a0, &window, f) {
                 Ok((candidate, qpi)) => {
                     qp_iterations += qpi;
                     candidate
@@ -357,7 +415,7 @@ impl ThrustAllocator {
                             f.y
                         },
                     );
-                    match self.qp_step(&tau_v, &f, &a, &a0, f_lin) {
+                    match self.qp_step(&tau_v, &f, &a, &a0, &window, f_lin) {
                         Ok((Some((fc, ac)), qpi)) => {
                             qp_iterations += qpi;
                             let phi = self.merit(&tau_v, &fc, &ac, &a0);
@@ -394,6 +452,7 @@ impl ThrustAllocator {
         f: &Vector2<f64>,
         a: &Vector2<f64>,
         a0: &[f64; 2],
+        window: &Window,
         f_lin: Vector2<f64>,
     ) -> QpStep {
         let ak = [a.x, a.y];
@@ -413,10 +472,8 @@ impl ThrustAllocator {
         for i in 0..2 {
             let t = &self.thrusters[i];
             let done = a[i] - a0[i];
-            let lo_a = (-t.max_angle_rad - a[i]).max(-t.max_angle_step_rad - done);
-            let hi_a = (t.max_angle_rad - a[i])
-                .min(t.max_angle_step_rad - done)
-                .max(lo_a);
+            let lo_a = window[i].0 - a[i];
+            let hi_a = (window[i].1 - a[i]).max(lo_a);
             // Upper rows: x_i ≤ hi; lower rows: −x_i ≤ −lo.
             self.b[3 + i] = (t.max_force_n - f_lin[i]) / fs;
             self.b[7 + i] = -(t.min_force_n - f_lin[i]) / fs;
@@ -450,7 +507,7 @@ impl ThrustAllocator {
         let phi_now = self.merit(tau_v, f, a, a0);
         let mut step = 1.0;
         for _ in 0..10 {
-            let (fc, ac) = self.clamp(f + (f_lin + df - f) * step, a + da * step, a0);
+            let (fc, ac) = self.clamp(f + (f_lin + df - f) * step, a + da * step, window);
             if self.merit(tau_v, &fc, &ac, a0) < phi_now {
                 return Ok((Some((fc, ac)), qpi));
             }
@@ -474,16 +531,141 @@ impl ThrustAllocator {
         &self,
         mut f: Vector2<f64>,
         mut a: Vector2<f64>,
-        a0: &[f64; 2],
+        window: &Window,
     ) -> (Vector2<f64>, Vector2<f64>) {
         for i in 0..2 {
             let t = &self.thrusters[i];
             f[i] = f[i].clamp(t.min_force_n, t.max_force_n);
-            let lo = (-t.max_angle_rad).max(a0[i] - t.max_angle_step_rad);
-            let hi = t.max_angle_rad.min(a0[i] + t.max_angle_step_rad);
-            a[i] = a[i].clamp(lo, hi.max(lo));
+            a[i] = a[i].clamp(window[i].0, window[i].1);
         }
         (f, a)
+    }
+
+    /// Where each steering angle may end this control step: within its range and one slew
+    /// step of `a0`, or, while a steering target is held, exactly one slew step towards it.
+    /// Costs are compared as the unmet force √(cost / M) they amount to. The target is taken
+    /// (or replaced) when the search over the whole box finds steering whose best thrusts
+    /// leave [`TARGET_MIN_N`] less unmet than the best thrusts at `a0`; it is kept while it
+    /// stays half that better than `a0` and within [`TARGET_MIN_N`] of the best found, and
+    /// dropped when reached.
+    fn steering_window(&mut self, tau: &Vector3<f64>, f0: &[f64; 2], a0: &[f64; 2]) -> Window {
+        let free = |i: usize| {
+            let t = &self.thrusters[i];
+            let lo = (-t.max_angle_rad).max(a0[i] - t.max_angle_step_rad);
+            let hi = t.max_angle_rad.min(a0[i] + t.max_angle_step_rad);
+            (lo, hi.max(lo))
+        };
+        if !(self.config.steering_search && self.search_now) {
+            self.steering_target = None;
+            return [free(0), free(1)];
+        }
+        // Costs as the unmet force they amount to, N.
+        let unmet = |cost: f64| (cost / self.config.slack_weight).sqrt();
+        let here_n = unmet(self.static_cost(tau, a0).1);
+        let previous_n =
+            (tau - configuration_matrix(&self.thrusters, *a0) * Vector2::from(*f0)).norm();
+        // Only a demand the steering at hand leaves largely unmet is worth the search.
+        if here_n.max(previous_n) < TARGET_MIN_N {
+            self.steering_target = None;
+            return [free(0), free(1)];
+        }
+        let (best, best_cost) = self.best_steering(tau);
+        let best_n = unmet(best_cost);
+        let held_n = self
+            .steering_target
+            .map(|t| unmet(self.static_cost(tau, &t).1));
+        match held_n {
+            Some(held_n)
+                if here_n - held_n > TARGET_MIN_N / 2.0 && held_n - best_n < TARGET_MIN_N => {}
+            _ if here_n - best_n > TARGET_MIN_N => self.steering_target = Some(best),
+            _ => self.steering_target = None,
+        }
+        let Some(target) = self.steering_target else {
+            return [free(0), free(1)];
+        };
+        let mut window = [free(0), free(1)];
+        let mut reached = true;
+        for i in 0..2 {
+            let step = self.thrusters[i].max_angle_step_rad;
+            let to = a0[i] + (target[i] - a0[i]).clamp(-step, step);
+            reached &= (target[i] - a0[i]).abs() <= step;
+            window[i] = (to, to);
+        }
+        if reached {
+            self.steering_target = None;
+        }
+        window
+    }
+
+    /// The steering in the whole box whose best thrusts (for that steering held) cost least
+    /// in eq. 13's static part, fᵀPf + sᵀMs: a grid of [`SEARCH_STEPS`] angles a side, then
+    /// the grid's best refined by a grid a step across. With its cost.
+    pub fn best_steering(&self, tau: &Vector3<f64>) -> ([f64; 2], f64) {
+        let [m0, m1] = [
+            self.thrusters[0].max_angle_rad,
+            self.thrusters[1].max_angle_rad,
+        ];
+        let n = SEARCH_STEPS;
+        let grid = |i: usize, m: f64| -m + 2.0 * m * i as f64 / (n - 1) as f64;
+        let mut best = ([0.0, 0.0], f64::INFINITY);
+        for i in 0..n {
+            for j in 0..n {
+                let a = [grid(i, m0), grid(j, m1)];
+                let cost = self.static_cost(tau, &a).1;
+                if cost < best.1 {
+                    best = (a, cost);
+                }
+            }
+        }
+        let (h0, h1) = (2.0 * m0 / (n - 1) as f64, 2.0 * m1 / (n - 1) as f64);
+        let centre = best.0;
+        for i in 0..n {
+            for j in 0..n {
+                let a = [
+                    (centre[0] + h0 * (i as f64 / (n - 1) as f64 - 0.5)).clamp(-m0, m0),
+                    (centre[1] + h1 * (j as f64 / (n - 1) as f64 - 0.5)).clamp(-m1, m1),
+                ];
+                let cost = self.static_cost(tau, &a).1;
+                if cost < best.1 {
+                    best = (a, cost);
+                }
+            }
+        }
+        best
+    }
+
+    /// For steering `a` held: the thrusts minimising fᵀPf + M‖τ − B(a)f‖² within their
+    /// bounds, and that cost. A convex quadratic in two variables over a box: its minimum is
+    /// the unconstrained one if that is inside, else on an edge, where it is the edge's
+    /// one-dimensional minimum clamped to the edge.
+    pub fn static_cost(&self, tau: &Vector3<f64>, a: &[f64; 2]) -> ([f64; 2], f64) {
+        let (p, m) = (self.config.thrust_weight, self.config.slack_weight);
+        let b = configuration_matrix(&self.thrusters, *a);
+        let h = b.transpose() * b * m + nalgebra::Matrix2::identity() * p;
+        let g = b.transpose() * tau * m;
+        let bounds = [0, 1].map(|i| (self.thrusters[i].min_force_n, self.thrusters[i].max_force_n));
+        let cost = |f: &Vector2<f64>| p * f.norm_squared() + m * (tau - b * f).norm_squared();
+        let inside = |f: &Vector2<f64>| (0..2).all(|i| bounds[i].0 <= f[i] && f[i] <= bounds[i].1);
+        if let Some(f) = h.try_inverse().map(|hi| hi * g)
+            && inside(&f)
+        {
+            return ([f.x, f.y], cost(&f));
+        }
+        let mut best = ([0.0, 0.0], f64::INFINITY);
+        for fixed in 0..2 {
+            let other = 1 - fixed;
+            for edge in [bounds[fixed].0, bounds[fixed].1] {
+                let mut f = Vector2::zeros();
+                f[fixed] = edge;
+                f[other] = ((g[other] - h[(other, fixed)] * edge) / h[(other, other)])
+                    .clamp(bounds[other].0, bounds[other].1);
+                let c = cost(&f);
+                if c < best.1 {
+                    best = ([f.x, f.y], c);
+                }
+            }
+        }
+        best
     }
 
     /// Keep the previous solution (a QP failed or τ was not finite).
@@ -631,6 +813,77 @@ mod tests {
         assert!(!bad.solved && bad.saturated);
         assert_eq!(bad.forces_n, good.forces_n);
         assert_eq!(bad.angles_rad, good.angles_rad);
+    }
+
+    proptest! {
+        #[test]
+        fn static_cost_is_the_box_minimum_over_the_thrusts(
+            tau in prop::array::uniform3(-800.0f64..800.0),
+            a in prop::array::uniform2(-0.78f64..0.78),
+        ) {
+            // Against every thrust pair on a 2 N grid of the box: never above any of them, and
+            // within what the grid's spacing can hide of the best.
+            let alloc = ThrustAllocator::new(wamv(), AllocationConfig::default()).expect("builds");
+            let tau = Vector3::from(tau);
+            let (f, cost) = alloc.static_cost(&tau, &a);
+            let th = wamv();
+            let b = configuration_matrix(&th, a);
+            let c = AllocationConfig::default();
+            let at = |f: Vector2<f64>| c.thrust_weight * f.norm_squared() + c.slack_weight * (tau - b * f).norm_squared();
+            prop_assert!((at(Vector2::from(f)) - cost).abs() <= 1e-9 * cost.max(1.0));
+            for i in 0..2 {
+                prop_assert!(th[i].min_force_n <= f[i] && f[i] <= th[i].max_force_n);
+            }
+            let mut grid_best = f64::INFINITY;
+            for i in 0..=175 {
+                for j in 0..=175 {
+                    let g = Vector2::new(-100.0 + 2.0 * i as f64, -100.0 + 2.0 * j as f64);
+                    grid_best = grid_best.min(at(g));
+                }
+            }
+            prop_assert!(cost <= grid_best * (1.0 + 1e-12), "{cost} above the grid's {grid_best}");
+            // The grid point nearest the optimum is within 1 N in each thrust, which moves the
+            // residual s by at most 6 N (‖B‖ < 2.7), so its cost is at most M(12|s| + 36) above
+            // (the thrusts' own cost moves by under 10³, nothing beside M = 10⁶).
+            let hidden = c.slack_weight * (12.0 * (cost / c.slack_weight).sqrt() + 36.0);
+            prop_assert!(grid_best - cost <= hidden, "{cost} far below the grid's {grid_best}");
+        }
+    }
+
+    /// Steps, from a holding configuration under a beam-wind demand the thrusters cannot
+    /// meet (seed 49's, docked), until the static cost is within 2 % of the best steering's.
+    fn steps_to_best(search: bool) -> (usize, f64) {
+        let config = AllocationConfig {
+            steering_search: search,
+            ..AllocationConfig::default()
+        };
+        let mut alloc = ThrustAllocator::new(wamv(), config).expect("builds");
+        alloc.reset([15.0, 7.0], [-0.6, 0.5]);
+        let tau = Vector3::new(-83.0, 472.0, 101.0);
+        let (_, best) = alloc.best_steering(&tau);
+        for step in 1..=400 {
+            let out = alloc.allocate([tau.x, tau.y, tau.z]);
+            let s = Vector3::from(out.slack);
+            let cost = config.thrust_weight * Vector2::from(out.forces_n).norm_squared()
+                + config.slack_weight * s.norm_squared();
+            if cost <= 1.02 * best {
+                return (step, (472.0 - s.y));
+            }
+        }
+        (usize::MAX, f64::NAN)
+    }
+
+    #[test]
+    fn a_saturating_demand_slews_straight_to_the_best_steering() {
+        // The best steering is 1.28 rad from the start for the port thruster: 43 slew steps.
+        let (with, sway) = steps_to_best(true);
+        let (without, _) = steps_to_best(false);
+        assert!(with <= 50, "{with} steps with the search");
+        assert!(sway > 80.0, "only {sway} N of sway at the best steering");
+        assert!(
+            without > with + 20,
+            "{without} steps without the search, {with} with"
+        );
     }
 
     #[test]

@@ -128,6 +128,14 @@ struct RemoteSetpoint {
     received_link_s: f64,
 }
 
+/// The allocator searches the whole steering box for a demand it cannot meet only while the
+/// reference moves no faster than this, m/s: at rest (on station, docked, at a survey or
+/// approach point). At 0.5 m/s, which took in the dock bay's entry and exit, the navigator's
+/// NEES test failed at the square's first corner (`ThrustAllocator::set_holding`) ...
+pub const HOLDING_SPEED_MPS: f64 = 0.05;
+/// ... and turns no faster than this, rad/s.
+pub const HOLDING_YAW_RATE_RADPS: f64 = 0.02;
+
 /// A pinger estimate nearer than this to the vessel is not stopped on before the vessel has
 /// heard the pinger from places [`PROBE_SPAN_M`] apart, m.
 pub const PROBE_NEAR_M: f64 = 6.0;
@@ -1065,6 +1073,11 @@ impl VesselStack {
                         q_dot: reference.q_dot,
                     };
                     let tau = self.controller.control(&n, &desired, &reference.q_ddot);
+                    let speed = reference.q_dot.x.hypot(reference.q_dot.y);
+                    self.allocator.set_holding(
+                        speed <= HOLDING_SPEED_MPS
+                            && reference.q_dot.z.abs() <= HOLDING_YAW_RATE_RADPS,
+                    );
                     let a = self.allocator.allocate([tau.x, tau.y, tau.z]);
                     self.allocation = Some(a);
                     std::array::from_fn(|i| ThrusterSetpoint {

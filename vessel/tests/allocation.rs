@@ -49,9 +49,11 @@ fn cost(c: &AllocationConfig, f: [f64; 2], a: [f64; 2], a0: [f64; 2], s: [f64; 3
 #[test]
 fn sqp_matches_an_independent_nlp_solution_of_eq_13() {
     let text = include_str!("data/allocation_reference.csv");
+    // Eq. 13 from one step's start, as the script poses it: no search of the steering box.
     let config = AllocationConfig {
         max_iterations: 50,
         step_tolerance: 1e-10,
+        steering_search: false,
         ..AllocationConfig::default()
     };
     let mut same_point = 0;
