@@ -11,15 +11,18 @@
 //! paper calls assuming the ray meets the object's base conservative.
 //!
 //! Rows start at the lowest declination the camera can see (the bottom of the image, plus the
-//! attitude margin) and step up by half the angular height of a target based at the *next*
-//! row, δ_{k+1} = δ_k − η(δ_{k+1}) / 2 (solved by fixed-point iteration; η shrinks with
+//! attitude margin) and step up by the angular height of a target based at the *next* row,
+//! δ_{k+1} = δ_k − η(δ_{k+1}), as §2.5.2 does (solved by fixed-point iteration; η shrinks with
 //! distance, so stepping by the farther row's height is the conservative choice). An object
-//! based between two rows then spans at least the two rows above its base: its angular height
-//! exceeds the sum of two half-steps. Along row k the azimuth step is atan(w / 2 d_k), half the
-//! width of a target at that row's distance; every object the row crosses is based nearer and is
-//! at least that wide, so each row meets it at least twice. Rows continue two beyond the maximum
-//! range. That is the guarantee (checked as a property): every target of the chosen size within
-//! range and in view is sampled at least four times.
+//! based between rows k and k + 1 then spans row k + 1: its top is at δ_b − η(δ_b) ≤ δ_k −
+//! η(δ_{k+1}) = δ_{k+1}, since δ_b ≤ δ_k and η(δ_b) ≥ η(δ_{k+1}). Along row k the azimuth step
+//! is atan(w / 2 d_k), half the width of a target at that row's distance; every object the
+//! row crosses is based nearer and is at least that wide, so each row meets it at least
+//! twice. Rows continue one beyond the maximum range. That is the paper's guarantee (checked
+//! as a property): every target of the chosen size within range and in view is sampled at
+//! least twice. (Until 2026-12-24 the rows stepped by half that height, for four hits: the
+//! paper's spacing lost rendered docking runs while the allocator let the hull slide in the
+//! bay, docs/vision.md.)
 //!
 //! A dock placard is not standing on the water: its board floats from `bottom` to `top` above
 //! it, and a camera mounted between the two sees every board straddle the horizon. The ground
@@ -117,7 +120,7 @@ impl SamplePattern {
         let mut rows = Vec::new();
         let mut delta = (vfov / 2.0 + attitude_margin_rad).min(80f64.to_radians());
         let mut beyond = 0;
-        while beyond < 2 && delta > 1e-4 {
+        while beyond < 1 && delta > 1e-4 {
             let d = ground(delta);
             rows.push(SampleRow {
                 kind: RowKind::Ground,
@@ -131,7 +134,7 @@ impl SamplePattern {
             // δ' = δ − η(δ')/2, by fixed-point iteration from δ' = δ.
             let mut next = delta;
             for _ in 0..20 {
-                next = delta - eta(next) / 2.0;
+                next = delta - eta(next);
             }
             delta = next;
         }
@@ -344,9 +347,9 @@ mod tests {
 
     proptest! {
         /// A target-sized box standing on the water anywhere in range and in view, at any
-        /// attitude within the margin, is hit by at least four sampled pixels.
+        /// attitude within the margin, is hit by at least two sampled pixels.
         #[test]
-        fn every_target_in_view_is_sampled_at_least_four_times(
+        fn every_target_in_view_is_sampled_at_least_twice(
             range in 2.5f64..40.0,
             azimuth_share in -1.0f64..1.0,
             roll_deg in -10.0f64..10.0,
@@ -373,7 +376,7 @@ mod tests {
                     (a - az).abs() <= half_az && d <= bottom && d >= top && on_image(a, d)
                 })
                 .count();
-            prop_assert!(hits >= 4, "{hits} hits at {range} m");
+            prop_assert!(hits >= 2, "{hits} hits at {range} m");
         }
 
         /// A placard's board (1.2 m wide, 0.8-2.0 m above the water) anywhere in range and in
