@@ -356,11 +356,6 @@ impl ThrustAllocator {
         self.search_now = holding;
     }
 
-    /// The steering the allocator is slewing to, if any (see the module docs).
-    pub fn steering_target(&self) -> Option<[f64; 2]> {
-        self.steering_target
-    }
-
     /// The last solution.
     pub fn last(&self) -> ([f64; 2], [f64; 2]) {
         (self.forces_n, self.angles_rad)
@@ -549,15 +544,15 @@ impl ThrustAllocator {
     /// stays half that better than `a0` and within [`TARGET_MIN_N`] of the best found, and
     /// dropped when reached.
     fn steering_window(&mut self, tau: &Vector3<f64>, f0: &[f64; 2], a0: &[f64; 2]) -> Window {
-        let free = |i: usize| {
+        let free: Window = std::array::from_fn(|i| {
             let t = &self.thrusters[i];
             let lo = (-t.max_angle_rad).max(a0[i] - t.max_angle_step_rad);
             let hi = t.max_angle_rad.min(a0[i] + t.max_angle_step_rad);
             (lo, hi.max(lo))
-        };
+        });
         if !(self.config.steering_search && self.search_now) {
             self.steering_target = None;
-            return [free(0), free(1)];
+            return free;
         }
         // Costs as the unmet force they amount to, N.
         let unmet = |cost: f64| (cost / self.config.slack_weight).sqrt();
@@ -567,7 +562,7 @@ impl ThrustAllocator {
         // Only a demand the steering at hand leaves largely unmet is worth the search.
         if here_n.max(previous_n) < TARGET_MIN_N {
             self.steering_target = None;
-            return [free(0), free(1)];
+            return free;
         }
         let (best, best_cost) = self.best_steering(tau);
         let best_n = unmet(best_cost);
@@ -581,20 +576,16 @@ impl ThrustAllocator {
             _ => self.steering_target = None,
         }
         let Some(target) = self.steering_target else {
-            return [free(0), free(1)];
+            return free;
         };
-        let mut window = [free(0), free(1)];
-        let mut reached = true;
-        for i in 0..2 {
-            let step = self.thrusters[i].max_angle_step_rad;
-            let to = a0[i] + (target[i] - a0[i]).clamp(-step, step);
-            reached &= (target[i] - a0[i]).abs() <= step;
-            window[i] = (to, to);
-        }
-        if reached {
+        let step = |i: usize| self.thrusters[i].max_angle_step_rad;
+        if (0..2).all(|i| (target[i] - a0[i]).abs() <= step(i)) {
             self.steering_target = None;
         }
-        window
+        std::array::from_fn(|i| {
+            let to = a0[i] + (target[i] - a0[i]).clamp(-step(i), step(i));
+            (to, to)
+        })
     }
 
     /// The steering in the whole box whose best thrusts (for that steering held) cost least
@@ -607,31 +598,31 @@ impl ThrustAllocator {
         ];
         let n = SEARCH_STEPS;
         let grid = |i: usize, m: f64| -m + 2.0 * m * i as f64 / (n - 1) as f64;
-        let mut best = ([0.0, 0.0], f64::INFINITY);
-        for i in 0..n {
-            for j in 0..n {
-                let a = [grid(i, m0), grid(j, m1)];
-                let cost = self.static_cost(tau, &a).1;
-                if cost < best.1 {
-                    best = (a, cost);
+        // The best of the n × n steerings `at(i, j)`, against `best` so far.
+        let search = |best: ([f64; 2], f64), at: &dyn Fn(usize, usize) -> [f64; 2]| {
+            let mut best = best;
+            for i in 0..n {
+                for j in 0..n {
+                    let a = at(i, j);
+                    let cost = self.static_cost(tau, &a).1;
+                    if cost < best.1 {
+                        best = (a, cost);
+                    }
                 }
             }
-        }
+            best
+        };
+        let coarse = search(([0.0, 0.0], f64::INFINITY), &|i, j| {
+            [grid(i, m0), grid(j, m1)]
+        });
         let (h0, h1) = (2.0 * m0 / (n - 1) as f64, 2.0 * m1 / (n - 1) as f64);
-        let centre = best.0;
-        for i in 0..n {
-            for j in 0..n {
-                let a = [
-                    (centre[0] + h0 * (i as f64 / (n - 1) as f64 - 0.5)).clamp(-m0, m0),
-                    (centre[1] + h1 * (j as f64 / (n - 1) as f64 - 0.5)).clamp(-m1, m1),
-                ];
-                let cost = self.static_cost(tau, &a).1;
-                if cost < best.1 {
-                    best = (a, cost);
-                }
-            }
-        }
-        best
+        let centre = coarse.0;
+        search(coarse, &|i, j| {
+            [
+                (centre[0] + h0 * (i as f64 / (n - 1) as f64 - 0.5)).clamp(-m0, m0),
+                (centre[1] + h1 * (j as f64 / (n - 1) as f64 - 0.5)).clamp(-m1, m1),
+            ]
+        })
     }
 
     /// For steering `a` held: the thrusts minimising fᵀPf + M‖τ − B(a)f‖² within their
