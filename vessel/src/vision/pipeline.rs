@@ -33,7 +33,7 @@ use super::lut::{ColourLut, Label, Learned, colour_of, label_of, yuv};
 use super::range::{self, Geometry, Observation, RangeEstimate};
 use super::ransac::{self, Point, Segment};
 use super::runs::{PatternKind, Run, RunFilter};
-use super::sampling::{RowKind, SamplePattern, TargetSize, level_to_camera};
+use super::sampling::{RowKind, SamplePattern, SamplePixel, TargetSize, level_to_camera};
 
 /// Rows of the sample pattern about the horizon for placards' boards.
 const BOARD_ROWS: usize = 4;
@@ -480,75 +480,112 @@ impl Found {
     }
 }
 
-/// The runs of `label` (a pixel's label by its place along the line) from `seed` each way,
-/// as [`Classifier::line_runs`] describes, into `runs` (emptied first); how many pixels they
-/// cover. Generic, so each kind of classifier gets its own loop with the look-up inlined.
+/// The runs from `seed` (of label `seed_label`) each way, as [`Classifier::line_runs`]
+/// describes, into `runs` (emptied first): `left` gives the labels of the pixels before the
+/// seed, nearest first, `right` those after it; each is read only while the line goes on.
+/// How many pixels the runs cover. Generic, so each kind of classifier gets its own loop with
+/// the look-up inlined, over a slice of pixels with no bounds check a pixel.
 #[inline(always)]
 fn walk_line(
     runs: &mut Vec<Run>,
-    label: impl Fn(i32) -> Label,
+    seed_label: Label,
     seed: i32,
-    limit: i32,
+    mut left: impl Iterator<Item = Label>,
+    mut right: impl Iterator<Item = Label>,
     goes_on: &[bool; 256],
     gap: i32,
 ) -> i32 {
     runs.clear();
-    // The run being grown is kept apart and pushed when the label changes: a pixel of the
-    // same label touches nothing but it.
-    let mut run = Run {
-        label: label(seed),
-        start: seed as u32,
-        len: 1,
-    };
+    // The run being grown is kept apart (in registers) and pushed when the label changes: a
+    // pixel of the same label touches nothing but it.
+    let (mut label, mut start, mut len) = (seed_label, seed as u32, 1u32);
     // Leftwards (upwards) first: the runs come out last first, each growing down.
-    let first = (seed - MAX_SCAN_PX).max(0);
     let (mut lo, mut quiet) = (seed, 0);
-    while lo > first && quiet < gap {
+    while quiet < gap {
+        let Some(l) = left.next() else { break };
         lo -= 1;
-        let l = label(lo);
         quiet = if goes_on[usize::from(l)] {
             0
         } else {
             quiet + 1
         };
-        grow(runs, &mut run, l, lo, true);
+        if l == label {
+            len += 1;
+            start -= 1;
+        } else {
+            runs.push(Run { label, start, len });
+            (label, start, len) = (l, lo as u32, 1);
+        }
     }
-    runs.push(run);
+    runs.push(Run { label, start, len });
     runs.reverse();
     // Then rightwards (downwards), growing the seed's run, now the last.
-    let mut run = runs.pop().expect("the seed's run");
-    let last = (seed + MAX_SCAN_PX).min(limit - 1);
+    let Run {
+        mut label,
+        start: mut from,
+        mut len,
+    } = runs.pop().expect("the seed's run");
     let (mut hi, mut quiet) = (seed, 0);
-    while hi < last && quiet < gap {
+    while quiet < gap {
+        let Some(l) = right.next() else { break };
         hi += 1;
-        let l = label(hi);
         quiet = if goes_on[usize::from(l)] {
             0
         } else {
             quiet + 1
         };
-        grow(runs, &mut run, l, hi, false);
+        if l == label {
+            len += 1;
+        } else {
+            runs.push(Run {
+                label,
+                start: from,
+                len,
+            });
+            (label, from, len) = (l, hi as u32, 1);
+        }
     }
-    runs.push(run);
+    runs.push(Run {
+        label,
+        start: from,
+        len,
+    });
     hi - lo + 1
 }
 
-/// The pixel at `at`, of label `l`, added to the run being grown, which it adjoins on the left
-/// (above) when `leftward`: a new label pushes the grown run to `runs` and starts another.
-#[inline(always)]
-fn grow(runs: &mut Vec<Run>, run: &mut Run, l: Label, at: i32, leftward: bool) {
-    if l == run.label {
-        run.len += 1;
-        if leftward {
-            run.start -= 1;
+/// Where a scan line's pixels are in a row-major buffer (the image's pixels or the dense
+/// pass's labels): the seed's, and the ranges before and after it, of which every `stride`-th
+/// is on the line.
+struct LineSpan {
+    seed: i32,
+    at_seed: usize,
+    before: std::ops::Range<usize>,
+    after: std::ops::Range<usize>,
+    stride: usize,
+}
+
+impl LineSpan {
+    /// [`walk_line`] over `values`, each labelled by `label`. Along a row (stride 1) the
+    /// pixels are adjacent and the walk is a plain slice's, without the step.
+    #[inline(always)]
+    fn walk<T>(
+        &self,
+        runs: &mut Vec<Run>,
+        values: &[T],
+        label: impl Fn(&T) -> Label + Copy,
+        goes_on: &[bool; 256],
+        gap: i32,
+    ) -> i32 {
+        let (before, after) = (&values[self.before.clone()], &values[self.after.clone()]);
+        let seed_label = label(&values[self.at_seed]);
+        if self.stride == 1 {
+            let (left, right) = (before.iter().rev().map(label), after.iter().map(label));
+            walk_line(runs, seed_label, self.seed, left, right, goes_on, gap)
+        } else {
+            let left = before.iter().rev().step_by(self.stride).map(label);
+            let right = after.iter().step_by(self.stride).map(label);
+            walk_line(runs, seed_label, self.seed, left, right, goes_on, gap)
         }
-    } else {
-        runs.push(*run);
-        *run = Run {
-            label: l,
-            start: at as u32,
-            len: 1,
-        };
     }
 }
 
@@ -637,24 +674,64 @@ impl<'a> Classifier<'a> {
         }
     }
 
-    /// Read one byte of each of `pixels` that is on the image, so their cache lines are on
-    /// their way before they are classified. Loads with nothing waiting on them are in flight
-    /// dozens at a time; the classification that follows, each load feeding a table look-up
-    /// and a branch, keeps only a few. On a frame not in the cache (a camera's frame is not)
-    /// this hides most of the wait.
-    fn touch(&self, pixels: impl Iterator<Item = (i32, i32)>) {
+    /// Read one byte of each pixel at `offsets` (pixel indices, row-major) that is on the
+    /// image, so their cache lines are on their way before they are classified. Loads with
+    /// nothing waiting on them are in flight dozens at a time; the classification that
+    /// follows, each load feeding a table look-up and a branch, keeps only a few. On a frame
+    /// not in the cache (a camera's frame is not) this hides most of the wait.
+    fn touch(&self, offsets: impl Iterator<Item = usize>) {
         // The dense pass reads its labels, not the image.
         if self.dense.is_some() {
             return;
         }
-        let (w, h) = (self.image.width() as i32, self.image.height() as i32);
         let raw = self.image.as_raw();
-        let sum = pixels
-            .filter(|&(u, v)| u >= 0 && v >= 0 && u < w && v < h)
-            .fold(0u32, |s, (u, v)| {
-                s.wrapping_add(u32::from(raw[3 * (v as usize * w as usize + u as usize)]))
-            });
+        let sum = offsets.fold(0u32, |s, i| {
+            s.wrapping_add(u32::from(raw.get(3 * i).copied().unwrap_or(0)))
+        });
         std::hint::black_box(sum);
+    }
+
+    /// The pixels `pattern` samples at attitude (roll, pitch) that the table labels, with
+    /// their labels, and how many it sampled (each counted as classified).
+    fn labelled_samples(
+        &self,
+        pattern: &SamplePattern,
+        camera: &SphericalCamera,
+        mount: &CameraMount,
+        (roll_rad, pitch_rad): (f64, f64),
+    ) -> (Vec<(SamplePixel, Label)>, usize) {
+        let (pixels, _) = self.image.as_raw().as_chunks::<3>();
+        let (w, lut) = (self.image.width() as usize, self.lut);
+        let (mut labelled, mut sampled) = (Vec::new(), 0);
+        pattern.for_each_pixel(camera, mount, roll_rad, pitch_rad, |s| {
+            sampled += 1;
+            let label = lut.classify(pixels[s.v as usize * w + s.u as usize]);
+            if label != 0 {
+                labelled.push((s, label));
+            }
+        });
+        self.count.set(self.count.get() + sampled);
+        (labelled, sampled)
+    }
+
+    /// [`Self::touch`] every `step`-th pixel of the line at `fixed` (a row's v, or a column's
+    /// u) from `from` to `to` (inclusive), clipped to the image once rather than pixel by
+    /// pixel.
+    fn touch_line(&self, fixed: i32, from: i32, to: i32, along_row: bool, step: usize) {
+        let (w, h) = (self.image.width() as i32, self.image.height() as i32);
+        let (across, along) = if along_row { (h, w) } else { (w, h) };
+        if fixed < 0 || fixed >= across {
+            return;
+        }
+        let (from, to) = (from.max(0), to.min(along - 1));
+        let (fixed, w) = (fixed as usize, w as usize);
+        self.touch((from..=to).step_by(step).map(|k| {
+            if along_row {
+                fixed * w + k as usize
+            } else {
+                k as usize * w + fixed
+            }
+        }));
     }
 
     /// A classifier of the same image and table that applies `probe`; what it classifies is
@@ -676,9 +753,8 @@ impl<'a> Classifier<'a> {
         debug_assert!(u >= 0 && v >= 0 && u < w && v < self.image.height() as i32);
         // One bounds check on the raw buffer, where `get_pixel` checks each coordinate and
         // then the slice (as the dense pass indexes its labels).
-        let i = 3 * (v * w + u) as usize;
-        let p = &self.image.as_raw()[i..i + 3];
-        self.lut.classify([p[0], p[1], p[2]])
+        let (pixels, _) = self.image.as_raw().as_chunks::<3>();
+        self.lut.classify(pixels[(v * w + u) as usize])
     }
 
     /// The runs of the line through `seed` at `fixed` (along u for a row, v for a column), in
@@ -695,42 +771,69 @@ impl<'a> Classifier<'a> {
         goes_on: &[bool; 256],
         gap: i32,
     ) {
-        let w = self.image.width() as i32;
-        let limit = if along_row {
-            w
-        } else {
-            self.image.height() as i32
-        };
+        let (w, h) = (self.image.width() as usize, self.image.height() as usize);
+        let limit = if along_row { w } else { h } as i32;
+        // The pixels the line may cover: from `first` to `last`, the seed between.
+        let (first, last) = (
+            (seed - MAX_SCAN_PX).max(0),
+            (seed + MAX_SCAN_PX).min(limit - 1),
+        );
+        let (fixed, seed_u, first_u, last_u) =
+            (fixed as usize, seed as usize, first as usize, last as usize);
+        // Index of the line's pixel k in a row-major image, and the step from one to the next.
         let (base, stride) = if along_row {
             (fixed * w, 1)
         } else {
             (fixed, w)
         };
+        let at = move |k: usize| base + k * stride;
+        // The line's pixels before the seed, `at(first)..=at(seed - 1)`, and after it,
+        // `at(seed + 1)..=at(last)`, are every `stride`-th of these.
+        let before = if seed_u > first_u {
+            at(first_u)..at(seed_u - 1) + 1
+        } else {
+            0..0
+        };
+        let after = if last_u > seed_u {
+            at(seed_u + 1)..at(last_u) + 1
+        } else {
+            0..0
+        };
+        let line = LineSpan {
+            seed,
+            at_seed: at(seed_u),
+            before,
+            after,
+            stride,
+        };
         match (self.dense, &self.probe) {
             (Some(d), None) => {
-                let label = |k: i32| d[(base + k * stride) as usize];
-                walk_line(runs, label, seed, limit, goes_on, gap);
+                line.walk(runs, d, |l| *l, goes_on, gap);
             }
             (None, None) => {
-                let (raw, lut) = (self.image.as_raw(), self.lut);
-                let label = |k: i32| {
-                    let i = 3 * (base + k * stride) as usize;
-                    let p = &raw[i..i + 3];
-                    lut.classify([p[0], p[1], p[2]])
-                };
-                let pixels = walk_line(runs, label, seed, limit, goes_on, gap);
-                self.count.set(self.count.get() + pixels as usize);
+                let lut = self.lut;
+                let (pixels, _) = self.image.as_raw().as_chunks::<3>();
+                let walked = line.walk(runs, pixels, |p| lut.classify(*p), goes_on, gap);
+                self.count.set(self.count.get() + walked as usize);
             }
             // The probe's labels, pixel by pixel (each counted by `at`).
             (_, Some(_)) => {
                 let label = |k: i32| {
                     if along_row {
-                        self.at(k, fixed)
+                        self.at(k, fixed as i32)
                     } else {
-                        self.at(fixed, k)
+                        self.at(fixed as i32, k)
                     }
                 };
-                walk_line(runs, label, seed, limit, goes_on, gap);
+                walk_line(
+                    runs,
+                    label(seed),
+                    seed,
+                    (first..seed).rev().map(label),
+                    (seed + 1..=last).map(label),
+                    goes_on,
+                    gap,
+                );
             }
         }
     }
@@ -941,12 +1044,17 @@ impl CameraVision {
         roll_rad: f64,
         pitch_rad: f64,
     ) -> FrameResult {
-        let samples = self
-            .pattern
-            .pixels(&self.camera, &self.mount, roll_rad, pitch_rad);
-        let (blobs, classified) = {
+        let (blobs, classified, sampled) = {
             let c = Classifier::new(image, lut, None);
-            c.touch(samples.iter().map(|s| (s.u as i32, s.v as i32)));
+            // Every sample is classified as the pattern is projected, and only the labelled
+            // are kept: in that loop the loads of one sample do not wait on the last's, so on
+            // a frame not in the cache dozens are in flight at once.
+            let (labelled, sampled) = c.labelled_samples(
+                &self.pattern,
+                &self.camera,
+                &self.mount,
+                (roll_rad, pitch_rad),
+            );
             let mut found = Found::default();
             // Which of them are posts, and the white a post's scan found was none.
             let mut posts: Vec<usize> = Vec::new();
@@ -955,10 +1063,9 @@ impl CameraVision {
             let symbol_colours = signal_labels();
             // The symbols a board was probed for.
             let mut probed: Vec<(f64, f64, f64, f64)> = Vec::new();
-            for s in &samples {
+            for &(s, label) in &labelled {
                 let (u, v) = (s.u as i32, s.v as i32);
-                let label = c.at(u, v);
-                if label == 0 || found.inside_any(u, v, label) {
+                if found.inside_any(u, v, label) {
                     continue;
                 }
                 // Board rows look for boards' white; what else they cross (a lamp, the top
@@ -1008,17 +1115,9 @@ impl CameraVision {
                     found.push(b);
                 }
             }
-            (found.blobs, c.count.get())
+            (found.blobs, c.count.get(), sampled)
         };
-        self.finish(
-            image,
-            lut,
-            blobs,
-            roll_rad,
-            pitch_rad,
-            samples.len(),
-            classified,
-        )
+        self.finish(image, lut, blobs, roll_rad, pitch_rad, sampled, classified)
     }
 
     /// The dense baseline: every pixel classified, connected components, the same scan and fit.
@@ -1279,10 +1378,12 @@ impl CameraVision {
             let mut y = v + dir;
             while y >= 0 && y < h && blob.rows.len() < 2000 {
                 let ahead = y + TOUCH_AHEAD_ROWS * dir;
-                c.touch(
-                    (a - TOUCH_STEP_PX..b + 2 * TOUCH_STEP_PX)
-                        .step_by(TOUCH_STEP_PX as usize)
-                        .map(|x| (x, ahead)),
+                c.touch_line(
+                    ahead,
+                    a - TOUCH_STEP_PX,
+                    b + 2 * TOUCH_STEP_PX - 1,
+                    true,
+                    TOUCH_STEP_PX as usize,
                 );
                 let Some(line) = row_at(y, a, b) else { break };
                 (a, b) = push_row(&mut blob, &line, y);
@@ -1305,10 +1406,15 @@ impl CameraVision {
         // Columns across the blob, each seeded at the middle of its row extent.
         let column_x = |k: i32| (bu0 + (bu1 - bu0) * f64::from(k) / 8.0).floor() as i32;
         let gap = self.config.noise_run_px as i32 + 2;
-        c.touch(
-            (1..=7)
-                .flat_map(|k| (bv0 as i32 - gap..bv1 as i32 + gap).map(move |y| (column_x(k), y))),
-        );
+        for k in 1..=7 {
+            c.touch_line(
+                column_x(k),
+                bv0 as i32 - gap,
+                bv1 as i32 + gap - 1,
+                false,
+                1,
+            );
+        }
         for k in 1..=7 {
             let x = column_x(k);
             // The rows that cross x: the first scanned (the seed's row) and their extent.

@@ -2,8 +2,9 @@
 //!
 //! A scan line's labels become runs (label, start, length). Each run is written as one letter —
 //! `A` + label for a run longer than the noise length, `a` + label for a short one — and the
-//! run string goes through regular expressions, which the `regex` crate compiles into one
-//! finite automaton each:
+//! run string goes through regular expressions, each compiled once into a deterministic finite
+//! automaton (`regex-automata`'s dense DFA) that is stepped run by run, a letter at a time,
+//! without the string being written out ([`RunAutomaton`]):
 //!
 //! - noise: short runs between two long runs of the same label (`X[a-h]+X`) are that label (a
 //!   speckle on the water, a glint on a buoy); short runs between two different long runs are
@@ -21,7 +22,10 @@
 //!   light buoy's lamp on its post (`[BCD]G`). Finding them costs one automaton pass over the
 //!   few runs a line has.
 
-use regex::Regex;
+use regex_automata::dfa::{Automaton, StartKind, dense};
+use regex_automata::util::primitives::StateID;
+use regex_automata::util::start;
+use regex_automata::{Anchored, MatchKind};
 
 /// Short runs spanning more than this many noise lengths together are texture, not jitter.
 const TEXTURE_FACTOR: u32 = 1;
@@ -120,7 +124,7 @@ const EDGE_BLUR_NOISE_LENGTHS: u32 = 4;
 pub struct RunFilter {
     /// Runs this long or shorter are noise candidates.
     pub noise_len: u32,
-    same_sides: Regex,
+    same_sides: RunAutomaton,
     row_patterns: Vec<Pattern>,
     column_patterns: Vec<Pattern>,
 }
@@ -131,8 +135,79 @@ pub struct RunFilter {
 #[derive(Debug, Clone)]
 struct Pattern {
     kind: PatternKind,
-    regex: Regex,
+    automaton: RunAutomaton,
     key_labels: Vec<Label>,
+}
+
+/// A regular expression over run letters as a deterministic finite automaton, run anchored at
+/// a given run: the paper's state machine over classified runs, stepped one run at a time.
+#[derive(Debug, Clone)]
+struct RunAutomaton {
+    dfa: dense::DFA<Vec<u32>>,
+    start: StateID,
+}
+
+impl RunAutomaton {
+    /// The automaton of `pattern`; the patterns are fixed strings built in [`RunFilter::new`],
+    /// so failing to compile one is a defect.
+    fn new(pattern: &str) -> Self {
+        let dfa = dense::Builder::new()
+            .configure(
+                dense::Config::new()
+                    .start_kind(StartKind::Anchored)
+                    .match_kind(MatchKind::LeftmostFirst),
+            )
+            .build(pattern)
+            .unwrap_or_else(|e| panic!("run pattern {pattern:?}: {e}"));
+        let start = dfa
+            .start_state(&start::Config::new().anchored(Anchored::Yes))
+            .unwrap_or_else(|e| panic!("run pattern {pattern:?}: {e}"));
+        Self { dfa, start }
+    }
+
+    /// The end (exclusive) of the match that starts at `runs[first]`, leftmost-first, the runs
+    /// spelt as [`letter`]s with runs over `noise_len` long.
+    fn match_at(&self, runs: &[Run], noise_len: u32, first: usize) -> Option<usize> {
+        let dfa = &self.dfa;
+        let mut state = self.start;
+        let mut end = None;
+        // A DFA reports a match one letter late: a match state after letter k means the
+        // match ended before k.
+        for (k, r) in runs.iter().enumerate().skip(first) {
+            state = dfa.next_state(state, letter(r.label, r.len > noise_len) as u8);
+            if dfa.is_special_state(state) {
+                if dfa.is_match_state(state) {
+                    end = Some(k);
+                } else if dfa.is_dead_state(state) {
+                    return end;
+                }
+            }
+        }
+        if dfa.is_match_state(dfa.next_eoi_state(state)) {
+            end = Some(runs.len());
+        }
+        end
+    }
+
+    /// The leftmost match among `runs`: (first run, end run exclusive).
+    fn find(&self, runs: &[Run], noise_len: u32) -> Option<(usize, usize)> {
+        (0..runs.len()).find_map(|i| self.match_at(runs, noise_len, i).map(|e| (i, e)))
+    }
+
+    /// The successive non-overlapping matches among `runs`, left to right.
+    fn find_iter<'a>(
+        &'a self,
+        runs: &'a [Run],
+        noise_len: u32,
+    ) -> impl Iterator<Item = (usize, usize)> + 'a {
+        let mut from = 0;
+        std::iter::from_fn(move || {
+            let (first, end) = self.find(&runs[from..], noise_len)?;
+            let m = (from + first, from + end);
+            from = m.1.max(m.0 + 1);
+            Some(m)
+        })
+    }
 }
 
 impl Pattern {
@@ -164,19 +239,14 @@ impl RunFilter {
         let symbol = [Colour::Red, Colour::Green, Colour::Blue];
         // The light buoy's lamp shows red, green, blue or yellow.
         let lamp = [Colour::Red, Colour::Green, Colour::Blue, Colour::Yellow];
-        let compile = |p: &str| match Regex::new(p) {
-            Ok(r) => r,
-            // The patterns are fixed strings built above; failing to compile is a defect.
-            Err(e) => panic!("run pattern {p:?}: {e}"),
-        };
         let pattern = |kind, regex: &str, key: &[Colour]| Pattern {
             kind,
-            regex: compile(regex),
+            automaton: RunAutomaton::new(regex),
             key_labels: key.iter().map(|&c| label_of(c)).collect(),
         };
         Self {
             noise_len,
-            same_sides: compile(&same),
+            same_sides: RunAutomaton::new(&same),
             row_patterns: vec![pattern(
                 PatternKind::PlacardSymbol,
                 &format!("{white}{gap}?{}{gap}?{white}", any_of(&symbol)),
@@ -188,12 +258,6 @@ impl RunFilter {
                 &lamp,
             )],
         }
-    }
-
-    fn spell(&self, runs: &[Run]) -> String {
-        runs.iter()
-            .map(|r| letter(r.label, r.len > self.noise_len))
-            .collect()
     }
 
     /// Whether two runs longer than the noise length spell the same letter.
@@ -217,15 +281,13 @@ impl RunFilter {
             return runs;
         }
         // `X[a-z]+X` needs two long runs of one letter: a line without them (most noisy
-        // lines: speckle at their ends) is not spelt out for the automaton at all.
+        // lines: speckle at their ends) does not go through the automaton at all.
         while self.long_letter_repeats(&runs) {
-            let text = self.spell(&runs);
-            // Letters are ASCII: byte offsets are run indices.
-            let Some(m) = self.same_sides.find(&text) else {
+            let Some((first, end)) = self.same_sides.find(&runs, self.noise_len) else {
                 break;
             };
-            let label = runs[m.start()].label;
-            for r in &mut runs[m.start()..m.end()] {
+            let label = runs[first].label;
+            for r in &mut runs[first..end] {
                 r.label = label;
             }
             runs = merge(runs);
@@ -293,15 +355,14 @@ impl RunFilter {
 
     fn find(&self, runs: &[Run], patterns: &[Pattern]) -> Vec<PatternMatch> {
         let mut out = Vec::new();
-        let mut text = None;
         let blur = EDGE_BLUR_NOISE_LENGTHS * self.noise_len.max(1);
-        for Pattern { kind, regex, .. } in patterns
+        for Pattern {
+            kind, automaton, ..
+        } in patterns
             .iter()
             .filter(|p| p.may_match(runs, self.noise_len))
         {
-            let text = text.get_or_insert_with(|| self.spell(runs));
-            for m in regex.find_iter(text) {
-                let (first, end) = (m.start(), m.end());
+            for (first, end) in automaton.find_iter(runs, self.noise_len) {
                 let key = match kind {
                     // The coloured run between the white ones, past any blurred edge.
                     PatternKind::PlacardSymbol => {
@@ -508,5 +569,40 @@ mod tests {
             0,
         ));
         assert!(f.row_patterns(&plain).is_empty());
+    }
+
+    /// `X[a-z]+X` read directly: a long run, one or more short runs, a long run of its label.
+    fn same_sides_by_hand(runs: &[Run], noise_len: u32) -> Option<(usize, usize)> {
+        let long = |r: &Run| r.len > noise_len;
+        (0..runs.len()).find_map(|i| {
+            if !long(&runs[i]) {
+                return None;
+            }
+            let j = (i + 1..runs.len())
+                .find(|&k| long(&runs[k]))
+                .unwrap_or(runs.len());
+            (j > i + 1 && j < runs.len() && runs[j].label == runs[i].label).then_some((i, j + 1))
+        })
+    }
+
+    proptest::proptest! {
+        #[test]
+        fn the_automaton_finds_what_the_pattern_says(
+            spec in proptest::collection::vec((0u8..=7, 1u32..=5), 0..24),
+        ) {
+            let runs: Vec<Run> = spec
+                .iter()
+                .scan(0, |at, &(label, len)| {
+                    let r = Run { label, start: *at, len };
+                    *at += len;
+                    Some(r)
+                })
+                .collect();
+            let f = RunFilter::new(2);
+            proptest::prop_assert_eq!(
+                f.same_sides.find(&runs, f.noise_len),
+                same_sides_by_hand(&runs, f.noise_len)
+            );
+        }
     }
 }

@@ -222,6 +222,23 @@ impl SamplePattern {
         roll_rad: f64,
         pitch_rad: f64,
     ) -> Vec<SamplePixel> {
+        let mut samples = Vec::with_capacity(self.fast[0].len());
+        self.for_each_pixel(camera, mount, roll_rad, pitch_rad, |s| samples.push(s));
+        samples
+    }
+
+    /// Each pixel sampled in a frame taken at attitude (roll, pitch), in the pattern's order,
+    /// handed to `sample` as it is found (the sparse pass classifies it there, rather than
+    /// writing every sample out and reading it back).
+    #[inline]
+    pub fn for_each_pixel(
+        &self,
+        camera: &SphericalCamera,
+        mount: &CameraMount,
+        roll_rad: f64,
+        pitch_rad: f64,
+        mut sample: impl FnMut(SamplePixel),
+    ) {
         let r = level_to_camera(mount, roll_rad, pitch_rad).cast::<f32>();
         let (w, h) = (camera.width as f32, camera.height as f32);
         let k = camera.fast_scales();
@@ -231,11 +248,9 @@ impl SamplePattern {
         ];
         // Rays go in chunks: each chunk is projected, tested against the image's edges and
         // rounded to pixels in one branch-free pass over plain arrays (it vectorises), a ray
-        // that misses the image (or is behind the camera) given column -1; then every ray of
-        // the chunk is written to the next free slot, and the slot kept only if it landed.
+        // that misses the image (or is behind the camera) given column -1; then the rays of
+        // the chunk that landed are handed on.
         const CHUNK: usize = 64;
-        let mut samples = vec![SamplePixel { u: 0, v: 0, row: 0 }; xs.len()];
-        let mut landed = 0;
         for (((xs, ys), zs), rows) in xs
             .chunks(CHUNK)
             .zip(ys.chunks(CHUNK))
@@ -259,16 +274,15 @@ impl SamplePattern {
                 *v = floor_on_image(pv);
             }
             for ((&u, &v), &row) in us.iter().zip(&vs).zip(rows) {
-                samples[landed] = SamplePixel {
-                    u: u as u32,
-                    v: v as u32,
-                    row,
-                };
-                landed += usize::from(u >= 0);
+                if u >= 0 {
+                    sample(SamplePixel {
+                        u: u as u32,
+                        v: v as u32,
+                        row,
+                    });
+                }
             }
         }
-        samples.truncate(landed);
-        samples
     }
 }
 
