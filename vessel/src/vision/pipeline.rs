@@ -674,23 +674,6 @@ impl<'a> Classifier<'a> {
         }
     }
 
-    /// Read one byte of each pixel at `offsets` (pixel indices, row-major) that is on the
-    /// image, so their cache lines are on their way before they are classified. Loads with
-    /// nothing waiting on them are in flight dozens at a time; the classification that
-    /// follows, each load feeding a table look-up and a branch, keeps only a few. On a frame
-    /// not in the cache (a camera's frame is not) this hides most of the wait.
-    fn touch(&self, offsets: impl Iterator<Item = usize>) {
-        // The dense pass reads its labels, not the image.
-        if self.dense.is_some() {
-            return;
-        }
-        let raw = self.image.as_raw();
-        let sum = offsets.fold(0u32, |s, i| {
-            s.wrapping_add(u32::from(raw.get(3 * i).copied().unwrap_or(0)))
-        });
-        std::hint::black_box(sum);
-    }
-
     /// The pixels `pattern` samples at attitude (roll, pitch) that the table labels, with
     /// their labels, and how many it sampled (each counted as classified).
     fn labelled_samples(
@@ -714,24 +697,37 @@ impl<'a> Classifier<'a> {
         (labelled, sampled)
     }
 
-    /// [`Self::touch`] every `step`-th pixel of the line at `fixed` (a row's v, or a column's
-    /// u) from `from` to `to` (inclusive), clipped to the image once rather than pixel by
-    /// pixel.
+    /// Read one byte of every `step`-th pixel of the line at `fixed` (a row's v, or a
+    /// column's u) from `from` to `to` (inclusive) that is on the image, so their cache lines
+    /// are on their way before the line is classified. Loads with nothing waiting on them are
+    /// in flight dozens at a time; the classification that follows, each load feeding a table
+    /// look-up and a branch, keeps only a few. On a frame not in the cache (a camera's frame
+    /// is not) this hides most of the wait. The line is clipped to the image once, and walked
+    /// by a plain index (a range's `step_by` cost five times the loads).
     fn touch_line(&self, fixed: i32, from: i32, to: i32, along_row: bool, step: usize) {
-        let (w, h) = (self.image.width() as i32, self.image.height() as i32);
-        let (across, along) = if along_row { (h, w) } else { (w, h) };
-        if fixed < 0 || fixed >= across {
+        // The dense pass reads its labels, not the image.
+        if self.dense.is_some() {
             return;
         }
+        let (w, h) = (self.image.width() as i32, self.image.height() as i32);
+        let (across, along) = if along_row { (h, w) } else { (w, h) };
         let (from, to) = (from.max(0), to.min(along - 1));
-        let (fixed, w) = (fixed as usize, w as usize);
-        self.touch((from..=to).step_by(step).map(|k| {
-            if along_row {
-                fixed * w + k as usize
-            } else {
-                k as usize * w + fixed
-            }
-        }));
+        if fixed < 0 || fixed >= across || to < from {
+            return;
+        }
+        let (fixed, from, w) = (fixed as usize, from as usize, w as usize);
+        let (mut at, stride) = if along_row {
+            (fixed * w + from, step)
+        } else {
+            (from * w + fixed, step * w)
+        };
+        let raw = self.image.as_raw();
+        let mut sum = 0u32;
+        for _ in 0..=(to as usize - from) / step {
+            sum = sum.wrapping_add(u32::from(raw.get(3 * at).copied().unwrap_or(0)));
+            at += stride;
+        }
+        std::hint::black_box(sum);
     }
 
     /// A classifier of the same image and table that applies `probe`; what it classifies is
