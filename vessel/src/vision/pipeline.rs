@@ -490,67 +490,81 @@ fn walk_line(
     runs: &mut Vec<Run>,
     seed_label: Label,
     seed: i32,
-    mut left: impl Iterator<Item = Label>,
-    mut right: impl Iterator<Item = Label>,
+    left: impl Iterator<Item = Label>,
+    right: impl Iterator<Item = Label>,
     goes_on: &[bool; 256],
     gap: i32,
 ) -> i32 {
     runs.clear();
-    // The run being grown is kept apart (in registers) and pushed when the label changes: a
-    // pixel of the same label touches nothing but it.
-    let (mut label, mut start, mut len) = (seed_label, seed as u32, 1u32);
-    // Leftwards (upwards) first: the runs come out last first, each growing down.
-    let (mut lo, mut quiet) = (seed, 0);
-    while quiet < gap {
-        let Some(l) = left.next() else { break };
-        lo -= 1;
-        quiet = if goes_on[usize::from(l)] {
-            0
-        } else {
-            quiet + 1
-        };
-        if l == label {
-            len += 1;
-            start -= 1;
-        } else {
-            runs.push(Run { label, start, len });
-            (label, start, len) = (l, lo as u32, 1);
-        }
-    }
-    runs.push(Run { label, start, len });
+    let gap = gap.max(0) as u32;
+    let seed_run = Run {
+        label: seed_label,
+        start: seed as u32,
+        len: 1,
+    };
+    // Leftwards (upwards) first: the runs come out last first, and are turned round.
+    let farthest = walk_side(runs, seed_run, left, true, goes_on, gap);
+    runs.push(farthest);
     runs.reverse();
     // Then rightwards (downwards), growing the seed's run, now the last.
-    let Run {
-        mut label,
-        start: mut from,
-        mut len,
-    } = runs.pop().expect("the seed's run");
-    let (mut hi, mut quiet) = (seed, 0);
-    while quiet < gap {
-        let Some(l) = right.next() else { break };
-        hi += 1;
-        quiet = if goes_on[usize::from(l)] {
-            0
+    let seed_run = runs.pop().expect("the seed's run");
+    let last = walk_side(runs, seed_run, right, false, goes_on, gap);
+    runs.push(last);
+    (last.end() - runs[0].start) as i32
+}
+
+/// One side of [`walk_line`]: grow `run` over `pixels` (the labels beyond its start if
+/// `backwards`, else beyond its end, nearest first) and go on with the runs after it, each
+/// pushed onto `runs` when the next begins, until `gap` pixels in a row that do not go on have
+/// been read (the seed, where the line starts, is not one of them) or the pixels end. The run
+/// that was growing then is returned, not pushed.
+///
+/// A run grows in a loop of its own that compares each pixel's label with the run's and does
+/// nothing else: through a blob (most of a line) no pixel needs more. How many pixels of a run
+/// that does not go on may still be read is worked out once, when it begins.
+#[inline(always)]
+fn walk_side(
+    runs: &mut Vec<Run>,
+    mut run: Run,
+    mut pixels: impl Iterator<Item = Label>,
+    backwards: bool,
+    goes_on: &[bool; 256],
+    gap: u32,
+) -> Run {
+    // Pixels in a row that do not go on, read before the run began; the run's pixels read.
+    let (mut quiet, mut read) = (0u32, 0u32);
+    loop {
+        let on = goes_on[usize::from(run.label)];
+        let room = if on {
+            u32::MAX
         } else {
-            quiet + 1
+            gap.saturating_sub(quiet + read)
         };
-        if l == label {
-            len += 1;
-        } else {
-            runs.push(Run {
-                label,
-                start: from,
-                len,
-            });
-            (label, from, len) = (l, hi as u32, 1);
+        let (mut grown, mut next) = (0u32, None);
+        while grown < room {
+            match pixels.next() {
+                Some(l) if l == run.label => grown += 1,
+                other => {
+                    next = other;
+                    break;
+                }
+            }
         }
+        run.len += grown;
+        if backwards {
+            run.start -= grown;
+        }
+        let Some(label) = next else { return run };
+        quiet = if on { 0 } else { quiet + read + grown };
+        let start = if backwards { run.start - 1 } else { run.end() };
+        runs.push(run);
+        run = Run {
+            label,
+            start,
+            len: 1,
+        };
+        read = 1;
     }
-    runs.push(Run {
-        label,
-        start: from,
-        len,
-    });
-    hi - lo + 1
 }
 
 /// Where a scan line's pixels are in a row-major buffer (the image's pixels or the dense
