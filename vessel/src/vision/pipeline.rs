@@ -1414,27 +1414,33 @@ impl CameraVision {
             return Some(lamp);
         }
         // Columns across the blob, each seeded at the middle of its row extent.
-        let column_x = |k: i32| (bu0 + (bu1 - bu0) * f64::from(k) / 8.0).floor() as i32;
+        let xs: [i32; 7] =
+            std::array::from_fn(|k| (bu0 + (bu1 - bu0) * (k + 1) as f64 / 8.0).floor() as i32);
         let gap = self.config.noise_run_px as i32 + 2;
-        for k in 1..=7 {
-            c.touch_line(
-                column_x(k),
-                bv0 as i32 - gap,
-                bv1 as i32 + gap - 1,
-                false,
-                1,
-            );
+        for &x in &xs {
+            c.touch_line(x, bv0 as i32 - gap, bv1 as i32 + gap - 1, false, 1);
         }
-        for k in 1..=7 {
-            let x = column_x(k);
-            // The rows that cross x: the first scanned (the seed's row) and their extent.
-            let mut ys = blob
-                .rows
-                .iter()
-                .filter(|s| s.a.x <= f64::from(x) && s.b.x > f64::from(x))
-                .map(|s| s.a.y);
-            let Some(first_y) = ys.next() else { continue };
-            let (top, bottom) = ys.fold((first_y, first_y), |(t, b), y| (t.min(y), b.max(y)));
+        // The rows that cross each column: the first scanned (the seed's row) and their
+        // extent, all seven from one pass over the rows.
+        let mut spans: [Option<(f64, f64, f64)>; 7] = [None; 7];
+        for s in &blob.rows {
+            let y = s.a.y;
+            for (&x, span) in xs.iter().zip(&mut spans) {
+                let x = f64::from(x);
+                if s.a.x <= x && s.b.x > x {
+                    *span = Some(match *span {
+                        None => (y, y, y),
+                        Some((first, t, b)) => {
+                            (first, if y < t { y } else { t }, if y > b { y } else { b })
+                        }
+                    });
+                }
+            }
+        }
+        for (x, span) in xs.into_iter().zip(spans) {
+            let Some((first_y, top, bottom)) = span else {
+                continue;
+            };
             let mid = ((top + bottom) / 2.0).floor() as i32;
             let eighth = ((bottom - top) / 8.0).floor() as i32;
             let (t, b) = (top.floor() as i32, bottom.floor() as i32);

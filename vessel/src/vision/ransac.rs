@@ -248,13 +248,12 @@ pub fn ransac<M: Shape, R: Rng>(
         let bound = best.as_ref().map_or(f64::INFINITY, |(_, c)| *c);
         let (mut cost, mut inliers) = (0.0, 0usize);
         for p in points {
+            // Without a branch on the point (whether a point of a poor draw is an inlier is
+            // a coin toss the branch predictor loses): the same sum, term by term.
             let e = model.distance(p);
-            if e <= d {
-                cost += e;
-                inliers += 1;
-            } else {
-                cost += d;
-            }
+            let inlier = e <= d;
+            cost += if inlier { e } else { d };
+            inliers += usize::from(inlier);
             if cost > bound {
                 break;
             }
