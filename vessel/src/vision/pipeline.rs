@@ -1001,6 +1001,9 @@ pub struct CameraVision {
     filter: RunFilter,
     config: VisionConfig,
     mount_yaw_rad: f64,
+    /// Per target label, the labels a scan line for it goes on through: the target and what a
+    /// pattern could pair it with (a symbol on a board, a lamp on its post).
+    goes_on: Vec<[bool; 256]>,
 }
 
 /// What a scanned line says about its target: the run through the seed (for white, the whole
@@ -1042,6 +1045,15 @@ impl CameraVision {
             filter: RunFilter::new(config.noise_run_px),
             config: config.clone(),
             mount_yaw_rad: camera.yaw_deg.to_radians(),
+            goes_on: (0..=Colour::ALL.len() as Label)
+                .map(|target| {
+                    let mut goes_on = [false; 256];
+                    for l in std::iter::once(target).chain(partners(target)) {
+                        goes_on[usize::from(l)] = true;
+                    }
+                    goes_on
+                })
+                .collect(),
         }
     }
 
@@ -1267,14 +1279,11 @@ impl CameraVision {
         // (a symbol on a board, a lamp on its post), and stops after `gap` pixels of anything
         // else, or at MAX_SCAN_PX from the seed.
         let gap = self.config.noise_run_px as i32 + 2;
-        let mut goes_on = [false; 256];
-        for l in std::iter::once(target).chain(partners(target)) {
-            goes_on[usize::from(l)] = true;
-        }
+        let goes_on = &self.goes_on[usize::from(target)];
         // The runs go into the classifier's buffer, which is handed back when the line has
-        // been read: no allocation a line (the run filter allocates only for a noisy one).
+        // been read, cleaned in place: no allocation a line.
         let mut buffer = c.runs.take();
-        c.line_runs(&mut buffer, fixed, seed, along_row, &goes_on, gap);
+        c.line_runs(&mut buffer, fixed, seed, along_row, goes_on, gap);
         let runs = self.filter.clean(buffer);
         let line = self.read_line(&runs, seed as u32, along_row, target);
         c.runs.set(runs);
@@ -1289,10 +1298,10 @@ impl CameraVision {
         let white = label_of(Colour::White);
         if target == white {
             // A symbol between white runs makes one board run.
-            if let Some(m) =
-                self.filter.row_patterns(runs).into_iter().find(|m| {
-                    m.kind == PatternKind::PlacardSymbol && (m.first..m.end).contains(&idx)
-                })
+            if let Some(m) = self
+                .filter
+                .row_patterns(runs)
+                .find(|m| m.kind == PatternKind::PlacardSymbol && (m.first..m.end).contains(&idx))
             {
                 let start = runs[m.first].start;
                 return Some(Line {
@@ -1313,7 +1322,7 @@ impl CameraVision {
         let black = label_of(Colour::Black);
         let post_bottom = (!along_row)
             .then(|| {
-                self.filter.column_patterns(runs).into_iter().find(|m| {
+                self.filter.column_patterns(runs).find(|m| {
                     m.kind == PatternKind::LampOnPost
                         && m.key == idx
                         && runs.get(idx + 1).is_some_and(|r| r.label == black)

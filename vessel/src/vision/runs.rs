@@ -293,10 +293,11 @@ impl RunFilter {
             runs = merge(runs);
         }
         // Short runs between different long runs: split the gap between the neighbours.
-        // (Read off the lengths, not a spelt string: a long run only ever grows below.)
+        // (Read off the lengths, not a spelt string: a long run only ever grows below.) The
+        // cleaned runs are written over the ones already read, `runs[..w]`: each takes at
+        // least one, so the writing never passes the reading, and the line's buffer is reused.
         let short = |r: &Run| r.len <= self.noise_len;
-        let mut i = 0;
-        let mut out: Vec<Run> = Vec::with_capacity(runs.len());
+        let (mut i, mut w) = (0usize, 0usize);
         while i < runs.len() {
             if short(&runs[i]) {
                 let j = (i..runs.len())
@@ -309,94 +310,102 @@ impl RunFilter {
                 // one colour that neither neighbour has, they are that colour (a board's
                 // dotted margin between the water and its symbol); a neighbour of that colour
                 // would grow into them, and its edge move out over the speckle.
-                let beside_long = !out.is_empty() || j < runs.len();
+                let beside_long = w > 0 || j < runs.len();
                 if beside_long && end - start > TEXTURE_FACTOR * self.noise_len.max(1) {
                     let speckled = speckled_label(&runs[i..j]);
                     let beside = |r: Option<&Run>| r.is_some_and(|r| r.label == speckled);
-                    let label = if beside(out.last()) || beside(runs.get(j)) {
+                    let label = if beside(w.checked_sub(1).map(|k| &runs[k])) || beside(runs.get(j))
+                    {
                         0
                     } else {
                         speckled
                     };
-                    out.push(Run {
+                    runs[w] = Run {
                         label,
                         start,
                         len: end - start,
-                    });
+                    };
+                    w += 1;
                     i = j;
                     continue;
                 }
-                match (out.last_mut(), runs.get(j)) {
-                    (Some(prev), Some(_)) => {
+                match (w > 0, j < runs.len()) {
+                    (true, true) => {
                         let half = (end - start) / 2;
-                        prev.len += half;
+                        runs[w - 1].len += half;
                         // The rest goes to the next long run.
                         let next = &mut runs[j];
                         next.len += end - (start + half);
                         next.start = start + half;
                     }
-                    (Some(prev), None) => prev.len += end - start,
-                    (None, Some(_)) => {
+                    (true, false) => runs[w - 1].len += end - start,
+                    (false, true) => {
                         let next = &mut runs[j];
                         next.len += end - start;
                         next.start = start;
                     }
                     // Nothing long on the line: keep it as it is.
-                    (None, None) => out.extend_from_slice(&runs[i..j]),
+                    (false, false) => {
+                        runs.copy_within(i..j, w);
+                        w += j - i;
+                    }
                 }
                 i = j;
             } else {
-                out.push(runs[i]);
+                runs[w] = runs[i];
+                w += 1;
                 i += 1;
             }
         }
-        merge(out)
+        runs.truncate(w);
+        merge(runs)
     }
 
-    fn find(&self, runs: &[Run], patterns: &[Pattern]) -> Vec<PatternMatch> {
-        let mut out = Vec::new();
+    /// The matches of `patterns` among `runs`, pattern by pattern, each left to right, found as
+    /// they are asked for: a caller after the first that holds a run reads no further.
+    fn find<'a>(
+        &'a self,
+        runs: &'a [Run],
+        patterns: &'a [Pattern],
+    ) -> impl Iterator<Item = PatternMatch> + 'a {
         let blur = EDGE_BLUR_NOISE_LENGTHS * self.noise_len.max(1);
-        for Pattern {
-            kind, automaton, ..
-        } in patterns
+        patterns
             .iter()
-            .filter(|p| p.may_match(runs, self.noise_len))
-        {
-            for (first, end) in automaton.find_iter(runs, self.noise_len) {
-                let key = match kind {
-                    // The coloured run between the white ones, past any blurred edge.
-                    PatternKind::PlacardSymbol => {
-                        match (first + 1..end).find(|&k| runs[k].label != 0) {
-                            Some(k) => k,
-                            None => continue,
-                        }
-                    }
-                    PatternKind::LampOnPost => first,
-                };
-                if runs[first..end]
-                    .iter()
-                    .any(|r| r.label == 0 && r.len > blur)
-                {
-                    continue;
-                }
-                out.push(PatternMatch {
-                    kind: *kind,
-                    first,
-                    end,
-                    key,
-                });
-            }
-        }
-        out
+            .filter(move |p| p.may_match(runs, self.noise_len))
+            .flat_map(move |p| {
+                p.automaton
+                    .find_iter(runs, self.noise_len)
+                    .filter_map(move |(first, end)| {
+                        let key = match p.kind {
+                            // The coloured run between the white ones, past any blurred edge.
+                            PatternKind::PlacardSymbol => {
+                                (first + 1..end).find(|&k| runs[k].label != 0)?
+                            }
+                            PatternKind::LampOnPost => first,
+                        };
+                        let blurred = runs[first..end]
+                            .iter()
+                            .any(|r| r.label == 0 && r.len > blur);
+                        (!blurred).then_some(PatternMatch {
+                            kind: p.kind,
+                            first,
+                            end,
+                            key,
+                        })
+                    })
+            })
     }
 
     /// Patterns along a (cleaned) row, left to right.
-    pub fn row_patterns(&self, runs: &[Run]) -> Vec<PatternMatch> {
+    pub fn row_patterns<'a>(&'a self, runs: &'a [Run]) -> impl Iterator<Item = PatternMatch> + 'a {
         self.find(runs, &self.row_patterns)
     }
 
     /// Patterns down a (cleaned) column, top to bottom.
-    pub fn column_patterns(&self, runs: &[Run]) -> Vec<PatternMatch> {
+    pub fn column_patterns<'a>(
+        &'a self,
+        runs: &'a [Run],
+    ) -> impl Iterator<Item = PatternMatch> + 'a {
         self.find(runs, &self.column_patterns)
     }
 }
@@ -499,7 +508,7 @@ mod tests {
             shape(&clean),
             vec![(0, 20), (white, 5), (green, 16), (white, 5), (0, 20)]
         );
-        assert_eq!(f.row_patterns(&clean).len(), 1);
+        assert_eq!(f.row_patterns(&clean).count(), 1);
         // Glints on the water, a few pixels in ten, stay background.
         let water = line(&[
             (0, 20),
@@ -538,7 +547,7 @@ mod tests {
             &line(&[(0, 20), (w, 8), (b, 12), (w, 8), (0, 20)]),
             0,
         ));
-        let m = f.row_patterns(&row);
+        let m: Vec<_> = f.row_patterns(&row).collect();
         assert_eq!(m.len(), 1);
         assert_eq!(m[0].kind, PatternKind::PlacardSymbol);
         assert_eq!(row[m[0].key].label, b);
@@ -549,7 +558,7 @@ mod tests {
                 &line(&[(0, 20), (w, 8), (0, gap), (b, 12), (0, 3), (w, 8), (0, 20)]),
                 0,
             ));
-            let m = f.row_patterns(&row);
+            let m: Vec<_> = f.row_patterns(&row).collect();
             assert_eq!(m.len(), usize::from(found), "gap {gap}: {row:?}");
             if found {
                 assert_eq!(row[m[0].key].label, b);
@@ -560,7 +569,7 @@ mod tests {
             &line(&[(0, 20), (label_of(Colour::Green), 10), (k, 30), (0, 9)]),
             0,
         ));
-        let m = f.column_patterns(&col);
+        let m: Vec<_> = f.column_patterns(&col).collect();
         assert_eq!(m.len(), 1);
         assert_eq!(m[0].kind, PatternKind::LampOnPost);
         // A white run alone, or red next to white, is no pattern.
@@ -568,7 +577,7 @@ mod tests {
             &line(&[(0, 20), (w, 8), (label_of(Colour::Red), 8), (0, 9)]),
             0,
         ));
-        assert!(f.row_patterns(&plain).is_empty());
+        assert_eq!(f.row_patterns(&plain).count(), 0);
     }
 
     /// `X[a-z]+X` read directly: a long run, one or more short runs, a long run of its label.
