@@ -288,16 +288,27 @@ impl Blob {
         Self::extent(self.rows.iter().chain(&self.columns))
     }
 
-    /// The box around some segments.
+    /// The box around some segments. The comparisons are written out: each is one
+    /// instruction, where `f64::min`'s care for a NaN (which no edge point is) takes several,
+    /// and they pass a NaN over as it does.
     fn extent<'a>(segments: impl Iterator<Item = &'a Segment>) -> (f64, f64, f64, f64) {
-        segments.flat_map(|s| [s.a, s.b]).fold(
+        let lower = |a: f64, x: f64| if x < a { x } else { a };
+        let upper = |a: f64, x: f64| if x > a { x } else { a };
+        segments.fold(
             (
                 f64::INFINITY,
                 f64::INFINITY,
                 f64::NEG_INFINITY,
                 f64::NEG_INFINITY,
             ),
-            |(a, b, c, d), p| (a.min(p.x), b.min(p.y), c.max(p.x), d.max(p.y)),
+            |(u0, v0, u1, v1), s| {
+                (
+                    lower(lower(u0, s.a.x), s.b.x),
+                    lower(lower(v0, s.a.y), s.b.y),
+                    upper(upper(u1, s.a.x), s.b.x),
+                    upper(upper(v1, s.a.y), s.b.y),
+                )
+            },
         )
     }
 }
@@ -1862,8 +1873,9 @@ impl CameraVision {
         let angle = |a: Vector3<f64>, b: Vector3<f64>| a.dot(&b).clamp(-1.0, 1.0).acos();
         let cy = centre.y;
         let width = angle(ray(left, cy), ray(right, cy));
-        let height = angle(ray(centre.x, top), ray(centre.x, base_v));
-        let base_level = r_cl.transpose() * ray(centre.x, base_v);
+        let ray_base = ray(centre.x, base_v);
+        let height = angle(ray(centre.x, top), ray_base);
+        let base_level = r_cl.transpose() * ray_base;
         let base_declination = base_level.y.clamp(-1.0, 1.0).asin();
         let ray_c = ray(centre.x, centre.y);
         let level = r_cl.transpose() * ray_c;
