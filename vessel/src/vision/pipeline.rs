@@ -440,8 +440,16 @@ impl LevelFrame {
     /// Image point to level-frame (azimuth, declination) / pitch, by the quartic.
     fn upright(&self, p: &Point) -> Point {
         let b = self.basis(p);
-        let eval = |c: &[f64; 15]| c.iter().zip(b.iter()).map(|(c, b)| c * b).sum::<f64>();
-        Point::new(eval(&self.poly[0]), eval(&self.poly[1]))
+        // Both coordinates in one pass over the basis, side by side, each summed in the order
+        // (and from the −0.0) a plain `sum` uses.
+        let (x, y) = b
+            .iter()
+            .zip(&self.poly[0])
+            .zip(&self.poly[1])
+            .fold((-0.0, -0.0), |(x, y), ((b, c0), c1)| {
+                (x + c0 * b, y + c1 * b)
+            });
+        Point::new(x, y)
     }
 
     /// Level-frame point back to the image, exactly.

@@ -309,11 +309,11 @@ pub fn fit_circle_segments(
     iterations: usize,
     rng: &mut impl Rng,
 ) -> Option<Fit<Circle>> {
-    let rows: Vec<&Segment> = segments.iter().filter(|s| s.is_row()).collect();
+    let rows = select(segments, Segment::is_row);
     if rows.len() < 2 {
         return None;
     }
-    let points: Vec<Point> = segments.iter().flat_map(|s| [s.a, s.b]).collect();
+    let points = edge_points(segments);
     ransac(
         |rng| {
             let i = sample(rng, rows.len(), 2);
@@ -327,6 +327,21 @@ pub fn fit_circle_segments(
     )
 }
 
+/// Both ends of every segment, in order: sized once (a collected `flat_map` does not know its
+/// length and grows as it goes).
+fn edge_points(segments: &[Segment]) -> Vec<Point> {
+    let mut points = Vec::with_capacity(2 * segments.len());
+    points.extend(segments.iter().flat_map(|s| [s.a, s.b]));
+    points
+}
+
+/// The segments that `keep` keeps, in order, in room for all of them.
+fn select(segments: &[Segment], keep: impl Fn(&Segment) -> bool) -> Vec<&Segment> {
+    let mut kept = Vec::with_capacity(segments.len());
+    kept.extend(segments.iter().filter(|s| keep(s)));
+    kept
+}
+
 /// Upright rectangle from a row and a column segment (constrained).
 pub fn fit_rect_segments(
     segments: &[Segment],
@@ -334,9 +349,9 @@ pub fn fit_rect_segments(
     iterations: usize,
     rng: &mut impl Rng,
 ) -> Option<Fit<Rect>> {
-    let points: Vec<Point> = segments.iter().flat_map(|s| [s.a, s.b]).collect();
-    let rows: Vec<&Segment> = segments.iter().filter(|s| s.is_row()).collect();
-    let columns: Vec<&Segment> = segments.iter().filter(|s| !s.is_row()).collect();
+    let points = edge_points(segments);
+    let rows = select(segments, Segment::is_row);
+    let columns = select(segments, |s| !s.is_row());
     if rows.is_empty() || columns.is_empty() {
         return None;
     }
