@@ -707,6 +707,12 @@ impl<'a> Classifier<'a> {
         }
     }
 
+    /// The image's pixels, row-major, as RGB arrays (one bounds check where an index is
+    /// taken, none a channel).
+    fn pixels(&self) -> &'a [[u8; 3]] {
+        self.image.as_raw().as_chunks::<3>().0
+    }
+
     /// The pixels `pattern` samples at attitude (roll, pitch) that the table labels, with
     /// their labels, and how many it sampled (each counted as classified).
     fn labelled_samples(
@@ -716,7 +722,7 @@ impl<'a> Classifier<'a> {
         mount: &CameraMount,
         (roll_rad, pitch_rad): (f64, f64),
     ) -> (Vec<(SamplePixel, Label)>, usize) {
-        let (pixels, _) = self.image.as_raw().as_chunks::<3>();
+        let pixels = self.pixels();
         let (w, lut) = (self.image.width() as usize, self.lut);
         let (mut labelled, mut sampled) = (Vec::new(), 0);
         pattern.for_each_pixel(camera, mount, roll_rad, pitch_rad, |s| {
@@ -782,8 +788,7 @@ impl<'a> Classifier<'a> {
         debug_assert!(u >= 0 && v >= 0 && u < w && v < self.image.height() as i32);
         // One bounds check on the raw buffer, where `get_pixel` checks each coordinate and
         // then the slice (as the dense pass indexes its labels).
-        let (pixels, _) = self.image.as_raw().as_chunks::<3>();
-        self.lut.classify(pixels[(v * w + u) as usize])
+        self.lut.classify(self.pixels()[(v * w + u) as usize])
     }
 
     /// The runs of the line through `seed` at `fixed` (along u for a row, v for a column), in
@@ -841,8 +846,7 @@ impl<'a> Classifier<'a> {
             }
             (None, None) => {
                 let lut = self.lut;
-                let (pixels, _) = self.image.as_raw().as_chunks::<3>();
-                let walked = line.walk(runs, pixels, |p| lut.classify(*p), goes_on, gap);
+                let walked = line.walk(runs, self.pixels(), |p| lut.classify(*p), goes_on, gap);
                 self.count.set(self.count.get() + walked as usize);
             }
             // The probe's labels, pixel by pixel (each counted by `at`).
