@@ -23,7 +23,9 @@
 //!   sequence (15 states, 31 sigma points), against filterpy's UKF with the same models on
 //!   the same readings, timed by `vessel/tests/data/make_ukf_reference.py --time` (run with
 //!   `python3` when it and filterpy are installed; otherwise the baseline is reported missing).
-//! - `vision_sparse_frame_1280x720`: the sparse vision pass against classifying every pixel.
+//! - `vision_sparse_frame_1280x720`: the sparse vision pass against classifying every pixel;
+//!   beside the ratio of the medians, the median of each frame's own ratio of the two passes
+//!   (`paired_ratio_median`), which a slow spell of the machine moves less.
 //! - `grid_update_per_camera_frame`: one camera's eq. 43-46 update of the grid, against the
 //!   same cases evaluated for every cell.
 //! - `dstar_lite_replan_400x400_refined` and `_new_on_path`: D* Lite's replan after a local map
@@ -701,6 +703,15 @@ pub fn vision_row(frames: u64) -> anyhow::Result<Row> {
         found_dense += found(&dense.detections);
         counted += t.iter().filter(|o| o.counts).count();
     }
+    // Each frame's two passes run one after the other, so a slow spell of the machine slows
+    // both: the median of the frames' own ratios is steadier than the ratio of the medians.
+    let mut paired: Vec<f64> = dense_ms
+        .iter()
+        .zip(&sparse_ms)
+        .map(|(d, s)| d / s)
+        .collect();
+    paired.sort_by(f64::total_cmp);
+    let paired_ratio = percentile(&paired, 0.5);
     let (sm, sp) = timed_percentiles(sparse_ms);
     let (dm, dp) = timed_percentiles(dense_ms);
     let recall = |n: usize| n as f64 / counted.max(1) as f64;
@@ -712,6 +723,7 @@ pub fn vision_row(frames: u64) -> anyhow::Result<Row> {
             ("pixel_fraction", sampled as f64 / pixels as f64),
             ("classified_fraction", classified as f64 / pixels as f64),
             ("recall", recall(found_sparse)),
+            ("paired_ratio_median", paired_ratio),
         ],
         baseline: "dense_classify_components_same_fit",
         baseline_figures: vec![
@@ -1318,6 +1330,8 @@ mod tests {
         assert!(fraction > 0.0 && fraction < 0.01, "{fraction}");
         assert!(j["baseline"]["median_ms"].as_f64().expect("dense") > 0.0);
         assert!(j["ratio"].as_f64().expect("ratio").is_finite());
+        let paired = j["paired_ratio_median"].as_f64().expect("paired ratio");
+        assert!(paired.is_finite() && paired > 0.0, "{paired}");
     }
 
     #[test]
