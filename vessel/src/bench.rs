@@ -705,13 +705,13 @@ pub fn vision_row(frames: u64) -> anyhow::Result<Row> {
     }
     // Each frame's two passes run one after the other, so a slow spell of the machine slows
     // both: the median of the frames' own ratios is steadier than the ratio of the medians.
-    let mut paired: Vec<f64> = dense_ms
-        .iter()
-        .zip(&sparse_ms)
-        .map(|(d, s)| d / s)
-        .collect();
-    paired.sort_by(f64::total_cmp);
-    let paired_ratio = percentile(&paired, 0.5);
+    let (paired_ratio, _) = timed_percentiles(
+        dense_ms
+            .iter()
+            .zip(&sparse_ms)
+            .map(|(d, s)| d / s)
+            .collect(),
+    );
     let (sm, sp) = timed_percentiles(sparse_ms);
     let (dm, dp) = timed_percentiles(dense_ms);
     let recall = |n: usize| n as f64 / counted.max(1) as f64;
