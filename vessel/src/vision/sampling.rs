@@ -75,7 +75,7 @@ pub struct SampleRow {
 }
 
 /// A sampled pixel.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct SamplePixel {
     /// Column.
     pub u: u32,
@@ -223,13 +223,22 @@ impl SamplePattern {
         pitch_rad: f64,
     ) -> Vec<SamplePixel> {
         let mut samples = Vec::with_capacity(self.fast[0].len());
-        self.for_each_pixel(camera, mount, roll_rad, pitch_rad, |s| samples.push(s));
+        self.for_each_pixel(
+            camera,
+            mount,
+            roll_rad,
+            pitch_rad,
+            |_| {},
+            |s| samples.push(s),
+        );
         samples
     }
 
     /// Each pixel sampled in a frame taken at attitude (roll, pitch), in the pattern's order,
     /// handed to `sample` as it is found (the sparse pass classifies it there, rather than
-    /// writing every sample out and reading it back).
+    /// writing every sample out and reading it back). Each is handed to `ahead` first, a chunk
+    /// of [`PROJECTION_CHUNK`] rays before `sample` sees it: the sparse pass reads its pixel
+    /// there, so that the pixel's cache line is on its way while the chunk before is classified.
     #[inline]
     pub fn for_each_pixel(
         &self,
@@ -237,6 +246,7 @@ impl SamplePattern {
         mount: &CameraMount,
         roll_rad: f64,
         pitch_rad: f64,
+        mut ahead: impl FnMut(&SamplePixel),
         mut sample: impl FnMut(SamplePixel),
     ) {
         let r = level_to_camera(mount, roll_rad, pitch_rad).cast::<f32>();
@@ -249,8 +259,12 @@ impl SamplePattern {
         // Rays go in chunks: each chunk is projected, tested against the image's edges and
         // rounded to pixels in one branch-free pass over plain arrays (it vectorises), a ray
         // that misses the image (or is behind the camera) given column -1; then the rays of
-        // the chunk that landed are handed on.
-        const CHUNK: usize = 64;
+        // the chunk that landed are handed to `ahead`, and those of the chunk before to
+        // `sample`.
+        const CHUNK: usize = PROJECTION_CHUNK;
+        let mut landed = [SamplePixel::default(); CHUNK];
+        let mut waiting = [SamplePixel::default(); CHUNK];
+        let mut n_waiting = 0;
         for (((xs, ys), zs), rows) in xs
             .chunks(CHUNK)
             .zip(ys.chunks(CHUNK))
@@ -273,18 +287,30 @@ impl SamplePattern {
                 *u = if lands { floor_on_image(pu) } else { -1 };
                 *v = floor_on_image(pv);
             }
+            let mut n_landed = 0;
             for ((&u, &v), &row) in us.iter().zip(&vs).zip(rows) {
                 if u >= 0 {
-                    sample(SamplePixel {
+                    let s = SamplePixel {
                         u: u as u32,
                         v: v as u32,
                         row,
-                    });
+                    };
+                    ahead(&s);
+                    landed[n_landed] = s;
+                    n_landed += 1;
                 }
             }
+            waiting[..n_waiting].iter().for_each(|s| sample(*s));
+            std::mem::swap(&mut landed, &mut waiting);
+            n_waiting = n_landed;
         }
+        waiting[..n_waiting].iter().for_each(|s| sample(*s));
     }
 }
+
+/// Rays projected at a time by [`SamplePattern::for_each_pixel`]: its `ahead` runs this many
+/// rays before `sample`. 128 was no faster.
+pub const PROJECTION_CHUNK: usize = 64;
 
 /// ⌊x⌋ for 0 ≤ x < 2²³ (a pixel coordinate on the image), in arithmetic that vectorises: x + 2²³
 /// in single precision is x rounded to the nearest integer, which its mantissa holds, less one
@@ -347,6 +373,41 @@ mod tests {
         ]
         .iter()
         .all(|&(a, d)| on_image(cam, r, a, d))
+    }
+
+    #[test]
+    fn every_sample_is_handed_ahead_first_at_most_a_chunk_before() {
+        let cam = wide();
+        let mount = CameraMount::looking(0.0, Vector3::new(0.0, 0.0, -1.2));
+        let p = pattern();
+        // At a roll, so some rays miss the image and chunks land part full.
+        let events = std::cell::RefCell::new(Vec::new());
+        p.for_each_pixel(
+            &cam,
+            &mount,
+            0.3,
+            -0.1,
+            |s| events.borrow_mut().push((true, *s)),
+            |s| events.borrow_mut().push((false, s)),
+        );
+        let events = events.into_inner();
+        let ahead: Vec<SamplePixel> = events.iter().filter(|e| e.0).map(|e| e.1).collect();
+        let sampled: Vec<SamplePixel> = events.iter().filter(|e| !e.0).map(|e| e.1).collect();
+        assert_eq!(sampled, p.pixels(&cam, &mount, 0.3, -0.1));
+        assert_eq!(ahead, sampled);
+        assert!(sampled.len() > 2 * PROJECTION_CHUNK);
+        // The k-th sample comes after the k-th ahead, and before the ahead of anything more
+        // than two chunks of rays on.
+        let (mut seen_ahead, mut seen_sampled) = (0usize, 0usize);
+        for (is_ahead, _) in &events {
+            if *is_ahead {
+                seen_ahead += 1;
+                assert!(seen_ahead <= seen_sampled + 2 * PROJECTION_CHUNK);
+            } else {
+                seen_sampled += 1;
+                assert!(seen_sampled <= seen_ahead);
+            }
+        }
     }
 
     #[test]
