@@ -376,7 +376,7 @@ mod tests {
     }
 
     #[test]
-    fn every_sample_is_handed_ahead_first_at_most_a_chunk_before() {
+    fn every_sample_is_handed_ahead_first_and_at_most_two_chunks_early() {
         let cam = wide();
         let mount = CameraMount::looking(0.0, Vector3::new(0.0, 0.0, -1.2));
         let p = pattern();
