@@ -725,20 +725,21 @@ impl<'a> Classifier<'a> {
         let pixels = self.pixels();
         let (w, lut) = (self.image.width() as usize, self.lut);
         let (mut labelled, mut sampled) = (Vec::new(), 0);
-        // A chunk ahead of its classification each sample's pixel is read (its first byte,
+        let at = |s: &SamplePixel| s.v as usize * w + s.u as usize;
+        // Each sample's pixel is read a chunk of rays before it is classified (its first byte,
         // into a sum nothing waits on), so its cache line is on its way: on a frame not in the
-        // cache, a fifth off the samples' time (bench, 2026-12-25). Reading them just before
-        // their own chunk was classified saved nothing.
+        // cache, a fifth off the samples' time (bench, 2026-12-25). Reading a chunk's pixels
+        // just before classifying that same chunk saved nothing.
         let mut touched = 0u8;
         pattern.for_each_pixel(
             camera,
             mount,
             roll_rad,
             pitch_rad,
-            |s| touched ^= pixels[s.v as usize * w + s.u as usize][0],
+            |s| touched ^= pixels[at(s)][0],
             |s| {
                 sampled += 1;
-                let label = lut.classify(pixels[s.v as usize * w + s.u as usize]);
+                let label = lut.classify(pixels[at(&s)]);
                 if label != 0 {
                     labelled.push((s, label));
                 }
