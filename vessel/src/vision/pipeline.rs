@@ -319,12 +319,16 @@ impl Blob {
 /// image itself the equidistant lens curves upright edges and stretches spheres off the axis
 /// (by up to 14% at the wide cameras' edges), and the camera's roll tilts both.
 ///
-/// A blob's edge points go into this frame through a quartic in the image coordinates,
-/// least-squares fitted to the exact map at 5 × 5 Chebyshev-Lobatto nodes over the blob's
-/// box: the exact map (eq. 20, a rotation, atan2 and asin per point) doubled the cost of a
-/// frame. The test `the_level_frame_polynomial_is_within_a_tenth_of_a_pixel` bounds its
-/// error (a quadratic was 0.5 px out over a 280 px box in a wide camera's corner, a cubic
-/// on equally spaced nodes 0.19 px, on these nodes 0.15 px).
+/// A blob's edge points go into this frame through a polynomial in the image coordinates,
+/// least-squares fitted to the exact map at Chebyshev-Lobatto nodes over the blob's box: the
+/// exact map (eq. 20, a rotation, atan2 and asin per point) doubled the cost of a frame. The
+/// degree is the lowest of [`LEVEL_FRAME_FITS`] that holds for a box of that size: a
+/// quadratic on 3 × 3 nodes up to 64 px, a cubic on 4 × 4 up to 160 px, a quartic on 5 × 5
+/// beyond. Until 2026-12-25 every box had the quartic: its 25 exact projections, and its 15
+/// terms for each edge point, were two fifths of the fits' time, for blobs that are mostly
+/// small. The test `the_level_frame_polynomial_is_within_a_tenth_of_a_pixel` bounds the
+/// error of any box (a cubic on equally spaced nodes was 0.19 px out in a wide camera's
+/// corner).
 #[derive(Debug, Clone, Copy)]
 struct LevelFrame {
     camera: SphericalCamera,
@@ -334,42 +338,72 @@ struct LevelFrame {
     /// The box's centre and half-sizes (u, v) the polynomial is written in.
     centre: Point,
     scale: (f64, f64),
-    /// Per output coordinate, the coefficients of the monomials of degree 0 to 4 (1, x, y, x², xy,
-    /// y², …, y⁴).
+    /// How many of the monomials (1, x, y, x², xy, y², …, y⁴) the polynomial has.
+    terms: usize,
+    /// Per output coordinate, the coefficients of those monomials (zero beyond `terms`).
     poly: [[f64; 15]; 2],
 }
 
-/// Chebyshev-Lobatto nodes on [−1, 1] (denser towards the ends): the fit's error is largest at
-/// the box's corners, where equally spaced nodes leave it twice as large.
-const LEVEL_FRAME_NODES: [f64; 5] = [
-    -1.0,
-    -std::f64::consts::FRAC_1_SQRT_2,
-    0.0,
-    std::f64::consts::FRAC_1_SQRT_2,
-    1.0,
-];
+/// A least-squares fit of a polynomial of total degree `degree` at the n × n
+/// Chebyshev-Lobatto nodes on [−1, 1]² (denser towards the ends: the fit's error is largest at
+/// the box's corners, where equally spaced nodes leave it twice as large).
+struct LevelFrameFit {
+    /// The largest side, px, of a box this fit is used for.
+    max_side_px: f64,
+    nodes: Vec<f64>,
+    terms: usize,
+    /// (AᵀA)⁻¹Aᵀ, `terms` rows by n² columns: in coordinates normalised to the box's
+    /// half-sizes the nodes are the same for every box, so this is worked out once (inverting
+    /// AᵀA per blob was a tenth of a frame's time).
+    solve: nalgebra::DMatrix<f64>,
+}
 
-/// The least-squares fit of the quartic at the 5 × 5 nodes, (AᵀA)⁻¹Aᵀ: in coordinates
-/// normalised to the box's half-sizes the nodes are the same for every box, so this is worked
-/// out once (inverting AᵀA per blob was a tenth of a frame's time).
-static LEVEL_FRAME_FIT: std::sync::LazyLock<nalgebra::SMatrix<f64, 15, 25>> =
-    std::sync::LazyLock::new(|| {
-        let mut a = nalgebra::SMatrix::<f64, 25, 15>::zeros();
-        for (i, x) in LEVEL_FRAME_NODES.iter().enumerate() {
-            for (j, y) in LEVEL_FRAME_NODES.iter().enumerate() {
-                a.set_row(5 * i + j, &quartic_basis(*x, *y).transpose());
+impl LevelFrameFit {
+    fn new(degree: usize, max_side_px: f64) -> Self {
+        let n = degree + 1;
+        let nodes: Vec<f64> = (0..n)
+            .map(|k| -(std::f64::consts::PI * k as f64 / (n - 1) as f64).cos())
+            .collect();
+        let terms = (degree + 1) * (degree + 2) / 2;
+        let mut a = nalgebra::DMatrix::<f64>::zeros(n * n, terms);
+        for (i, x) in nodes.iter().enumerate() {
+            for (j, y) in nodes.iter().enumerate() {
+                for (t, m) in monomials(*x, *y).iter().take(terms).enumerate() {
+                    a[(n * i + j, t)] = *m;
+                }
             }
         }
-        (a.transpose() * a)
+        let solve = (a.transpose() * &a)
             .try_inverse()
-            .expect("the quartic is determined by a 5 × 5 grid of nodes")
-            * a.transpose()
-    });
+            .expect("a polynomial of degree n - 1 is determined by an n × n grid of nodes")
+            * a.transpose();
+        Self {
+            max_side_px,
+            nodes,
+            terms,
+            solve,
+        }
+    }
+}
+
+/// The fits a blob's level frame may use, lowest degree first; the last is used for any box.
+/// Each is used up to the side where its largest error, over boxes in the corners of a 110°
+/// camera rolled and pitched up to 10°, was under 0.04 px: a quadratic was 0.03 px out at
+/// 64 px and 0.08 at 96, a cubic 0.04 px at 160 and 0.11 at 224, the quartic 0.06 px at
+/// 320 (an affine map was 0.06 px out at 16 px already). The test
+/// `each_level_frame_fit_holds_to_its_largest_box_in_a_wide_cameras_corners` keeps them.
+static LEVEL_FRAME_FITS: std::sync::LazyLock<[LevelFrameFit; 3]> = std::sync::LazyLock::new(|| {
+    [
+        LevelFrameFit::new(2, 64.0),
+        LevelFrameFit::new(3, 160.0),
+        LevelFrameFit::new(4, f64::INFINITY),
+    ]
+});
 
 /// The monomials of degree 0 to 4 at (x, y): 1, x, y, x², xy, y², …, y⁴.
-fn quartic_basis(x: f64, y: f64) -> nalgebra::SVector<f64, 15> {
+fn monomials(x: f64, y: f64) -> [f64; 15] {
     let (x2, y2) = (x * x, y * y);
-    nalgebra::SVector::<f64, 15>::from([
+    [
         1.0,
         x,
         y,
@@ -385,7 +419,7 @@ fn quartic_basis(x: f64, y: f64) -> nalgebra::SVector<f64, 15> {
         x2 * y2,
         x * y2 * y,
         y2 * y2,
-    ])
+    ]
 }
 
 impl LevelFrame {
@@ -395,37 +429,50 @@ impl LevelFrame {
         r_cl: Matrix3<f64>,
         (u0, v0, u1, v1): (f64, f64, f64, f64),
     ) -> Self {
+        let side = (u1 - u0).max(v1 - v0);
+        let fits = &*LEVEL_FRAME_FITS;
+        let fit = fits
+            .iter()
+            .find(|f| side <= f.max_side_px)
+            .unwrap_or(&fits[fits.len() - 1]);
+        Self::with_fit(camera, r_cl, (u0, v0, u1, v1), fit)
+    }
+
+    /// The frame for a blob in the box (u0, v0, u1, v1), by `fit`.
+    fn with_fit(
+        camera: SphericalCamera,
+        r_cl: Matrix3<f64>,
+        (u0, v0, u1, v1): (f64, f64, f64, f64),
+        fit: &LevelFrameFit,
+    ) -> Self {
         let mut frame = Self {
             camera,
             r_cl,
             pitch_rad: camera.pitch_rad[0],
             centre: Point::new((u0 + u1) / 2.0, (v0 + v1) / 2.0),
             scale: (((u1 - u0) / 2.0).max(0.5), ((v1 - v0) / 2.0).max(0.5)),
+            terms: fit.terms,
             poly: [[0.0; 15]; 2],
         };
-        let mut exact = [nalgebra::SVector::<f64, 25>::zeros(); 2];
-        for (i, x) in LEVEL_FRAME_NODES.iter().enumerate() {
-            for (j, y) in LEVEL_FRAME_NODES.iter().enumerate() {
+        let n = fit.nodes.len();
+        let mut exact = [[0.0; 25]; 2];
+        for (i, x) in fit.nodes.iter().enumerate() {
+            for (j, y) in fit.nodes.iter().enumerate() {
                 let p = Point::new(
                     frame.centre.x + frame.scale.0 * x,
                     frame.centre.y + frame.scale.1 * y,
                 );
                 let e = frame.exact(&p);
-                exact[0][5 * i + j] = e.x;
-                exact[1][5 * i + j] = e.y;
+                exact[0][n * i + j] = e.x;
+                exact[1][n * i + j] = e.y;
             }
         }
         for (poly, values) in frame.poly.iter_mut().zip(&exact) {
-            poly.copy_from_slice((*LEVEL_FRAME_FIT * values).as_slice());
+            for (t, c) in poly.iter_mut().take(fit.terms).enumerate() {
+                *c = (0..n * n).map(|k| fit.solve[(t, k)] * values[k]).sum();
+            }
         }
         frame
-    }
-
-    fn basis(&self, p: &Point) -> nalgebra::SVector<f64, 15> {
-        quartic_basis(
-            (p.x - self.centre.x) / self.scale.0,
-            (p.y - self.centre.y) / self.scale.1,
-        )
     }
 
     /// Image point to level-frame (azimuth, declination) / pitch, exactly.
@@ -437,27 +484,38 @@ impl LevelFrame {
         )
     }
 
-    /// Image point to level-frame (azimuth, declination) / pitch, by the quartic.
+    /// Image point to level-frame (azimuth, declination) / pitch, by the polynomial.
     fn upright(&self, p: &Point) -> Point {
-        let b = self.basis(p);
-        // Both coordinates in one pass over the basis, side by side, each summed in the order
-        // (and from the −0.0) a plain `sum` uses.
-        let (x, y) = b
+        let m = monomials(
+            (p.x - self.centre.x) / self.scale.0,
+            (p.y - self.centre.y) / self.scale.1,
+        );
+        // Both coordinates in one pass over the monomials, side by side.
+        let (x, y) = m[..self.terms]
             .iter()
             .zip(&self.poly[0])
             .zip(&self.poly[1])
-            .fold((-0.0, -0.0), |(x, y), ((b, c0), c1)| {
-                (x + c0 * b, y + c1 * b)
-            });
+            .fold((0.0, 0.0), |(x, y), ((m, c0), c1)| (x + c0 * m, y + c1 * m));
         Point::new(x, y)
+    }
+
+    /// The azimuth and declination, rad, of a level-frame point.
+    fn angles(&self, p: &Point) -> (f64, f64) {
+        (p.x * self.pitch_rad, p.y * self.pitch_rad)
+    }
+
+    /// The unit ray, in camera axes, through a level-frame point, exactly.
+    fn ray(&self, p: &Point) -> Vector3<f64> {
+        let (a, d) = self.angles(p);
+        let (sin_d, cos_d) = d.sin_cos();
+        let (sin_a, cos_a) = a.sin_cos();
+        self.r_cl * Vector3::new(cos_d * sin_a, sin_d, cos_d * cos_a)
     }
 
     /// Level-frame point back to the image, exactly.
     fn image(&self, p: &Point) -> Point {
-        let (a, d) = (p.x * self.pitch_rad, p.y * self.pitch_rad);
-        let l = Vector3::new(d.cos() * a.sin(), d.sin(), d.cos() * a.cos());
         self.camera
-            .pixel(&(self.r_cl * l))
+            .pixel(&self.ray(p))
             .map_or(*p, |q| Point::new(q.u, q.v))
     }
 }
@@ -1790,7 +1848,6 @@ impl CameraVision {
                 (m.left, m.right, m.top, m.bottom),
                 Point::new((m.left + m.right) / 2.0, (m.top + m.bottom) / 2.0),
                 m.bottom,
-                r_cl,
                 &up,
             );
         }
@@ -1815,7 +1872,6 @@ impl CameraVision {
                 (m.left, m.right, m.top, post),
                 Point::new((m.left + m.right) / 2.0, (m.top + m.bottom) / 2.0),
                 post,
-                r_cl,
                 &up,
             );
         }
@@ -1862,9 +1918,7 @@ impl CameraVision {
                 (None, r) => r.map(totem),
             }
         }?;
-        self.finish_detection(
-            class, colour, None, confidence, edges, centre, edges.3, r_cl, &up,
-        )
+        self.finish_detection(class, colour, None, confidence, edges, centre, edges.3, &up)
     }
 
     #[allow(clippy::too_many_arguments)]
@@ -1877,14 +1931,12 @@ impl CameraVision {
         (left, right, top, bottom): (f64, f64, f64, f64),
         centre: Point,
         base_v: f64,
-        r_cl: &Matrix3<f64>,
         up: &LevelFrame,
     ) -> Option<VisionDetection> {
-        // Measurement points are in the upright frame; rays come from the image.
-        let ray = |u: f64, v: f64| {
-            let p = up.image(&Point::new(u, v));
-            self.camera.ray(PixelPoint { u: p.x, v: p.y })
-        };
+        // Measurement points are in the level frame, where a point is its ray's azimuth and
+        // declination (going through the image for the ray, as until 2026-12-25, was two
+        // exact projections a ray for the same vector).
+        let ray = |u: f64, v: f64| up.ray(&Point::new(u, v));
         let corners = [(left, top), (right, top), (left, bottom), (right, bottom)]
             .map(|(u, v)| up.image(&Point::new(u, v)));
         let image_box = corners.iter().fold(
@@ -1899,13 +1951,11 @@ impl CameraVision {
         let angle = |a: Vector3<f64>, b: Vector3<f64>| a.dot(&b).clamp(-1.0, 1.0).acos();
         let cy = centre.y;
         let width = angle(ray(left, cy), ray(right, cy));
-        let ray_base = ray(centre.x, base_v);
-        let height = angle(ray(centre.x, top), ray_base);
-        let base_level = r_cl.transpose() * ray_base;
-        let base_declination = base_level.y.clamp(-1.0, 1.0).asin();
+        let height = angle(ray(centre.x, top), ray(centre.x, base_v));
+        let (_, base_declination) = up.angles(&Point::new(centre.x, base_v));
         let ray_c = ray(centre.x, centre.y);
-        let level = r_cl.transpose() * ray_c;
-        let bearing = crate::kinematics::wrap_angle(self.mount_yaw_rad + level.x.atan2(level.z));
+        let (azimuth, _) = up.angles(&centre);
+        let bearing = crate::kinematics::wrap_angle(self.mount_yaw_rad + azimuth);
         let pitch = self.camera.pitch_rad[0].max(self.camera.pitch_rad[1]);
         let obs = Observation {
             base_declination_rad: base_declination,
@@ -2568,6 +2618,60 @@ mod tests {
         crate::vision::runs::encode(&labels, lo as u32)
     }
 
+    /// Each level-frame fit, at the largest box it is used for (320 px for the last), in every
+    /// corner of a 110° camera yawed, rolled and pitched: within 0.05 px (the last within a
+    /// tenth), where a degree lower would not be (so each fit's range is what it has to be).
+    #[test]
+    fn each_level_frame_fit_holds_to_its_largest_box_in_a_wide_cameras_corners() {
+        let camera = SphericalCamera::with_fov(1280, 720, 110f64.to_radians());
+        let worst = |fit: &LevelFrameFit, side: f64| {
+            let mut worst = 0.0f64;
+            for (yaw, roll, pitch) in [(0.0, 0.0, 0.0), (70.0, 10.0, -10.0), (180.0, -10.0, 10.0)] {
+                let mount =
+                    CameraMount::looking(f64::to_radians(yaw), Vector3::new(0.0, 0.0, -1.2));
+                let r_cl = level_to_camera(&mount, f64::to_radians(roll), f64::to_radians(pitch));
+                for (u0, v0) in [
+                    (0.0, 0.0),
+                    (1280.0 - side, 0.0),
+                    (0.0, 720.0 - side),
+                    (1280.0 - side, 720.0 - side),
+                ] {
+                    let (u1, v1) = (u0 + side, v0 + side);
+                    let frame = LevelFrame::with_fit(camera, r_cl, (u0, v0, u1, v1), fit);
+                    for i in 0..=8 {
+                        for j in 0..=8 {
+                            let p = Point::new(
+                                u0 + side * f64::from(i) / 8.0,
+                                v0 + side * f64::from(j) / 8.0,
+                            );
+                            worst = worst.max((frame.upright(&p) - frame.exact(&p)).norm());
+                        }
+                    }
+                }
+            }
+            worst
+        };
+        let fits = &*LEVEL_FRAME_FITS;
+        for (k, fit) in fits.iter().enumerate() {
+            let side = fit.max_side_px.min(320.0);
+            let err = worst(fit, side);
+            let bound = if fit.max_side_px.is_finite() {
+                0.05
+            } else {
+                0.1
+            };
+            assert!(err < bound, "{} terms at {side} px: {err} px", fit.terms);
+            if let Some(lower) = k.checked_sub(1).map(|k| &fits[k]) {
+                let err = worst(lower, side);
+                assert!(
+                    err > 0.05,
+                    "{} terms would do at {side} px: {err} px",
+                    lower.terms
+                );
+            }
+        }
+    }
+
     proptest! {
         /// The line walk gives the runs of the pixel-by-pixel definition, and counts the pixels
         /// it classified, for rows and columns anywhere on an image of speckled colours, with
@@ -2613,7 +2717,7 @@ mod tests {
         }
 
         /// Over any blob box up to 320 px, anywhere on a wide or the long-focus camera, at any
-        /// attitude within 10°, the quartic is within a tenth of a pixel of the exact map.
+        /// attitude within 10°, the polynomial is within a tenth of a pixel of the exact map.
         #[test]
         fn the_level_frame_polynomial_is_within_a_tenth_of_a_pixel(
             fov in prop::sample::select(vec![40.0f64, 110.0]),
