@@ -88,11 +88,16 @@ pub struct RangeEstimate {
 const MIN_RANGE_M: f64 = 0.5;
 const MAX_RANGE_M: f64 = 500.0;
 
-/// How closely a cue's distance is solved for, m: far below any range's noise (80 halvings
-/// instead, to the last bit, took a tenth of a frame's time).
+/// How closely the tests' bisection solves for a cue's distance, m.
+#[cfg(test)]
 const SOLVED_TO_M: f64 = 1e-6;
 
-/// Solve f(d) = target for d in [MIN, MAX] where f decreases with d, to [`SOLVED_TO_M`].
+/// Solve f(d) = target for d in [MIN, MAX] where f decreases with d, to [`SOLVED_TO_M`]: the
+/// definition the closed forms ([`Geometry::ground_distance`], [`Geometry::width_distance`],
+/// [`Geometry::height_distance`]) are tested against. The height cue was solved this way
+/// until 2026-12-25, 29 halvings of two arctangents each: a third of a frame's ranging
+/// (10.1 µs of it in the bench's frames, 6.7 µs after).
+#[cfg(test)]
 fn solve_decreasing(f: impl Fn(f64) -> f64, target: f64) -> Option<f64> {
     let (mut lo, mut hi) = (MIN_RANGE_M, MAX_RANGE_M);
     if !(target.is_finite()) || f(lo) < target || f(hi) > target {
@@ -107,13 +112,6 @@ fn solve_decreasing(f: impl Fn(f64) -> f64, target: f64) -> Option<f64> {
         }
     }
     Some(0.5 * (lo + hi))
-}
-
-/// A cue's distance and variance from an angle measurement through `f` (angle as a function
-/// of distance, decreasing): the variance is σ² / (∂f/∂d)².
-fn cue(f: impl Fn(f64) -> f64, angle: f64, sigma: f64) -> Option<(f64, f64)> {
-    let d = solve_decreasing(&f, angle)?;
-    cue_at(f, d, sigma)
 }
 
 /// A cue's distance `d`, solved for in closed form, and its variance: `None` outside
@@ -202,6 +200,33 @@ impl Geometry {
         }
     }
 
+    /// The horizontal distance at which it looks `angle` tall (base to top), for a camera `h`
+    /// up: the inverse of [`Self::height_at`] on its falling side, where bisection over
+    /// [MIN, MAX] finds it (`None` for a sphere, an angle it never reaches, or one it reaches
+    /// only nearer than MIN). For a front distance f, with P = (h − bottom)(h − top) and
+    /// Δ = top − bottom, tan(angle) = Δ f / (f² + P), so f is the larger root of
+    /// sin(angle) f² − Δ cos(angle) f + sin(angle) P = 0 (in sines and cosines, the root holds
+    /// past 90° too, when the camera is between bottom and top and near).
+    fn height_distance(&self, angle: f64, h: f64) -> Option<f64> {
+        let (offset, bottom, top) = match *self {
+            Geometry::Sphere { .. } => return None,
+            Geometry::Cylinder { radius_m, height_m } => (radius_m, 0.0, height_m),
+            Geometry::Board {
+                bottom_m, top_m, ..
+            } => (0.0, bottom_m, top_m),
+        };
+        if !(angle > 0.0 && angle < std::f64::consts::PI) {
+            return None;
+        }
+        let (sin, cos) = angle.sin_cos();
+        let (delta, p) = (top - bottom, (h - bottom) * (h - top));
+        let discriminant = (delta * cos).powi(2) - 4.0 * sin * sin * p;
+        let front = (delta * cos + discriminant.max(0.0).sqrt()) / (2.0 * sin);
+        // A cylinder's front is clamped at 1 cm, where the angle stops changing.
+        (discriminant >= 0.0 && front > 0.01 && self.height_at(MIN_RANGE_M, h)? >= angle)
+            .then_some(offset + front)
+    }
+
     /// The angular height (base to top) at horizontal distance `d`, `None` for a sphere.
     fn height_at(&self, d: f64, h: f64) -> Option<f64> {
         let (front, bottom, top) = match *self {
@@ -253,12 +278,9 @@ pub fn fuse(
             cues.push((Cue::Width, d, var));
         }
         if obs.angular_height_rad > 0.0
-            && g.height_at(10.0, h).is_some()
-            && let Some((d, var)) = cue(
-                |d| g.height_at(d, h).unwrap_or(0.0),
-                obs.angular_height_rad,
-                sigma_width,
-            )
+            && let Some((d, var)) = g
+                .height_distance(obs.angular_height_rad, h)
+                .and_then(|d| cue_at(|d| g.height_at(d, h).unwrap_or(0.0), d, sigma_width))
         {
             cues.push((Cue::Height, d, var));
         }
@@ -335,6 +357,12 @@ mod tests {
                     (
                         g.width_distance(angle, H),
                         solve_decreasing(|d| g.width_at(d, H), angle),
+                    ),
+                    (
+                        g.height_distance(angle, H),
+                        g.height_at(10.0, H).and_then(|_| {
+                            solve_decreasing(|d| g.height_at(d, H).unwrap_or(0.0), angle)
+                        }),
                     ),
                 ] {
                     let closed = closed.filter(|d| (MIN_RANGE_M..=MAX_RANGE_M).contains(d));
