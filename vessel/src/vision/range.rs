@@ -114,8 +114,9 @@ fn solve_decreasing(f: impl Fn(f64) -> f64, target: f64) -> Option<f64> {
     Some(0.5 * (lo + hi))
 }
 
-/// A cue's distance `d`, solved for in closed form, and its variance: `None` outside
-/// [MIN, MAX], as [`solve_decreasing`] has it.
+/// A cue's distance `d`, solved for in closed form, and its variance σ² / (∂f/∂d)² (f the
+/// angle as a function of distance, decreasing): `None` outside [MIN, MAX], where the tests'
+/// bisection finds none either.
 fn cue_at(f: impl Fn(f64) -> f64, d: f64, sigma: f64) -> Option<(f64, f64)> {
     if !(MIN_RANGE_M..=MAX_RANGE_M).contains(&d) {
         return None;

@@ -18,9 +18,15 @@
 //! η(δ_{k+1}) = δ_{k+1}, since δ_b ≤ δ_k and η(δ_b) ≥ η(δ_{k+1}). Along row k the azimuth step
 //! is atan(w / 2 d_k), half the width of a target at that row's distance; every object the
 //! row crosses is based nearer and is at least that wide, so each row meets it at least
-//! twice. Rows continue one beyond the maximum range. That is the paper's guarantee (checked
-//! as a property): every target of the chosen size within range and in view is sampled at
-//! least twice. (Until 2026-12-24 the rows stepped by half that height, for four hits: the
+//! twice. The last row is at the maximum range R itself, δ(R) = atan(h / R), not a step
+//! beyond it. A target based between the row before it, k, and R is crossed by it: its base's
+//! declination is at least δ(R); its top's is at most atan((h − H) / d_k) = δ_k − η(δ_k), no
+//! more than the next row's by the step above, which is under δ(R) (or the step would have made
+//! a row); and it is at most R away, so two azimuth steps of that row wide. (Until 2026-12-25
+//! the rows went one step beyond R, to 54.5 m for 45 m: 660 rays, the most of any row, for
+//! targets out of range.) That is the paper's guarantee (checked as a property): every target
+//! of the chosen size within range and in view is sampled at least twice. (Until 2026-12-24
+//! the rows stepped by half that height, for four hits: the
 //! paper's spacing lost rendered docking runs while the allocator let the hull slide in the
 //! bay, docs/vision.md.)
 //!
@@ -119,8 +125,7 @@ impl SamplePattern {
         let far = (h / max_range_m).atan();
         let mut rows = Vec::new();
         let mut delta = (vfov / 2.0 + attitude_margin_rad).min(80f64.to_radians());
-        let mut beyond = 0;
-        while beyond < 1 && delta > 1e-4 {
+        while delta > 1e-4 {
             let d = ground(delta);
             rows.push(SampleRow {
                 kind: RowKind::Ground,
@@ -128,15 +133,16 @@ impl SamplePattern {
                 ground_m: d,
                 azimuth_step_rad: (target.width_m / (2.0 * d)).atan(),
             });
-            if delta < far {
-                beyond += 1;
+            if delta <= far {
+                break;
             }
-            // δ' = δ − η(δ')/2, by fixed-point iteration from δ' = δ.
+            // δ' = δ − η(δ'), by fixed-point iteration from δ' = δ; the last row at the
+            // maximum range itself (the module docs).
             let mut next = delta;
             for _ in 0..20 {
                 next = delta - eta(next);
             }
-            delta = next;
+            delta = next.max(far);
         }
         let mut pattern = Self {
             rows: Vec::new(),
@@ -418,6 +424,35 @@ mod tests {
         let fraction = px.len() as f64 / f64::from(cam.width * cam.height);
         assert!(fraction < 0.01, "{fraction}");
         assert!(px.len() > 500, "{}", px.len());
+    }
+
+    /// The ground rows end at the maximum range, not beyond it, and a target based just inside
+    /// it, dead ahead and level, is still hit twice (the property below draws its ranges at
+    /// random, so it rarely comes this close to the last row).
+    #[test]
+    fn the_ground_rows_end_at_the_maximum_range_and_still_hit_a_target_there() {
+        let p = pattern();
+        let last = p
+            .rows
+            .iter()
+            .rfind(|r| r.kind == RowKind::Ground)
+            .expect("ground rows");
+        assert!((last.ground_m - 40.0).abs() < 1e-9, "{last:?}");
+        let range = 40.0 * (1.0 - 1e-9);
+        let half_az = (TARGET.width_m / 2.0 / range).atan();
+        let (bottom, top) = (
+            (1.2 / range).atan(),
+            ((1.2 - TARGET.height_m) / range).atan(),
+        );
+        let hits = p
+            .level_rays()
+            .iter()
+            .filter(|(ray, _)| {
+                let (a, d) = (ray.x.atan2(ray.z), ray.y.asin());
+                a.abs() <= half_az && d <= bottom + 1e-12 && d >= top
+            })
+            .count();
+        assert!(hits >= 2, "{hits} hits at {range} m");
     }
 
     proptest! {
