@@ -10,25 +10,30 @@
 //! η(δ) = δ − atan((h − H) / d(δ)). Any object whose base is nearer is bigger, which is why the
 //! paper calls assuming the ray meets the object's base conservative.
 //!
-//! Rows start at the lowest declination the camera can see (the bottom of the image, plus the
-//! attitude margin) and step up by the angular height of a target based at the *next* row,
-//! δ_{k+1} = δ_k − η(δ_{k+1}), as §2.5.2 does (solved by fixed-point iteration; η shrinks with
-//! distance, so stepping by the farther row's height is the conservative choice). An object
-//! based between rows k and k + 1 then spans row k + 1: its top is at δ_b − η(δ_b) ≤ δ_k −
-//! η(δ_{k+1}) = δ_{k+1}, since δ_b ≤ δ_k and η(δ_b) ≥ η(δ_{k+1}). Along row k the azimuth step
-//! is atan(w / 2 d_k), half the width of a target at that row's distance; every object the
-//! row crosses is based nearer and is at least that wide, so each row meets it at least
-//! twice. The last row is at the maximum range R itself, δ(R) = atan(h / R), not a step
-//! beyond it. A target based between the row before it, k, and R is crossed by it: its base's
-//! declination is at least δ(R); its top's is at most atan((h − H) / d_k) = δ_k − η(δ_k), no
-//! more than the next row's by the step above, which is under δ(R) (or the step would have made
-//! a row); and it is at most R away, so two azimuth steps of that row wide. (Until 2026-12-25
-//! the rows went one step beyond R, to 54.5 m for 45 m: 660 rays, the most of any row, for
-//! targets out of range.) That is the paper's guarantee (checked as a property): every target
-//! of the chosen size within range and in view is sampled at least twice. (Until 2026-12-24
-//! the rows stepped by half that height, for four hits: the
-//! paper's spacing lost rendered docking runs while the allocator let the hull slide in the
-//! bay, docs/vision.md.)
+//! The rows run from the maximum range R in. The first is at R itself, δ_0 = atan(h / R);
+//! each next one is as near as it can be while a target based on it still reaches the row
+//! before: atan((h − H) / d_{k+1}) = δ_k, so d_{k+1} = d_k (h − H) / h, a geometric series.
+//! They end at the first row at or below the lowest declination the camera can see (the
+//! bottom of the image, plus the attitude margin). An object based between rows k and k + 1,
+//! d_{k+1} ≤ d_b < d_k, spans row k: its base is below the row (δ_b > δ_k) and its top, at
+//! atan((h − H) / d_b), is at most atan((h − H) / d_{k+1}) = δ_k. Along row k the azimuth step
+//! is atan(w / 2 d_k), half the width of a target at that row's distance; the object is
+//! nearer and so at least that wide, and the row meets it at least twice. One based between
+//! R and row 1 spans row 0 the same way. That is the paper's guarantee (checked as a property,
+//! and at its worst case, a target based just beyond a row, which only its top reaches the
+//! row before): every target of the chosen size within range and in view is sampled at least
+//! twice. No row could be further in: a target a little shorter than H based just beyond a
+//! row reaches neither (tested too). A target at least as tall as the camera is high reaches
+//! the horizon wherever it is, so the row at R alone crosses every one.
+//!
+//! Until 2026-12-25 the rows went the other way, from the bottom of the image up, each
+//! stepped by the angular height of a target based at the *next*, farther row, δ_{k+1} = δ_k −
+//! η(δ_{k+1}): a smaller step than the guarantee needs (η shrinks with distance), so d grew by
+//! 1.25-1.29 a row rather than 1.33, and the last step, cut short at R, left two rows 1.4 m
+//! apart at the horizon (43.6 and 45 m, 479 and 493 rays). Laid from R in, the same camera
+//! has 11 rows in view, not 15, and 26 % fewer samples. (Until 2026-12-24 the rows stepped by
+//! half that height, for four hits: the paper's spacing lost rendered docking runs while the
+//! allocator let the hull slide in the bay, docs/vision.md.)
 //!
 //! A dock placard is not standing on the water: its board floats from `bottom` to `top` above
 //! it, and a camera mounted between the two sees every board straddle the horizon. The ground
@@ -120,30 +125,30 @@ impl SamplePattern {
     ) -> Self {
         let h = camera_height_m.max(0.1);
         let [hfov, vfov] = camera.fov_rad();
-        let ground = |delta: f64| h / delta.tan();
-        let eta = |delta: f64| delta - ((h - target.height_m) / ground(delta)).atan();
-        let far = (h / max_range_m).atan();
+        // The lowest declination in view at any attitude within the margin, and where it
+        // meets the water: the rows go from the maximum range in to there (the module docs).
+        let lowest = (vfov / 2.0 + attitude_margin_rad).min(80f64.to_radians());
+        let nearest_m = h / lowest.tan();
+        // A target based at d has its top at the declination of the water (h − H) / h · d
+        // away: where the next row in goes.
+        let shrink = (h - target.height_m) / h;
         let mut rows = Vec::new();
-        let mut delta = (vfov / 2.0 + attitude_margin_rad).min(80f64.to_radians());
-        while delta > 1e-4 {
-            let d = ground(delta);
+        let mut d = max_range_m;
+        loop {
             rows.push(SampleRow {
                 kind: RowKind::Ground,
-                declination_rad: delta,
+                declination_rad: (h / d).atan(),
                 ground_m: d,
                 azimuth_step_rad: (target.width_m / (2.0 * d)).atan(),
             });
-            if delta <= far {
+            // A target as tall as the camera is high crosses the horizon wherever it is:
+            // the row at the maximum range crosses it.
+            if d <= nearest_m || shrink <= 0.0 {
                 break;
             }
-            // δ' = δ − η(δ'), by fixed-point iteration from δ' = δ; the last row at the
-            // maximum range itself (the module docs).
-            let mut next = delta;
-            for _ in 0..20 {
-                next = delta - eta(next);
-            }
-            delta = next.max(far);
+            d *= shrink;
         }
+        rows.reverse();
         let mut pattern = Self {
             rows: Vec::new(),
             rays: Vec::new(),
@@ -426,33 +431,80 @@ mod tests {
         assert!(px.len() > 500, "{}", px.len());
     }
 
-    /// The ground rows end at the maximum range, not beyond it, and a target based just inside
-    /// it, dead ahead and level, is still hit twice (the property below draws its ranges at
-    /// random, so it rarely comes this close to the last row).
-    #[test]
-    fn the_ground_rows_end_at_the_maximum_range_and_still_hit_a_target_there() {
-        let p = pattern();
-        let last = p
-            .rows
-            .iter()
-            .rfind(|r| r.kind == RowKind::Ground)
-            .expect("ground rows");
-        assert!((last.ground_m - 40.0).abs() < 1e-9, "{last:?}");
-        let range = 40.0 * (1.0 - 1e-9);
-        let half_az = (TARGET.width_m / 2.0 / range).atan();
-        let (bottom, top) = (
-            (1.2 / range).atan(),
-            ((1.2 - TARGET.height_m) / range).atan(),
-        );
-        let hits = p
-            .level_rays()
+    /// The level-frame rays of `p` on a box `width` by `height` standing on the water
+    /// `range` ahead of a camera 1.2 m up (every ray, on the image or not).
+    fn hits_dead_ahead(p: &SamplePattern, range: f64, width: f64, height: f64) -> usize {
+        let half_az = (width / 2.0 / range).atan();
+        let (bottom, top) = ((1.2 / range).atan(), ((1.2 - height) / range).atan());
+        p.level_rays()
             .iter()
             .filter(|(ray, _)| {
                 let (a, d) = (ray.x.atan2(ray.z), ray.y.asin());
-                a.abs() <= half_az && d <= bottom + 1e-12 && d >= top
+                a.abs() <= half_az && d <= bottom + 1e-12 && d >= top - 1e-12
             })
-            .count();
+            .count()
+    }
+
+    /// The farthest ground row is at the maximum range, not beyond it, and a target based
+    /// just inside it is still hit twice (the property below draws its ranges at random, so
+    /// it rarely comes this close to a row).
+    #[test]
+    fn the_ground_rows_start_at_the_maximum_range_and_still_hit_a_target_there() {
+        let p = pattern();
+        let grounds: Vec<&SampleRow> = p
+            .rows
+            .iter()
+            .filter(|r| r.kind == RowKind::Ground)
+            .collect();
+        let farthest = grounds[grounds.len() - 1];
+        assert!((farthest.ground_m - 40.0).abs() < 1e-9, "{farthest:?}");
+        assert!(grounds.windows(2).all(|w| w[0].ground_m < w[1].ground_m));
+        let range = 40.0 * (1.0 - 1e-9);
+        let hits = hits_dead_ahead(&p, range, TARGET.width_m, TARGET.height_m);
         assert!(hits >= 2, "{hits} hits at {range} m");
+    }
+
+    /// The worst case of the guarantee: a target based just beyond a row is reached only by
+    /// its top, at the row before, and is hit twice there. A target a little shorter reaches
+    /// no row at all there, so no row could be further in; and the nearest row is at or below
+    /// the lowest declination in view.
+    #[test]
+    fn each_row_is_as_far_in_as_the_guarantee_allows() {
+        let p = pattern();
+        let grounds: Vec<f64> = p
+            .rows
+            .iter()
+            .filter(|r| r.kind == RowKind::Ground)
+            .map(|r| r.ground_m)
+            .collect();
+        assert!(grounds.len() > 8, "{grounds:?}");
+        for &d in &grounds[..grounds.len() - 1] {
+            let range = d * (1.0 + 1e-6);
+            let hits = hits_dead_ahead(&p, range, TARGET.width_m, TARGET.height_m);
+            assert!(hits >= 2, "{hits} hits just beyond the row at {d} m");
+            let shorter = hits_dead_ahead(&p, range, TARGET.width_m, 0.99 * TARGET.height_m);
+            assert_eq!(shorter, 0, "a shorter target just beyond the row at {d} m");
+        }
+        let lowest = wide().fov_rad()[1] / 2.0 + 10f64.to_radians();
+        let nearest = (1.2 / grounds[0]).atan();
+        assert!(nearest >= lowest, "{nearest} rad, {lowest} rad in view");
+        assert!((1.2 / grounds[1]).atan() < lowest);
+    }
+
+    /// A target as tall as the camera is high crosses the horizon wherever it is: one row, at
+    /// the maximum range, hits it twice at any range.
+    #[test]
+    fn a_target_taller_than_the_camera_is_high_needs_one_row() {
+        let tall = TargetSize {
+            width_m: 0.35,
+            height_m: 1.5,
+        };
+        let p = SamplePattern::new(&wide(), 1.2, tall, 40.0, 10f64.to_radians());
+        assert_eq!(p.rows.len(), 1, "{:?}", p.rows);
+        for range in [2.0, 7.5, 23.0, 39.9] {
+            let hits = hits_dead_ahead(&p, range, tall.width_m, tall.height_m);
+            assert!(hits >= 2, "{hits} hits at {range} m");
+        }
     }
 
     proptest! {
