@@ -209,13 +209,7 @@ impl Geometry {
     /// sin(angle) f² − Δ cos(angle) f + sin(angle) P = 0 (in sines and cosines, the root holds
     /// past 90° too, when the camera is between bottom and top and near).
     fn height_distance(&self, angle: f64, h: f64) -> Option<f64> {
-        let (offset, bottom, top) = match *self {
-            Geometry::Sphere { .. } => return None,
-            Geometry::Cylinder { radius_m, height_m } => (radius_m, 0.0, height_m),
-            Geometry::Board {
-                bottom_m, top_m, ..
-            } => (0.0, bottom_m, top_m),
-        };
+        let (offset, bottom, top) = self.upright_span()?;
         if !(angle > 0.0 && angle < std::f64::consts::PI) {
             return None;
         }
@@ -228,15 +222,24 @@ impl Geometry {
             .then_some(offset + front)
     }
 
-    /// The angular height (base to top) at horizontal distance `d`, `None` for a sphere.
-    fn height_at(&self, d: f64, h: f64) -> Option<f64> {
-        let (front, bottom, top) = match *self {
-            Geometry::Sphere { .. } => return None,
-            Geometry::Cylinder { radius_m, height_m } => ((d - radius_m).max(0.01), 0.0, height_m),
+    /// What the height cue measures of an upright shape: from its front to its axis, and
+    /// the heights of its bottom and top above the water, m (`None` for a sphere).
+    fn upright_span(&self) -> Option<(f64, f64, f64)> {
+        match *self {
+            Geometry::Sphere { .. } => None,
+            Geometry::Cylinder { radius_m, height_m } => Some((radius_m, 0.0, height_m)),
             Geometry::Board {
                 bottom_m, top_m, ..
-            } => (d, bottom_m, top_m),
-        };
+            } => Some((0.0, bottom_m, top_m)),
+        }
+    }
+
+    /// The angular height (base to top) at horizontal distance `d`, `None` for a sphere.
+    fn height_at(&self, d: f64, h: f64) -> Option<f64> {
+        let (offset, bottom, top) = self.upright_span()?;
+        // A cylinder's front is clamped at 1 cm (a board's, with no offset, is d itself at
+        // any distance ranged).
+        let front = (d - offset).max(0.01);
         Some(((h - bottom) / front).atan() - ((h - top) / front).atan())
     }
 }
