@@ -466,6 +466,71 @@ fn a_docks_white_finger_posts_are_found_and_ranged_beside_its_placard() {
     }
 }
 
+/// Seen from in front of a dock, the post at the tip of a finger can stand right below the
+/// next bay's board in the image, nearer the camera and touching it (here the docking course
+/// of seed 14 from 15 m out, 25° off the dock's axis, with the dock in the port bow and the
+/// starboard bow cameras and, looking straight at it, the long-focus one). The board's white
+/// runs on down the post, and the post has more rows than the board: the rectangle was the
+/// post's, and a placard was claimed at a third of the board's range, where the docking task
+/// tracked it as a bay's board. Every placard claimed is a board, of its colour and symbol,
+/// and ranged within 10 %.
+#[test]
+fn a_finger_post_below_a_board_does_not_make_the_board_a_phantom_at_the_posts_range() {
+    use nalgebra::Vector3;
+    use vessel::sim::camera_scenes::{CameraScene, Verdict};
+    let (world, dock) = vessel::sim::courses::docking_course(14).expect("the course");
+    let spec = dock.spec;
+    let rig = default_rig();
+    let normal = spec.facing_deg.to_radians();
+    let mut placards = 0;
+    for (side_deg, look_deg, index) in [(-25.0f64, -40.0f64, 2), (-25.0, 0.0, 0), (25.0, 40.0, 1)] {
+        let a = normal + side_deg.to_radians();
+        let (n, e) = (spec.north_m + 15.0 * a.cos(), spec.east_m + 15.0 * a.sin());
+        let yaw = (spec.east_m - e).atan2(spec.north_m - n) + look_deg.to_radians();
+        let camera = &rig[index];
+        let scene = CameraScene {
+            objects: world.file().objects.clone(),
+            vessels: Vec::new(),
+            position_ned_m: Vector3::new(n, e, 0.0),
+            rpy_rad: [0.0, 0.0, yaw],
+            time_s: 0.0,
+            lighting: Lighting::noon(),
+        };
+        let frame =
+            Renderer::new(camera.model()).render(&scene.scene(), &scene.camera_pose(camera), 7);
+        let t = truth(&scene, camera, &frame, 40.0);
+        let mut lut = seasoned_lut(index, 0.0, 12);
+        let found = CameraVision::new(camera, &VisionConfig::default())
+            .process(&frame.image, &mut lut, 0.0, 0.0)
+            .detections;
+        let case = format!("{side_deg}° off the axis, camera {}", camera.name);
+        let s = score(camera, &t, &found);
+        for (d, (class, verdict)) in found.iter().zip(&s.claimed) {
+            assert!(
+                *class != ObjectClass::Placard || *verdict == Verdict::Right,
+                "{case}: {:?} {:?} {:?} ranged {:?}, box {:?}",
+                d.class,
+                d.colour,
+                d.symbol,
+                d.range.as_ref().map(|r| r.range_m),
+                d.bbox
+            );
+        }
+        for o in s.objects.iter().filter(|o| o.class == ObjectClass::Placard) {
+            let Some(r) = o.found.and_then(|f| f.range_m) else {
+                continue;
+            };
+            placards += 1;
+            assert!(
+                (r - o.range_m).abs() <= 0.1 * o.range_m,
+                "{case}: a board {:.1} m off ranged {r:.1} m",
+                o.range_m
+            );
+        }
+    }
+    assert!(placards >= 5, "{placards} boards found and ranged");
+}
+
 /// A board whose white the table does not hold (here a table that knows only the symbol's
 /// red) is found around its symbol, read and ranged; a red buoy on the water, under the same
 /// table, is not taken for a board. (The table then learns the board's white where its cells

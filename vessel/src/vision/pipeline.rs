@@ -1822,6 +1822,7 @@ impl CameraVision {
             if bare && !post_shaped(b) {
                 return None;
             }
+            let segments = if bare { segments } else { board_segments(b) };
             let fit = ransac::fit_rect_segments(&segments, d, iters, rng)?;
             let m = fit.model;
             let (class, colour, symbol) = if bare {
@@ -2245,6 +2246,41 @@ const MAX_SCAN_PX: i32 = 600;
 const TOUCH_AHEAD_ROWS: i32 = 4;
 /// Under a cache line of RGB pixels (64 bytes).
 const TOUCH_STEP_PX: i32 = 16;
+
+/// How far a board reaches beyond its symbol, above and below, in symbol heights: the symbol
+/// fills the middle 60 % of the board (a third of its height each way), so this leaves room
+/// for a symbol read short by a third.
+const BOARD_MARGIN_SYMBOLS: f64 = 1.0;
+
+/// A board's rows and columns for its rectangle: those within [`BOARD_MARGIN_SYMBOLS`] of its
+/// symbol's rows (the symbol's label, the majority). Beyond that the white ran on into
+/// something else white beside the board in the image: seen from in front of a bay, the post
+/// at the tip of a finger stands right below the next bay's board, nearer the camera, and
+/// with its rows (more of them than the board's) the rectangle was the post's, and the board
+/// was ranged at a third of its range. A column that runs out of that window is dropped, not
+/// cut: where it ends is not the board's edge.
+fn board_segments(b: &Blob) -> Vec<Segment> {
+    let all = || b.rows.iter().chain(&b.columns).copied().collect();
+    let Some(label) = majority(b.symbols.iter().map(|s| s.0)) else {
+        return all();
+    };
+    let (top, bottom) = b
+        .symbols
+        .iter()
+        .filter(|s| s.0 == label)
+        .flat_map(|s| [s.1.a.y, s.1.b.y])
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(t, b), y| {
+            (t.min(y), b.max(y))
+        });
+    let reach = BOARD_MARGIN_SYMBOLS * (bottom - top + 1.0);
+    let inside = |y: f64| (top - reach..=bottom + reach).contains(&y);
+    b.rows
+        .iter()
+        .filter(|s| inside((s.a.y + s.b.y) / 2.0))
+        .chain(b.columns.iter().filter(|s| inside(s.a.y) && inside(s.b.y)))
+        .copied()
+        .collect()
+}
 
 /// The smallest symbol a board is probed for around, pixels.
 const BOARD_PROBE_MIN_PX: i32 = 5;
