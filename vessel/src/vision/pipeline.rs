@@ -1484,14 +1484,30 @@ impl CameraVision {
             let r = line.target;
             ((r.end() as i32) > a && (r.start as i32) < b).then_some(line)
         };
-        // Every row: scanning every k-th row of wide blobs (with single rows where the stride
-        // overshot, so the top and bottom stay exact) saved 15% of the classified pixels but
-        // lost 4-7 of 333 buoys over 200 frames.
+        // Every row of a blob of colour; a white blob's rows (a board's) a step apart that
+        // grows with its width ([`BOARD_STEP_WIDTH_PX`]), and single rows again from where a
+        // step overshot, so the top and bottom rows stay exact. Stepping over the rows of
+        // every wide blob saved 15% of the classified pixels, but lost 4-7 of 333 buoys over
+        // 200 frames.
         for dir in [-1i32, 1] {
             let (mut a, mut b) = (u0, u1);
-            let mut y = v + dir;
-            while y >= 0 && y < h && blob.rows.len() < 2000 {
-                let ahead = y + TOUCH_AHEAD_ROWS * dir;
+            // The row scanned last, and whether the rows go one by one from here.
+            let (mut last, mut single) = (v, label != white);
+            while blob.rows.len() < 2000 {
+                let step = if single {
+                    1
+                } else {
+                    ((b - a) / BOARD_STEP_WIDTH_PX).max(1)
+                };
+                let y = last + step * dir;
+                if y < 0 || y >= h {
+                    if step == 1 {
+                        break;
+                    }
+                    single = true;
+                    continue;
+                }
+                let ahead = y + TOUCH_AHEAD_ROWS * step * dir;
                 c.touch_line(
                     ahead,
                     a - TOUCH_STEP_PX,
@@ -1499,9 +1515,14 @@ impl CameraVision {
                     true,
                     TOUCH_STEP_PX as usize,
                 );
-                let Some(line) = row_at(y, a, b) else { break };
-                (a, b) = push_row(&mut blob, &line, y);
-                y += dir;
+                match row_at(y, a, b) {
+                    Some(line) => {
+                        (a, b) = push_row(&mut blob, &line, y);
+                        last = y;
+                    }
+                    None if step > 1 => single = true,
+                    None => break,
+                }
             }
         }
         let (bu0, bv0, bu1, bv1) = blob.bbox();
@@ -2282,6 +2303,12 @@ fn board_segments(b: &Blob) -> Vec<Segment> {
         .collect()
 }
 
+/// A board's rows are scanned every (width / this)-th row, its width the last row's: every
+/// row under 80 px wide, every second under 120 px, and so on. Over 200 frames, the same
+/// detections as every row at noon with 15 % fewer pixels classified, and in morning light
+/// one false totem fewer with 26 % fewer; at 24, one placard of 115 was lost at noon.
+const BOARD_STEP_WIDTH_PX: i32 = 40;
+
 /// The smallest symbol a board is probed for around, pixels.
 const BOARD_PROBE_MIN_PX: i32 = 5;
 
@@ -2583,6 +2610,68 @@ mod tests {
             ..pieces.clone()
         };
         assert!(vision.board_by_probe(&c, &bare).is_none());
+    }
+
+    /// A wide board is scanned a row in every few, its top and bottom rows still exact (the
+    /// single rows from where a step overshot) and its symbol's shape still read from the
+    /// rows; a narrow one every row. Boards painted on water, the table taught from boxes.
+    #[test]
+    fn a_wide_board_is_scanned_a_row_in_every_few_to_its_exact_top_and_bottom() {
+        use crate::vision::lut::Hint;
+        use shared::messages::Symbol;
+        let (water, white_rgb, green_rgb) = ([40, 90, 120], [240, 240, 235], [30, 160, 60]);
+        let mut lut = ColourLut::new();
+        let teach = RgbImage::from_fn(20, 10, |u, _| {
+            image::Rgb(if u < 10 { white_rgb } else { green_rgb })
+        });
+        lut.seed(&teach, Hint::Box(0, 0, 9, 9), Colour::White);
+        lut.seed(&teach, Hint::Box(10, 0, 19, 9), Colour::Green);
+        let camera = &crate::vision::camera::default_rig()[0];
+        let vision = CameraVision::new(camera, &VisionConfig::default());
+        let white = label_of(Colour::White);
+        // (left, top, side) of square boards, each with a green disc of a third its side.
+        let boards = [(200, 100, 241), (700, 150, 30)];
+        let image = RgbImage::from_fn(camera.width, camera.height, |u, v| {
+            let (u, v) = (u as i32, v as i32);
+            for (left, top, side) in boards {
+                if (left..left + side).contains(&u) && (top..top + side).contains(&v) {
+                    let (du, dv) = (2 * (u - left) + 1 - side, 2 * (v - top) + 1 - side);
+                    let inside = du * du + dv * dv <= (side / 3).pow(2);
+                    return image::Rgb(if inside { green_rgb } else { white_rgb });
+                }
+            }
+            image::Rgb(water)
+        });
+        let c = Classifier::new(&image, &lut, None);
+        for (left, top, side) in boards {
+            // Seeded in the margin above the symbol, a sixth of the way down.
+            let blob = vision
+                .scan_blob(&c, left + side / 2, top + side / 6, white)
+                .expect("a blob");
+            let [l, t, r, b] = [left, top, left + side, top + side].map(f64::from);
+            assert_eq!(blob.bbox(), (l, t, r, b), "{side} px");
+            // The rows' own extent, their first and last through their pixels' middles (the
+            // columns alone would give the box).
+            let rows = Blob::extent(blob.rows.iter());
+            assert_eq!(rows, (l, t + 0.5, r, b - 0.5), "{side} px: rows");
+            let step = ((side - 1) / BOARD_STEP_WIDTH_PX).max(1) as usize;
+            assert!(
+                blob.rows.len() <= side as usize / step + 2 * step + 2,
+                "{side} px: {} rows a step of {step}",
+                blob.rows.len()
+            );
+            if side < BOARD_STEP_WIDTH_PX {
+                assert_eq!(blob.rows.len(), side as usize, "{side} px");
+            } else {
+                assert!(
+                    step >= 5 && blob.rows.len() < side as usize / 4,
+                    "{side} px"
+                );
+            }
+            let symbol: Vec<Segment> = blob.symbols.iter().map(|s| s.1).collect();
+            assert!(symbol.len() >= 8, "{side} px: {} symbol rows", symbol.len());
+            assert_eq!(symbol_shape(&symbol), Symbol::Circle, "{side} px");
+        }
     }
 
     #[test]
