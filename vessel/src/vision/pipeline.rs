@@ -2305,8 +2305,10 @@ fn board_segments(b: &Blob) -> Vec<Segment> {
 
 /// A board's rows are scanned every (width / this)-th row, its width the last row's: every
 /// row under 80 px wide, every second under 120 px, and so on. Over 200 frames, the same
-/// detections as every row at noon with 15 % fewer pixels classified, and in morning light
-/// one false totem fewer with 26 % fewer; at 24, one placard of 115 was lost at noon.
+/// detections as every row at noon and in morning light, with 15 % and 26 % fewer pixels
+/// classified; at 24, one placard of 115 was lost at noon. Before the boards' rectangles
+/// kept to their symbols ([`board_segments`]) it lost three of 20 rendered docking runs to
+/// phantom boards at a finger post's range, which it claimed more often than every row did.
 const BOARD_STEP_WIDTH_PX: i32 = 40;
 
 /// The smallest symbol a board is probed for around, pixels.
