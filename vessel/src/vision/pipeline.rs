@@ -1835,7 +1835,8 @@ impl CameraVision {
         let (u0, v0, u1, v1) = b.bbox();
         let d = self.config.inlier_px;
         let iters = self.config.ransac_iterations;
-        let segments: Vec<Segment> = b.rows.iter().chain(&b.columns).copied().collect();
+        let all_segments =
+            || -> Vec<Segment> { b.rows.iter().chain(&b.columns).copied().collect() };
         if colour == Colour::White {
             // Bare white (under 3 symbol rows) is a post, if it stands up like one; a board
             // only counts with a symbol on it.
@@ -1843,24 +1844,32 @@ impl CameraVision {
             if bare && !post_shaped(b) {
                 return None;
             }
-            let segments = if bare { segments } else { board_segments(b) };
-            let fit = ransac::fit_rect_segments(&segments, d, iters, rng)?;
-            let m = fit.model;
-            let (class, colour, symbol) = if bare {
-                (ObjectClass::Totem, Colour::White, None)
+            // A board's symbol: its label (the majority) and its rows.
+            let symbol = if bare {
+                None
             } else {
-                let symbol_label = majority(b.symbols.iter().map(|s| s.0))?;
-                let symbol_rows: Vec<Segment> = b
+                let label = majority(b.symbols.iter().map(|s| s.0))?;
+                let rows: Vec<Segment> = b
                     .symbols
                     .iter()
-                    .filter(|s| s.0 == symbol_label)
+                    .filter(|s| s.0 == label)
                     .map(|s| s.1)
                     .collect();
-                (
+                Some((label, rows))
+            };
+            let segments = match &symbol {
+                None => all_segments(),
+                Some((_, rows)) => board_segments(b, rows),
+            };
+            let fit = ransac::fit_rect_segments(&segments, d, iters, rng)?;
+            let m = fit.model;
+            let (class, colour, symbol) = match symbol {
+                None => (ObjectClass::Totem, Colour::White, None),
+                Some((label, rows)) => (
                     ObjectClass::Placard,
-                    colour_of(symbol_label)?,
-                    Some(symbol_shape(&symbol_rows)),
-                )
+                    colour_of(label)?,
+                    Some(symbol_shape(&rows)),
+                ),
             };
             return self.finish_detection(
                 class,
@@ -1873,6 +1882,7 @@ impl CameraVision {
                 &up,
             );
         }
+        let segments = all_segments();
         if !b.post_bottoms.is_empty()
             && matches!(
                 colour,
@@ -2274,22 +2284,16 @@ const TOUCH_STEP_PX: i32 = 16;
 const BOARD_MARGIN_SYMBOLS: f64 = 1.0;
 
 /// A board's rows and columns for its rectangle: those within [`BOARD_MARGIN_SYMBOLS`] of its
-/// symbol's rows (the symbol's label, the majority). Beyond that the white ran on into
+/// symbol's rows, `symbol` (those of the majority's label). Beyond that the white ran on into
 /// something else white beside the board in the image: seen from in front of a bay, the post
 /// at the tip of a finger stands right below the next bay's board, nearer the camera, and
 /// with its rows (more of them than the board's) the rectangle was the post's, and the board
 /// was ranged at a third of its range. A column that runs out of that window is dropped, not
 /// cut: where it ends is not the board's edge.
-fn board_segments(b: &Blob) -> Vec<Segment> {
-    let all = || b.rows.iter().chain(&b.columns).copied().collect();
-    let Some(label) = majority(b.symbols.iter().map(|s| s.0)) else {
-        return all();
-    };
-    let (top, bottom) = b
-        .symbols
+fn board_segments(b: &Blob, symbol: &[Segment]) -> Vec<Segment> {
+    let (top, bottom) = symbol
         .iter()
-        .filter(|s| s.0 == label)
-        .flat_map(|s| [s.1.a.y, s.1.b.y])
+        .flat_map(|s| [s.a.y, s.b.y])
         .fold((f64::INFINITY, f64::NEG_INFINITY), |(t, b), y| {
             (t.min(y), b.max(y))
         });
